@@ -1,0 +1,126 @@
+"""What the two TD losses share: their tensordict keys and the reading of one transition."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+
+from rrcc_torch.policy import GibbsBoltzmannPolicy
+
+STEP_SIZES = ("value", "literal")
+
+
+class Transition(NamedTuple):
+    """One batch of transitions, flattened to ``[B]``, in feature-index form."""
+
+    state_idx: torch.Tensor  # [B, T_s] active F(s)
+    action_idx: torch.Tensor  # [B, T_a] active G(a)
+    action_cells: torch.Tensor  # [B, D]
+    next_state_idx: torch.Tensor  # [B, T_s] active F(s')
+    reward: torch.Tensor  # [B]
+    bootstrap: torch.Tensor  # [B] float: 0 where the episode terminated, else 1
+
+    def pairs(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Row/column indices ``[B, T_s, T_a]`` of the active ``F_j(s) G_k(a)`` products."""
+        rows = self.state_idx[:, :, None].expand(-1, -1, self.action_idx.shape[-1])
+        cols = self.action_idx[:, None, :].expand(-1, self.state_idx.shape[-1], -1)
+        return rows, cols
+
+
+class LinearTDLoss(LossModule):
+    """Base of :class:`~rrcc_torch.NGACLoss` and :class:`~rrcc_torch.QLearningLoss`.
+
+    Reads ``actor_network.in_keys`` at the root and under ``"next"``, the action cells, and
+    ``("next", reward | done | terminated)``. Batches of any shape are flattened; the losses
+    are mean-reduced over them.
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Configurable tensordict keys (set with ``.set_keys(...)``).
+
+        Attributes:
+            action_cells: the per-axis cell indices the policy wrote. Defaults to
+                ``"action_cells"``.
+            reward: the reward, read under ``"next"``. Defaults to ``"reward"``.
+            done: end of a trajectory, read under ``"next"``. Defaults to ``"done"``.
+            terminated: end of an episode without bootstrap, read under ``"next"``;
+                when absent, ``done`` is used. Defaults to ``"terminated"``.
+        """
+
+        action_cells: NestedKey = "action_cells"
+        reward: NestedKey = "reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    actor_network: GibbsBoltzmannPolicy
+
+    def __init__(self, actor_network: GibbsBoltzmannPolicy, *, gamma: float, alpha: float,
+                 step_size: str):
+        super().__init__()
+        if step_size not in STEP_SIZES:
+            raise ValueError(f"unknown step_size {step_size!r}; choose one of {STEP_SIZES}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        if alpha <= 0:
+            raise ValueError(f"alpha must be > 0, got {alpha}")
+        self.actor_network = actor_network
+        self.gamma = float(gamma)
+        self.alpha = float(alpha)
+        self.step_size = step_size
+        self._in_keys: list[NestedKey] | None = None
+
+    def _set_in_keys(self) -> None:
+        keys = self.tensor_keys
+        obs = list(self.actor_network.in_keys)
+        self._in_keys = [
+            *obs, *[("next", k) for k in obs], keys.action_cells,
+            ("next", keys.reward), ("next", keys.done), ("next", keys.terminated),
+        ]
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        if self._in_keys is None:
+            self._set_in_keys()
+        return self._in_keys
+
+    @in_keys.setter
+    def in_keys(self, values: list[NestedKey]) -> None:
+        self._in_keys = values
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        self._set_in_keys()
+
+    def transition(self, tensordict: TensorDictBase) -> Transition:
+        """Read and check one batch of transitions."""
+        keys = self.tensor_keys
+        td = tensordict.reshape(-1) if tensordict.batch_dims != 1 else tensordict
+        actor = self.actor_network
+        nxt = td.get("next", None)
+        if nxt is None:
+            raise KeyError("the loss needs the transition's 'next' entries (a collector's output)")
+        cells = td.get(keys.action_cells, None)
+        if cells is None:
+            raise KeyError(f"the loss reads the action cells at {keys.action_cells!r}, "
+                           "which the policy writes")
+        reward = nxt.get(keys.reward).reshape(-1).to(torch.float32)
+        if not torch.isfinite(reward).all():
+            raise ValueError("reward contains NaN or inf")
+        ended = nxt.get(keys.terminated, None)
+        if ended is None:
+            ended = nxt.get(keys.done)
+        return Transition(
+            state_idx=actor.state_indices(td),
+            action_idx=actor.action_indices(cells.reshape(td.shape[0], -1)),
+            action_cells=cells.reshape(td.shape[0], -1),
+            next_state_idx=actor.state_indices(nxt),
+            reward=reward,
+            bootstrap=1.0 - ended.reshape(-1).to(torch.float32),
+        )

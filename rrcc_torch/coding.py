@@ -1,0 +1,265 @@
+"""Random rectangular coarse coding (Sec. 3, Eq. 6/7) and the regular grid it is compared with.
+
+A feature is a hyper-rectangle in a random subspace of the input (its *sensitive* dimensions);
+it is 1 when the input lies inside and ignores the other dimensions. Rectangle edges lie on the
+lines of a regular grid of ``cells`` per dimension (Sec. 5.1), so every computation can run on
+integer cell indices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from rrcc_torch._checks import as_cell_input, as_float_input, per_dim
+
+__all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
+
+Bounds = float | Sequence[float] | torch.Tensor
+
+
+class _GridCoding(nn.Module):
+    """Shared part of the codings: the input box, its regular grid, and the input checks."""
+
+    low: torch.Tensor
+    high: torch.Tensor
+    cells: torch.Tensor
+
+    def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor):
+        super().__init__()
+        dim = max(torch.as_tensor(b).numel() for b in (low, high, cells))
+        if dim == 0:
+            raise ValueError("low, high and cells must have at least one entry")
+        low_t = per_dim(low, dim, "low", torch.float32)
+        high_t = per_dim(high, dim, "high", torch.float32)
+        cells_t = per_dim(cells, dim, "cells", torch.long)
+        if not (torch.isfinite(low_t).all() and torch.isfinite(high_t).all()):
+            raise ValueError("low and high must be finite")
+        if (high_t <= low_t).any():
+            raise ValueError("high must be greater than low on every dimension")
+        if (cells_t < 1).any():
+            raise ValueError("cells must be >= 1 on every dimension")
+        self.register_buffer("low", low_t)
+        self.register_buffer("high", high_t)
+        self.register_buffer("cells", cells_t)
+
+    @property
+    def in_dim(self) -> int:
+        return self.low.numel()
+
+    def cell_index(self, x: torch.Tensor) -> torch.Tensor:
+        """Grid cell of each input component, ``[*B, d]`` long.
+
+        Values outside ``[low, high]`` are clamped to the boundary cell.
+        """
+        x = as_float_input(x, self.in_dim)
+        frac = (x - self.low) / (self.high - self.low)
+        idx = torch.floor(frac * self.cells).long()
+        return torch.minimum(idx.clamp_min(0), self.cells - 1)
+
+    def cell_centres(self, cells: torch.Tensor) -> torch.Tensor:
+        """Centre of grid cells ``[*B, d]`` (long) in input units, float32."""
+        cells = as_cell_input(cells, self.cells)
+        width = (self.high - self.low) / self.cells
+        return self.low + (cells.float() + 0.5) * width
+
+
+class RectangularCoarseCoding(_GridCoding):
+    """Sparse binary features from random hyper-rectangles (Sec. 3, Eq. 6/7; DESIGN D1, D2).
+
+    Each of the ``n_features`` rectangles picks ``k`` sensitive dimensions (``k`` uniform in
+    ``1..max_sensitive``) and on each an interval of whole grid cells, sized so that the expected
+    activation under uniform input is ``activation``. Dimensions with few cells (binary inputs
+    such as touch sensors are dimensions with ``cells=2``) are sized first and the finest
+    dimension last, so the finest one absorbs the rounding of the others; widths are rounded
+    stochastically, which makes the expected activation exact.
+
+    With ``complement=True`` the output has ``2T`` features (Eq. 6/7): ``f_j`` and ``1 - f_j``,
+    so exactly ``T`` are active for every input and :meth:`forward` returns their indices as a
+    fixed-size ``[*B, T]`` LongTensor (``j`` when ``f_j = 1``, else ``T + j``).
+
+    Inputs outside ``[low, high]`` are clamped to the boundary cell. Bad input (wrong last
+    dimension, integer dtype, NaN or inf) raises ``ValueError``.
+
+    Args:
+        low, high: the input box, scalars or per-dimension sequences/tensors.
+        n_features: ``T``, the number of rectangles.
+        cells: grid cells per dimension (int or per-dimension); rectangle edges lie on grid lines.
+        activation: expected fraction of inputs inside a rectangle under uniform input.
+        max_sensitive: the largest number of sensitive dimensions per rectangle
+            (default ``min(d, 4)``).
+        complement: add the complement features of Eq. 6/7.
+        seed: seed of the rectangles; ``None`` draws from torch's global generator.
+
+    The rectangles (``lower``/``upper`` cell bounds, inclusive/exclusive) are buffers, so they
+    travel in the ``state_dict``.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch import RectangularCoarseCoding
+        >>> coding = RectangularCoarseCoding(low=[0.0, 0.0], high=[1.0, 1.0], n_features=200,
+        ...                                  cells=100, seed=0)
+        >>> x = torch.rand(5, 3, 2)
+        >>> coding(x).shape          # active indices, exactly T per input
+        torch.Size([5, 3, 200])
+        >>> coding.dense(x).sum(-1)[0, 0].item()
+        200.0
+    """
+
+    lower: torch.Tensor
+    upper: torch.Tensor
+
+    def __init__(
+        self,
+        low: Bounds,
+        high: Bounds,
+        n_features: int = 200,
+        cells: int | Sequence[int] | torch.Tensor = 100,
+        activation: float = 0.1,
+        max_sensitive: int | None = None,
+        complement: bool = True,
+        seed: int | None = None,
+    ):
+        super().__init__(low, high, cells)
+        if n_features < 1:
+            raise ValueError(f"n_features must be >= 1, got {n_features}")
+        if not 0.0 < activation < 1.0:
+            raise ValueError(f"activation must lie in (0, 1), got {activation}")
+        dim = self.in_dim
+        if max_sensitive is None:
+            max_sensitive = min(dim, 4)
+        if not 1 <= max_sensitive <= dim:
+            raise ValueError(f"max_sensitive must lie in [1, {dim}], got {max_sensitive}")
+        self.n_features = int(n_features)
+        self.activation = float(activation)
+        self.max_sensitive = int(max_sensitive)
+        self.complement = bool(complement)
+        gen = torch.Generator().manual_seed(seed) if seed is not None else None
+        lower, upper = self._draw_rectangles(gen)
+        self.register_buffer("lower", lower)
+        self.register_buffer("upper", upper)
+
+    def _draw_rectangles(self, gen: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor]:
+        dim, cells = self.in_dim, self.cells.tolist()
+        lower = torch.zeros(self.n_features, dim, dtype=torch.long)
+        upper = self.cells.expand(self.n_features, dim).clone()
+        # "fine" dimensions can carry the whole target activation on their own
+        fine = [i for i in range(dim) if cells[i] * self.activation >= 1.0]
+
+        def rand() -> float:
+            return torch.rand((), generator=gen).item()
+
+        def randint(high: int) -> int:  # uniform in [0, high)
+            return int(torch.randint(high, (), generator=gen).item())
+
+        for j in range(self.n_features):
+            k = 1 + randint(self.max_sensitive)
+            dims = torch.randperm(dim, generator=gen)[:k].tolist()
+            if fine and not any(i in fine for i in dims):
+                spare = [i for i in fine if i not in dims]
+                dims[-1] = spare[randint(len(spare))]
+            dims.sort(key=lambda i: cells[i])  # coarse first, finest last
+            target = self.activation
+            for pos, i in enumerate(dims):
+                remaining = len(dims) - pos
+                share = target ** (1.0 / remaining)  # this dimension's fraction of the box
+                want = share * cells[i]
+                width = int(want) + (1 if rand() < want - int(want) else 0)  # stochastic rounding
+                width = min(max(width, 1), cells[i])
+                start = randint(cells[i] - width + 1)
+                lower[j, i], upper[j, i] = start, start + width
+                target = min(target * cells[i] / width, 1.0)
+        return lower, upper
+
+    @property
+    def out_features(self) -> int:
+        """Length of the dense feature vector: ``2T`` with complements, else ``T``."""
+        return 2 * self.n_features if self.complement else self.n_features
+
+    @property
+    def sensitive(self) -> torch.Tensor:
+        """``[T, d]`` bool: which dimensions each rectangle is sensitive to."""
+        return (self.lower > 0) | (self.upper < self.cells)
+
+    def active_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
+        """``f_j`` for inputs given as grid cells ``[*B, d]`` (long): ``[*B, T]`` bool."""
+        c = cells.unsqueeze(-2)  # [*B, 1, d]
+        return ((self.lower <= c) & (c < self.upper)).all(-1)
+
+    def active(self, x: torch.Tensor) -> torch.Tensor:
+        """``f_j(x)`` for all rectangles: ``[*B, T]`` bool."""
+        return self.active_from_cells(self.cell_index(x))
+
+    def indices_from_active(self, active: torch.Tensor) -> torch.Tensor:
+        """Active feature indices of Eq. 6/7 from the rectangle activity ``[*B, T]``."""
+        j = torch.arange(self.n_features, device=active.device)
+        return torch.where(active, j, j + self.n_features)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Indices of the ``T`` active features of Eq. 6/7, ``[*B, T]`` long."""
+        if not self.complement:
+            raise ValueError(
+                "forward returns a fixed number of active indices only with complement=True; "
+                "use active() or dense() for complement=False"
+            )
+        return self.indices_from_active(self.active(x))
+
+    def dense(self, x: torch.Tensor) -> torch.Tensor:
+        """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32."""
+        f = self.active(x).float()
+        return torch.cat([f, 1.0 - f], dim=-1) if self.complement else f
+
+    def extra_repr(self) -> str:
+        return (
+            f"in_dim={self.in_dim}, n_features={self.n_features}, activation={self.activation}, "
+            f"max_sensitive={self.max_sensitive}, complement={self.complement}"
+        )
+
+
+class RegularGridCoding(_GridCoding):
+    """One-hot coding on a regular grid, the baseline of Fig. 2.
+
+    Every grid cell is a feature; exactly one is active per input. Same interface as
+    :class:`RectangularCoarseCoding`: :meth:`forward` returns the active index ``[*B, 1]`` and
+    :meth:`dense` the one-hot vector ``[*B, prod(cells)]``.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch import RegularGridCoding
+        >>> grid = RegularGridCoding(low=0.0, high=1.0, cells=[4, 4])
+        >>> grid(torch.tensor([[0.1, 0.9]]))
+        tensor([[3]])
+        >>> grid.out_features
+        16
+    """
+
+    strides: torch.Tensor
+
+    def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor):
+        super().__init__(low, high, cells)
+        strides = torch.ones_like(self.cells)
+        for i in range(self.in_dim - 2, -1, -1):
+            strides[i] = strides[i + 1] * self.cells[i + 1]
+        self.register_buffer("strides", strides)
+
+    @classmethod
+    def with_features(cls, low: Bounds, high: Bounds, n_features: int, dim: int
+                      ) -> RegularGridCoding:
+        """A grid of ``m**dim`` cells with ``m = round(n_features ** (1/dim))`` (at least 1)."""
+        m = max(1, round(n_features ** (1.0 / dim)))
+        return cls(per_dim(low, dim, "low", torch.float32),
+                   per_dim(high, dim, "high", torch.float32), m)
+
+    @property
+    def out_features(self) -> int:
+        return int(self.cells.prod().item())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Index of the active cell, ``[*B, 1]`` long."""
+        return (self.cell_index(x) * self.strides).sum(-1, keepdim=True)
+
+    def dense(self, x: torch.Tensor) -> torch.Tensor:
+        """One-hot features ``[*B, prod(cells)]``, float32."""
+        return torch.nn.functional.one_hot(self(x).squeeze(-1), self.out_features).float()

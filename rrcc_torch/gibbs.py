@@ -1,0 +1,223 @@
+"""Gibbs sampling of a Boltzmann distribution over a regular action grid (Sec. 4.2, Eq. 9).
+
+The distribution is ``P(a) ∝ exp(scale · Σ_k g_k(a) v_k)`` where ``g_k`` are the rectangles of
+an action :class:`~rrcc_torch.coding.RectangularCoarseCoding` and ``v`` a per-state weight
+vector (for Eq. 8, ``v_k = (u_k - u_{T+k}) / (T_s T_a)`` with ``u = F(s)ᵀθ``; the complement
+features only add a constant). The joint grid is never enumerated on the sampling path
+(DESIGN D6): resampling axis ``n`` changes only the rectangles sensitive to ``n``, so a
+conditional costs O(rectangles touching ``n`` × cells on ``n``). For each rectangle the sampler
+keeps an *outside count*, the number of axes on which the current action lies outside it; the
+rectangle is active iff the count is 0, and moving one axis updates the counts incrementally.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from rrcc_torch.coding import RectangularCoarseCoding
+
+__all__ = ["GibbsSampler"]
+
+
+class GibbsSampler(nn.Module):
+    """Systematic-scan Gibbs sampler, coordinate ascent and an exact flat sampler.
+
+    Args:
+        coding: the action coding whose grid (``coding.cells``) defines the discrete actions.
+        max_exact_cells: the largest joint grid the exact (flat) methods will enumerate.
+
+    All methods take a flat batch: ``v`` is ``[B, T]`` and ``scale`` is ``[B]``; actions are
+    cell indices ``[B, D]`` (long). Batched chains are independent.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch import RectangularCoarseCoding
+        >>> from rrcc_torch.gibbs import GibbsSampler
+        >>> coding = RectangularCoarseCoding([-1.0] * 3, [1.0] * 3, 50, cells=6, seed=0)
+        >>> sampler = GibbsSampler(coding)
+        >>> v = torch.randn(4, 50)
+        >>> cells = sampler.sample(v, torch.ones(4), sweeps=15)
+        >>> cells.shape
+        torch.Size([4, 3])
+        >>> sampler.exact_probs(v, torch.ones(4)).shape     # 6**3 cells, small enough
+        torch.Size([4, 216])
+    """
+
+    axis_features: torch.Tensor
+    outside_table: torch.Tensor
+    inside_table: torch.Tensor
+    cell_mask: torch.Tensor
+
+    def __init__(self, coding: RectangularCoarseCoding, max_exact_cells: int = 100_000):
+        super().__init__()
+        self.coding = coding
+        self.max_exact_cells = int(max_exact_cells)
+        self._build_tables()
+        # the tables derive from the coding's buffers: rebuild them after a state_dict load
+        self.register_load_state_dict_post_hook(lambda module, _keys: module._build_tables())
+
+    @property
+    def action_dim(self) -> int:
+        return self.coding.in_dim
+
+    @property
+    def n_features(self) -> int:
+        return self.coding.n_features
+
+    def _build_tables(self) -> None:
+        coding = self.coding
+        lower, upper, cells = coding.lower, coding.upper, coding.cells
+        dim, n_feat = coding.in_dim, coding.n_features
+        sensitive = coding.sensitive  # [T, D]
+        per_axis = [torch.nonzero(sensitive[:, n]).flatten() for n in range(dim)]
+        width = max(1, max(len(s) for s in per_axis))
+        n_max = int(cells.max())
+        # feature index n_feat is a dummy: never outside, weight 0 (pads the per-axis lists)
+        axis_features = torch.full((dim, width), n_feat, dtype=torch.long)
+        outside = torch.zeros(dim, n_max, width, dtype=torch.long)
+        cell = torch.arange(n_max)
+        for n, feats in enumerate(per_axis):
+            axis_features[n, : len(feats)] = feats
+            lo, hi = lower[feats, n], upper[feats, n]
+            out = (cell[:, None] < lo[None, :]) | (cell[:, None] >= hi[None, :])
+            outside[n, :, : len(feats)] = out.long()
+        self.register_buffer("axis_features", axis_features, persistent=False)
+        self.register_buffer("outside_table", outside, persistent=False)
+        self.register_buffer("inside_table", (1 - outside).float(), persistent=False)
+        mask = torch.where(cell[None, :] < cells[:, None], 0.0, float("-inf"))
+        self.register_buffer("cell_mask", mask, persistent=False)
+
+    # ------------------------------------------------------------------ helpers
+    def uniform_cells(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Uniformly random cells ``[batch, D]``."""
+        u = torch.rand(batch, self.action_dim, generator=generator)
+        return torch.minimum((u * self.coding.cells).long(), self.coding.cells - 1)
+
+    def active(self, cells: torch.Tensor) -> torch.Tensor:
+        """``g_k(a)`` for actions given as cells ``[*B, D]``: ``[*B, T]`` bool."""
+        return self.coding.active_from_cells(cells)
+
+    def energy(self, v: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+        """``Σ_k g_k(a) v_k`` for ``v [*B, T]`` and cells ``[*B, D]`` (or ``[*B, S, D]``)."""
+        g = self.active(cells).to(v.dtype)
+        if g.ndim == v.ndim + 1:
+            v = v.unsqueeze(-2)
+        return (g * v).sum(-1)
+
+    def _outside_counts(self, cells: torch.Tensor) -> torch.Tensor:
+        c = cells.unsqueeze(-2)  # [B, 1, D]
+        coding = self.coding
+        out = (c < coding.lower) | (c >= coding.upper)  # [B, T, D]
+        counts = out.sum(-1)
+        return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)  # + dummy
+
+    # ------------------------------------------------------------------ the scan
+    def _scan(
+        self,
+        v: torch.Tensor,
+        scale: torch.Tensor,
+        cells: torch.Tensor,
+        sweeps: int,
+        generator: torch.Generator | None,
+        greedy: bool,
+    ) -> torch.Tensor:
+        batch, dim = cells.shape
+        cells = cells.clone()
+        counts = self._outside_counts(cells)
+        v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
+        v_axis = v_ext[:, self.axis_features] * scale[:, None, None]  # [B, D, M]
+        n_max = self.outside_table.shape[1]
+        noise = None
+        if not greedy:  # Gumbel-max sampling; all noise drawn at once
+            u = torch.rand(sweeps, dim, batch, n_max, generator=generator)
+            noise = -torch.log(-torch.log(u.clamp_(1e-20, 1.0 - 1e-7)))
+        for sweep in range(sweeps):
+            changed = False
+            for n in range(dim):  # Eq. 9: resample axis n given the others
+                feats = self.axis_features[n]
+                outside_n = self.outside_table[n]
+                others = counts[:, feats] - outside_n[cells[:, n]]  # [B, M]
+                free = (others == 0).to(v.dtype) * v_axis[:, n]
+                logits = free @ self.inside_table[n].T + self.cell_mask[n]  # [B, N]
+                if noise is not None:
+                    logits = logits + noise[sweep, n]
+                new = logits.argmax(-1)
+                if greedy and not changed:
+                    changed = bool((new != cells[:, n]).any())
+                counts[:, feats] = others + outside_n[new]
+                cells[:, n] = new
+            if greedy and not changed:
+                break
+        return cells
+
+    def sample(
+        self,
+        v: torch.Tensor,
+        scale: torch.Tensor,
+        sweeps: int,
+        start: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Gibbs samples ``[B, D]`` after ``sweeps`` systematic scans (D6).
+
+        One sweep resamples every axis once from its conditional (Eq. 9). ``start`` defaults to
+        uniformly random cells.
+        """
+        if start is None:
+            start = self.uniform_cells(v.shape[0], generator)
+        return self._scan(v, scale, start, sweeps, generator, greedy=False)
+
+    def ascend(
+        self, v: torch.Tensor, starts: torch.Tensor, max_sweeps: int = 50
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Coordinate-wise ascent of ``Σ g v`` from several starts ``[B, S, D]``.
+
+        Each start moves one axis at a time to its conditional maximiser until a sweep changes
+        nothing (or ``max_sweeps``). Returns the best local maximiser per row ``[B, D]`` and its
+        energy ``[B]``.
+        """
+        batch, n_starts, dim = starts.shape
+        flat_v = v.repeat_interleave(n_starts, dim=0)
+        ones = torch.ones(batch * n_starts, dtype=v.dtype)
+        ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True)
+        ends = ends.reshape(batch, n_starts, dim)
+        energy = self.energy(v, ends)  # [B, S]
+        best = energy.argmax(-1)
+        rows = torch.arange(batch)
+        return ends[rows, best], energy[rows, best]
+
+    # ------------------------------------------------------------------ exact, small grids
+    def grid(self) -> torch.Tensor:
+        """Every cell of the joint grid ``[C, D]`` (row-major), for grids up to
+        ``max_exact_cells``."""
+        total = int(self.coding.cells.prod())
+        if total > self.max_exact_cells:
+            raise ValueError(
+                f"the joint action grid has {total} cells, more than max_exact_cells="
+                f"{self.max_exact_cells}; use Gibbs sampling"
+            )
+        axes = [torch.arange(int(n)) for n in self.coding.cells]
+        return torch.cartesian_prod(*axes).reshape(total, self.action_dim)
+
+    def exact_logits(self, v: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+        """Unnormalised log-probabilities of every grid cell, ``[B, C]`` (Eq. 4)."""
+        g = self.active(self.grid()).to(v.dtype)  # [C, T]
+        return (v @ g.T) * scale[:, None]
+
+    def exact_probs(self, v: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+        """The exact Boltzmann distribution over the flat grid, ``[B, C]`` (Eq. 4)."""
+        return torch.softmax(self.exact_logits(v, scale), dim=-1)
+
+    def exact_sample(
+        self, v: torch.Tensor, scale: torch.Tensor, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """Exact samples ``[B, D]`` by flat enumeration (Eq. 4)."""
+        probs = self.exact_probs(v, scale)
+        flat = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
+        return self.grid()[flat]
+
+    def exact_mode(self, v: torch.Tensor) -> torch.Tensor:
+        """The most probable cell ``[B, D]`` by flat enumeration."""
+        flat = self.exact_logits(v, torch.ones(v.shape[0], dtype=v.dtype)).argmax(-1)
+        return self.grid()[flat]

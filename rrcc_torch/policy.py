@@ -1,0 +1,351 @@
+"""Boltzmann policies over a regular action grid, sampled by Gibbs sampling (Sec. 4, Eq. 4/8/9).
+
+:class:`GibbsBoltzmannPolicy` is the actor of the natural-gradient actor-critic: ``π(a|s) ∝
+exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning baseline's actor:
+``P(a) ∝ exp((Q(s, a) - offset(s)) / (T · width(s)))`` (Eq. 10) with ``Q`` of the same form.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
+from tensordict.utils import NestedKey
+from torch import nn
+from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
+
+from rrcc_torch._checks import as_float_input
+from rrcc_torch.coding import RectangularCoarseCoding
+from rrcc_torch.gibbs import GibbsSampler
+
+__all__ = ["GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
+
+SAMPLERS = ("gibbs", "exact")
+
+
+def _leaf_bounds(key: NestedKey, spec: TensorSpec, cells: int
+                 ) -> tuple[list[float], list[float], list[int]]:
+    n = int(torch.Size(spec.shape).numel())
+    if isinstance(spec, Binary):  # 0/1 entries: two cells
+        return [-0.5] * n, [1.5] * n, [2] * n
+    if isinstance(spec, Categorical):  # integer entries 0..k-1: one cell each
+        k = int(spec.space.n)
+        return [-0.5] * n, [k - 0.5] * n, [k] * n
+    if isinstance(spec, Bounded):
+        low = spec.space.low.flatten().float().tolist()
+        high = spec.space.high.flatten().float().tolist()
+        return low, high, [cells] * n
+    raise ValueError(
+        f"observation entry {key!r} has spec {type(spec).__name__}; the coarse coding needs "
+        f"a bounded box: use Bounded, Binary or Categorical specs"
+    )
+
+
+def bounds_from_spec(
+    spec: TensorSpec, cells: int, keys: Sequence[NestedKey] | None = None
+) -> tuple[list[NestedKey], list[float], list[float], list[int]]:
+    """Keys, per-dimension ``low``/``high`` and ``cells`` of a (Composite) observation spec.
+
+    The entries named by ``keys`` (default: every leaf of a ``Composite`` in its key order; the
+    key ``"observation"`` for a plain spec) are flattened and concatenated in that order.
+    ``Bounded`` entries get ``cells`` cells per dimension; ``Binary`` entries 2 cells;
+    ``Categorical`` entries one cell per category.
+    """
+    if not isinstance(spec, Composite):
+        leaves = {"observation": spec}
+    else:
+        if keys is None:
+            keys = [k for k in spec.keys(True, True)]
+        leaves = {}
+        for k in keys:
+            if k not in spec.keys(True, True):
+                raise ValueError(f"observation key {k!r} is not in the spec: "
+                                 f"{list(spec.keys(True, True))}")
+            leaves[k] = spec[k]
+    low: list[float] = []
+    high: list[float] = []
+    n_cells: list[int] = []
+    for k, leaf in leaves.items():
+        lo, hi, c = _leaf_bounds(k, leaf, cells)
+        low += lo
+        high += hi
+        n_cells += c
+    return list(leaves), low, high, n_cells
+
+
+class GibbsBoltzmannPolicy(TensorDictModuleBase):
+    """Boltzmann policy over a regular action grid, sampled by Gibbs sampling (Sec. 4.2).
+
+    ``π(a|s) ∝ exp Θ(s, a)`` (Eq. 4) with ``Θ(s, a) = 1/(T_s T_a) Σ_jk F_j(s) G_k(a) θ_jk``
+    (Eq. 8), ``F``/``G`` the complemented state/action codings (Eq. 6/7) and ``θ`` the dense
+    ``[2T_s, 2T_a]`` parameter ``theta``. The action grid has ``cells`` cells per axis; the action
+    written is the chosen cell's centre inside the action bounds (DESIGN D8).
+
+    Sampling never enumerates the joint grid (D6): ``sweeps`` systematic Gibbs scans of Eq. 9
+    from a uniformly random cell (or from the previous action with ``warm_start=True``).
+    Under ``ExplorationType.RANDOM`` (the default) the policy samples; under ``DETERMINISTIC``,
+    ``MODE``, ``MEAN`` or ``MEDIAN`` it returns the best coordinate-ascent maximiser of Θ from
+    ``mode_starts`` fixed starts. ``sampler="exact"`` samples the flat Eq. 4 distribution
+    instead, for grids of up to ``max_exact_cells`` cells.
+
+    It reads the ``in_keys`` (concatenated along the last dimension, in order) and writes
+    ``out_keys``: the action and the per-axis cell indices (``"action_cells"``, long).
+    Batched observations ``[*B, d]`` run independent chains.
+
+    Example:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Binary, Bounded, Composite
+        >>> from rrcc_torch import GibbsBoltzmannPolicy
+        >>> obs_spec = Composite(joint_angles=Bounded(-1.0, 1.0, shape=(4,)),
+        ...                      touch=Binary(n=2, dtype=torch.float32))
+        >>> act_spec = Bounded(-1.0, 1.0, shape=(4,))
+        >>> policy = GibbsBoltzmannPolicy.from_specs(obs_spec, act_spec, cells=10, seed=0)
+        >>> td = TensorDict({"joint_angles": torch.zeros(3, 4), "touch": torch.ones(3, 2)}, [3])
+        >>> policy(td)["action"].shape, td["action_cells"].dtype
+        (torch.Size([3, 4]), torch.int64)
+    """
+
+    def __init__(
+        self,
+        state_coding: RectangularCoarseCoding,
+        action_coding: RectangularCoarseCoding,
+        *,
+        in_keys: Sequence[NestedKey] = ("observation",),
+        out_keys: Sequence[NestedKey] = ("action", "action_cells"),
+        sweeps: int | None = None,
+        sampler: str = "gibbs",
+        warm_start: bool = False,
+        mode_starts: int = 20,
+        theta_init: float = 0.0,
+        seed: int | None = None,
+    ):
+        super().__init__()
+        if not (state_coding.complement and action_coding.complement):
+            raise ValueError("the policy needs complemented codings (Eq. 6/7): complement=True")
+        if sampler not in SAMPLERS:
+            raise ValueError(f"unknown sampler {sampler!r}; choose one of {SAMPLERS}")
+        if len(out_keys) != 2:
+            raise ValueError("out_keys must name the action and the action cells")
+        self.in_keys = list(in_keys)
+        self.out_keys = list(out_keys)
+        self.state_coding = state_coding
+        self.action_coding = action_coding
+        self.gibbs = GibbsSampler(action_coding)
+        action_dim = action_coding.in_dim
+        self.sweeps = int(sweeps) if sweeps is not None else 5 * action_dim  # Sec. 5.1
+        if self.sweeps < 1:
+            raise ValueError(f"sweeps must be >= 1, got {sweeps}")
+        self.sampler = sampler
+        self.warm_start = bool(warm_start)
+        n_s, n_a = state_coding.n_features, action_coding.n_features
+        self.theta = nn.Parameter(torch.full((2 * n_s, 2 * n_a), float(theta_init)))
+        self.generator = torch.Generator()
+        self.generator.manual_seed(seed if seed is not None else int(torch.randint(2**62, ())))
+        starts = self.gibbs.uniform_cells(mode_starts, self.generator)
+        self.register_buffer("mode_starts", starts)
+        self._last_cells: torch.Tensor | None = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_specs(
+        cls,
+        observation_spec: TensorSpec,
+        action_spec: TensorSpec,
+        cells: int = 100,
+        n_state_features: int = 200,
+        n_action_features: int = 200,
+        sweeps: int | None = None,
+        seed: int | None = None,
+        *,
+        observation_keys: Sequence[NestedKey] | None = None,
+        state_cells: int | None = None,
+        activation: float = 0.1,
+        max_sensitive: int | None = None,
+        action_key: NestedKey = "action",
+        **kwargs,
+    ) -> GibbsBoltzmannPolicy:
+        """Build the policy from an env's specs.
+
+        ``observation_spec`` may be a ``Composite``: its leaves (or ``observation_keys``) are
+        flattened and concatenated in key order, ``Bounded`` entries coded on ``state_cells``
+        cells per dimension (default ``cells``), ``Binary`` ones on 2 cells. ``action_spec`` (a
+        ``Bounded`` spec, or a ``Composite`` holding ``action_key``) gives the action box, cut
+        into ``cells`` cells per axis. ``seed`` fixes both codings and the sampler.
+        """
+        if isinstance(action_spec, Composite):
+            action_spec = action_spec[action_key]
+        if not isinstance(action_spec, Bounded):
+            raise ValueError(
+                f"action_spec must be Bounded (a box of target values), got "
+                f"{type(action_spec).__name__}"
+            )
+        keys, s_low, s_high, s_cells = bounds_from_spec(
+            observation_spec, state_cells or cells, observation_keys
+        )
+        a_low = action_spec.space.low.flatten().float()
+        a_high = action_spec.space.high.flatten().float()
+
+        def sub_seed(offset: int) -> int | None:
+            return None if seed is None else seed * 3 + offset
+
+        state_coding = RectangularCoarseCoding(
+            s_low, s_high, n_state_features, s_cells, activation, max_sensitive,
+            seed=sub_seed(0),
+        )
+        a_sens = None if max_sensitive is None else min(max_sensitive, a_low.numel())
+        action_coding = RectangularCoarseCoding(
+            a_low, a_high, n_action_features, cells, activation, a_sens, seed=sub_seed(1)
+        )
+        return cls(
+            state_coding, action_coding, in_keys=keys, out_keys=(action_key, "action_cells"),
+            sweeps=sweeps, seed=sub_seed(2), **kwargs,
+        )
+
+    # ------------------------------------------------------------------ features
+    @property
+    def n_state_features(self) -> int:
+        return self.state_coding.n_features
+
+    @property
+    def n_action_features(self) -> int:
+        return self.action_coding.n_features
+
+    @property
+    def action_dim(self) -> int:
+        return self.action_coding.in_dim
+
+    def observation(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The concatenated observation ``[*B, d_s]`` read from the ``in_keys``."""
+        parts = []
+        for key in self.in_keys:
+            value = tensordict.get(key, None)
+            if value is None:
+                raise KeyError(f"the policy reads {key!r}, which the tensordict lacks")
+            if not value.is_floating_point():
+                value = value.float()
+            parts.append(value.reshape(*tensordict.batch_size, -1))
+        obs = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
+        return as_float_input(obs, self.state_coding.in_dim, "observation")
+
+    def state_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """Active state features of Eq. 6 ``[*B, T_s]`` for the tensordict's observation."""
+        return self.state_coding(self.observation(tensordict))
+
+    def action_indices(self, cells: torch.Tensor) -> torch.Tensor:
+        """Active action features of Eq. 7 ``[*B, T_a]`` for actions given as cells."""
+        coding = self.action_coding
+        return coding.indices_from_active(coding.active_from_cells(cells))
+
+    def state_action_weights(self, state_idx: torch.Tensor) -> torch.Tensor:
+        """``u = F(s)ᵀ θ``: ``[*B, 2T_a]``, the sum of θ's rows of the active state features."""
+        flat = state_idx.reshape(-1, state_idx.shape[-1])
+        u = nn.functional.embedding_bag(flat, self.theta, mode="sum")
+        return u.reshape(*state_idx.shape[:-1], -1)
+
+    def theta_value(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
+        """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
+        u = self.state_action_weights(state_idx)
+        norm = self.n_state_features * self.n_action_features
+        return u.gather(-1, action_idx).sum(-1) / norm
+
+    def energy_weights(self, state_idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(v, c0)`` with ``Θ(s, a) = c0 + Σ_k g_k(a) v_k`` (Eq. 8 with the complements of
+        Eq. 7 folded in): ``v [*B, T_a]``, ``c0 [*B]``."""
+        u = self.state_action_weights(state_idx)
+        n_a = self.n_action_features
+        norm = self.n_state_features * n_a
+        return (u[..., :n_a] - u[..., n_a:]) / norm, u[..., n_a:].sum(-1) / norm
+
+    def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
+        """Inverse temperature of each state's Boltzmann distribution ``[B]``: 1 (Eq. 4)."""
+        return torch.ones(v.shape[0], dtype=v.dtype)
+
+    # ------------------------------------------------------------------ acting
+    def select_cells(self, state_idx: torch.Tensor, greedy: bool = False) -> torch.Tensor:
+        """Choose action cells ``[B, D]`` for flat state features ``[B, T_s]``."""
+        with torch.no_grad():
+            v, c0 = self.energy_weights(state_idx)
+            batch = v.shape[0]
+            if greedy:
+                if self.sampler == "exact":
+                    return self.gibbs.exact_mode(v)
+                starts = self.mode_starts.expand(batch, -1, -1)
+                return self.gibbs.ascend(v, starts)[0]
+            scale = self.boltzmann_scale(v, c0)
+            if self.sampler == "exact":
+                return self.gibbs.exact_sample(v, scale, self.generator)
+            start = None
+            if self.warm_start and self._last_cells is not None and \
+                    self._last_cells.shape[0] == batch:
+                start = self._last_cells
+            cells = self.gibbs.sample(v, scale, self.sweeps, start, self.generator)
+            self._last_cells = cells
+            return cells
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs = self.observation(tensordict)
+        batch_shape = obs.shape[:-1]
+        state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
+        mode = interaction_type()
+        greedy = mode is not None and mode != InteractionType.RANDOM
+        cells = self.select_cells(state_idx, greedy=greedy)
+        action = self.action_coding.cell_centres(cells)
+        tensordict.set(self.out_keys[0], action.reshape(*batch_shape, -1))
+        tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, -1))
+        return tensordict
+
+
+class QBoltzmannPolicy(GibbsBoltzmannPolicy):
+    """The Q-learning baseline's actor: Boltzmann exploration with offset/width (Eq. 10).
+
+    ``Q(s, a)`` has the form of Eq. 8 over the same codings, with ``theta`` as its weights
+    (initialised so that ``Q = q_init`` everywhere). ``P(a) ∝ exp((Q(s, a) - offset(s)) /
+    (T · width(s)))`` where offset and width are the mean and standard deviation of ``Q(s, ·)``
+    over ``n_width_actions`` uniformly drawn actions (DESIGN D7); ``width`` is floored at
+    ``min_width``. Sampling uses the same Gibbs sampler (the offset cancels in Eq. 9).
+
+    Example:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from rrcc_torch import QBoltzmannPolicy
+        >>> spec = Bounded(0.0, 1.0, shape=(3,))
+        >>> policy = QBoltzmannPolicy.from_specs(spec, Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+        ...                                      seed=0)
+        >>> policy(TensorDict({"observation": torch.rand(3)}, []))["action_cells"].shape
+        torch.Size([2])
+    """
+
+    def __init__(
+        self,
+        state_coding: RectangularCoarseCoding,
+        action_coding: RectangularCoarseCoding,
+        *,
+        temperature: float = 0.4,
+        n_width_actions: int = 20,
+        min_width: float = 1e-3,
+        q_init: float = 20.0,
+        **kwargs,
+    ):
+        kwargs.setdefault("theta_init", q_init)
+        super().__init__(state_coding, action_coding, **kwargs)
+        if temperature <= 0:
+            raise ValueError(f"temperature must be > 0, got {temperature}")
+        self.temperature = float(temperature)
+        self.n_width_actions = int(n_width_actions)
+        self.min_width = float(min_width)
+
+    def offset_width(self, v: torch.Tensor, c0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and standard deviation of Q over uniformly drawn actions, ``[B]`` each."""
+        batch = v.shape[0]
+        cells = self.gibbs.uniform_cells(batch * self.n_width_actions, self.generator)
+        q = c0[:, None] + self.gibbs.energy(v, cells.reshape(batch, self.n_width_actions, -1))
+        return q.mean(-1), q.std(-1, correction=0)
+
+    def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
+        """``1 / (T · width(s))`` of Eq. 10."""
+        _, width = self.offset_width(v, c0)
+        return 1.0 / (self.temperature * width.clamp_min(self.min_width))
