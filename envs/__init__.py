@@ -1,1 +1,5 @@
 """PyBullet environments of the paper (Sec. 5), installed as ``rrcc_torch.envs``."""
+
+from .crawler import CrawlerEnv
+
+__all__ = ["CrawlerEnv"]

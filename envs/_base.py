@@ -1,0 +1,150 @@
+"""What the crawler and arm TorchRL envs share: action checks, seeding, step/reset, close."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+
+@dataclass
+class StepInfo:
+    """What happened inside one decision step."""
+
+    substeps: int  # simulation substeps (crawler) / interpolation substeps (arm)
+    event: bool  # crawler: a touch change ended the step; arm: a collision ended it
+    terminated: bool = False  # arm: the goal was reached
+
+
+class Sim(Protocol):
+    low: np.ndarray
+    high: np.ndarray
+
+    def step(self, targets: np.ndarray) -> tuple[float, StepInfo]: ...
+    def close(self) -> None: ...
+
+
+def check_action(action: Any, dim: int) -> np.ndarray:
+    """Validate one action (shape ``[dim]``, floating dtype, finite); raise ``ValueError``."""
+    if isinstance(action, torch.Tensor):
+        if action.is_floating_point():
+            arr = action.detach().to("cpu", torch.float64).numpy()
+        else:
+            raise ValueError(
+                f"action must be a floating-point tensor of target angles, got dtype {action.dtype}"
+            )
+    else:
+        arr0 = np.asarray(action)
+        if not np.issubdtype(arr0.dtype, np.floating):
+            raise ValueError(
+                f"action must be a floating-point array of target angles, got dtype {arr0.dtype}"
+            )
+        arr = arr0.astype(np.float64)
+    if arr.shape != (dim,):
+        raise ValueError(f"action must have shape ({dim},), got {tuple(arr.shape)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action contains NaN or inf: {arr.tolist()}")
+    return arr
+
+
+class BulletEnvBase(EnvBase):
+    """Unbatched TorchRL env around a PyBullet ``Sim``; subclasses set the observation spec.
+
+    Subclasses define ``_observation()`` (dict of observation tensors), ``_reset_sim()`` and
+    ``event_key`` ("touch_event" or "collision").
+    """
+
+    event_key: str = "event"
+
+    def __init__(
+        self, sim: Sim, seed: int | None, max_steps: int | None, device: str | torch.device
+    ) -> None:
+        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+            raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self.sim = sim
+        self.max_steps = max_steps
+        self._count = 0
+        self._rng = np.random.default_rng(seed)
+        self._seed = seed
+        self.is_closed = False
+        if seed is not None:
+            self.set_seed(seed)
+
+    def _finish_specs(self, low: torch.Tensor, high: torch.Tensor) -> None:
+        d = self.device
+        self._low, self._high = low.to(d), high.to(d)
+        self._dim = int(low.numel())
+        self.action_spec = Bounded(low, high, shape=(self._dim,), dtype=torch.float32, device=d)
+        self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32, device=d)
+        bool1 = {"n": 1, "shape": (1,), "dtype": torch.bool, "device": d}
+        self.done_spec = Composite(
+            done=Binary(**bool1), terminated=Binary(**bool1), truncated=Binary(**bool1),
+            shape=(), device=d,
+        )
+
+    # -- TorchRL hooks --------------------------------------------------------------------------
+    def _observation(self) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+    def _reset_sim(self) -> None:
+        raise NotImplementedError
+
+    def _pack(
+        self, substeps: int, event: bool, terminated: bool, truncated: bool
+    ) -> dict[str, torch.Tensor]:
+        out = self._observation()
+        d = self.device
+        out["substeps"] = torch.tensor([substeps], dtype=torch.int64, device=d)
+        out[self.event_key] = torch.tensor([event], dtype=torch.bool, device=d)
+        out["terminated"] = torch.tensor([terminated], device=d)
+        out["truncated"] = torch.tensor([truncated], device=d)
+        out["done"] = torch.tensor([terminated or truncated], device=d)
+        return out
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        self._reset_sim()
+        self._count = 0
+        return TensorDict(self._pack(0, False, False, False), batch_size=(), device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        targets = check_action(tensordict.get("action"), self._dim)
+        targets = np.clip(targets, self.sim.low, self.sim.high)  # documented: clip to limits
+        reward, info = self.sim.step(targets)
+        self._count += 1
+        truncated = self.max_steps is not None and self._count >= self.max_steps
+        out = self._pack(info.substeps, info.event, info.terminated, truncated)
+        out["reward"] = torch.tensor([reward], dtype=torch.float32, device=self.device)
+        return TensorDict(out, batch_size=(), device=self.device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+
+    # -- extras ---------------------------------------------------------------------------------
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        """An ``rgb_array`` image ``uint8 [height, width, 3]`` (PyBullet TinyRenderer)."""
+        raise NotImplementedError
+
+    @property
+    def client_id(self) -> int:
+        """The PyBullet physics client id of this env (-1 once closed)."""
+        return self.sim.client.id
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        sim = self.__dict__.get("sim")
+        if sim is not None:
+            sim.close()
+        self.is_closed = True
+
+    def __del__(self) -> None:
+        try:
+            if not self.__dict__.get("is_closed", True):
+                self.close()
+        except Exception:
+            pass

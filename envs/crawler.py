@@ -1,0 +1,248 @@
+"""The several-legged crawling robot of Sec. 5.1 (Fig. 6, Table 1) as a TorchRL env.
+
+``CrawlerSim`` is the PyBullet core (numpy in, numpy out); ``CrawlerEnv`` wraps it as a TorchRL
+``EnvBase`` and ``rrcc_torch.envs.gym_api.CrawlerGym`` as a gymnasium env.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+import torch
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+
+from ._base import BulletEnvBase, StepInfo
+from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
+from ._urdf import CRAWLER
+
+LEGS_ALLOWED = (1, 2, 3, 4)
+
+
+@dataclass(frozen=True)
+class CrawlerPhysics:
+    """Simulation settings of the crawler (see docs/envs.md, "Physics settings").
+
+    ``time_step`` 1/100 s with 10 solver iterations: the robot is light and slow (tips move at most
+    8 rad/s x 0.088 m = 0.7 m/s, i.e. 7 mm per step, below the 8 mm tip radius), it has no
+    closed loops and only point contacts, so 10 PGS iterations converge (a test checks that the
+    resting body neither sinks nor creeps).  The decision step ends when every joint is within
+    ``arrive_tol`` rad of its target, when the joints stall (all move less than ``stall_tol`` rad
+    in a substep, e.g. a leg pressed on the ground), when a touch sensor changes, or after
+    ``max_substeps`` (the time cap, 1 s).
+    """
+
+    time_step: float = 1.0 / 100.0
+    solver_iterations: int = 10
+    max_substeps: int = 100
+    arrive_tol: float = 0.02
+    stall_tol: float = 1e-3
+    stall_substeps: int = 2
+    tip_friction: float = 1.0
+    body_friction: float = 0.3
+
+
+class CrawlerSim:
+    """PyBullet core of the crawler: ``reset()`` and ``step(targets)`` on numpy arrays."""
+
+    def __init__(self, legs: int, physics: CrawlerPhysics | None = None) -> None:
+        self.legs = legs
+        self.phys = physics or CrawlerPhysics()
+        self.client = BulletClient()
+        cid = self.client.id
+        ph = self.phys
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=ph.time_step, numSolverIterations=ph.solver_iterations,
+            numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=cid,
+        )
+        self.plane = load_plane(cid)
+        self.robot = p.loadURDF(urdf_path("crawler", legs), useFixedBase=True, physicsClientId=cid)
+        # joints 0-2 are the passive planar root (slide x, slide z, pitch); then hip, knee per leg
+        self.joints = list(range(3, 3 + 2 * legs))
+        self.tips = [3 + 2 * i + 1 for i in range(legs)]
+        self._tip_index = {link: i for i, link in enumerate(self.tips)}
+        for j in range(3):
+            p.setJointMotorControl2(self.robot, j, p.VELOCITY_CONTROL, force=0.0,
+                                    physicsClientId=cid)
+            p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0,
+                             physicsClientId=cid)
+        p.changeDynamics(self.plane, -1, lateralFriction=1.0, physicsClientId=cid)
+        p.changeDynamics(self.robot, 2, lateralFriction=ph.body_friction, physicsClientId=cid)
+        for j in self.joints:
+            p.changeDynamics(self.robot, j, lateralFriction=ph.tip_friction, physicsClientId=cid)
+        hip, knee = CRAWLER["hip_limit"], CRAWLER["knee_limit"]
+        self.low = np.array([-hip, -knee] * legs, dtype=np.float64)
+        self.high = -self.low
+        self.effort = float(CRAWLER["effort"])
+        self.velocity = float(CRAWLER["velocity"])
+        # Start pose: all joints 0 (legs straight down; the tips lift the body off its skids),
+        # settled under gravity for 0.3 s, then saved so every reset restores it exactly.
+        reach = CRAWLER["upper"] + CRAWLER["lower"] + CRAWLER["tip_radius"]
+        p.resetJointState(self.robot, 1, reach - CRAWLER["hip_height"], physicsClientId=cid)
+        self._drive(np.zeros(2 * legs))
+        for _ in range(int(0.3 / ph.time_step)):
+            p.stepSimulation(physicsClientId=cid)
+        self._state = p.saveState(physicsClientId=cid)
+        self.q = self._angles()
+        self.touch = self._touch()
+
+    # -- sensing ------------------------------------------------------------------------------
+    def _angles(self) -> np.ndarray:
+        states = p.getJointStates(self.robot, self.joints, physicsClientId=self.client.id)
+        return np.fromiter((s[0] for s in states), dtype=np.float64, count=len(self.joints))
+
+    def _touch(self) -> np.ndarray:
+        touch = np.zeros(self.legs, dtype=np.float64)
+        for c in p.getContactPoints(self.robot, self.plane, physicsClientId=self.client.id):
+            i = self._tip_index.get(c[3])
+            if i is not None:
+                touch[i] = 1.0
+        return touch
+
+    def body_x(self) -> float:
+        return p.getJointState(self.robot, 0, physicsClientId=self.client.id)[0]
+
+    def body_pose(self) -> tuple[float, float, float]:
+        """(x, z, pitch) of the body: the planar root joints."""
+        s = p.getJointStates(self.robot, [0, 1, 2], physicsClientId=self.client.id)
+        return s[0][0], s[1][0], s[2][0]
+
+    # -- acting -------------------------------------------------------------------------------
+    def _drive(self, targets: np.ndarray) -> None:
+        cid = self.client.id
+        for j, t in zip(self.joints, targets, strict=True):
+            p.setJointMotorControl2(
+                self.robot, j, p.POSITION_CONTROL, targetPosition=float(t), force=self.effort,
+                maxVelocity=self.velocity, physicsClientId=cid,
+            )
+
+    def reset(self, q0: np.ndarray | None = None) -> None:
+        """Back to the settled start pose; ``q0`` (optional) overrides the joint angles."""
+        cid = self.client.id
+        p.restoreState(self._state, physicsClientId=cid)
+        if q0 is not None:
+            for j, q in zip(self.joints, q0, strict=True):
+                p.resetJointState(self.robot, j, float(q), physicsClientId=cid)
+            self._drive(q0)
+        else:
+            self._drive(np.zeros(2 * self.legs))
+        self.q = self._angles()
+        self.touch = self._touch()
+
+    def step(self, targets: np.ndarray) -> tuple[float, StepInfo]:
+        """One decision step (Sec. 5.1): drive the motors to ``targets`` (already clipped).
+
+        Returns the reward (forward displacement of the body in cm) and what ended the step.
+        """
+        cid = self.client.id
+        ph = self.phys
+        self._drive(targets)
+        x0 = self.body_x()
+        touch0 = self.touch
+        q_prev = self.q
+        stalled = 0
+        event = False
+        n = 0
+        while n < ph.max_substeps:
+            p.stepSimulation(physicsClientId=cid)
+            n += 1
+            q = self._angles()
+            touch = self._touch()
+            if not np.array_equal(touch, touch0):
+                event = True  # a touch sensor changed on the way: stop here (Sec. 5.1)
+                break
+            if np.max(np.abs(q - targets)) < ph.arrive_tol:
+                break  # arrived
+            stalled = stalled + 1 if np.max(np.abs(q - q_prev)) < ph.stall_tol else 0
+            if stalled >= ph.stall_substeps:
+                break  # blocked (e.g. a leg pressing on the ground): as far as it goes
+            q_prev = q
+        else:
+            q = self._angles()
+            touch = self._touch()
+        self.q, self.touch = q, touch
+        reward = (self.body_x() - x0) * 100.0  # centimetres
+        return reward, StepInfo(substeps=n, event=event)
+
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        x, z, _ = self.body_pose()
+        return tiny_render(self.client.id, (x, 0.0, 0.05), 0.55, 30.0, -20.0, width, height)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+class CrawlerEnv(BulletEnvBase):
+    """Several-legged crawling robot (Sec. 5.1, Fig. 6) in PyBullet, as a TorchRL env.
+
+    Observation (separate keys, Table 1: 3L dims): ``"joint_angles"`` (``Bounded`` float32
+    ``[2L]``, hip/knee angles in rad, bounds = joint limits) and ``"touch"`` (``Binary`` float32
+    ``[L]``, 1. = the leg's tip touches the ground).  Action ``"action"``: target joint angles,
+    ``Bounded`` float32 ``[2L]`` (out-of-range targets are clipped to the limits).  One decision
+    step drives the motors until the joints arrive, a touch sensor changes, the joints stall, or
+    1 s passes; reward = forward displacement of the body in **cm**.  Continuing task: only
+    ``max_steps`` (if given) truncates.  Extra keys: ``"substeps"`` (int64 ``[1]``, 1/100 s
+    each) and ``"touch_event"`` (bool ``[1]``, a touch change ended the step).
+
+    Example:
+        >>> from rrcc_torch.envs import CrawlerEnv
+        >>> env = CrawlerEnv(legs=2, seed=0)
+        >>> td = env.rollout(5)
+        >>> td["next", "touch"].shape
+        torch.Size([5, 2])
+        >>> env.close()
+    """
+
+    def __init__(
+        self,
+        legs: int = 2,
+        seed: int | None = None,
+        max_steps: int | None = None,
+        device: str | torch.device = "cpu",
+        init_noise: float = 0.0,
+        physics: CrawlerPhysics | None = None,
+    ) -> None:
+        if legs not in LEGS_ALLOWED:
+            raise ValueError(f"legs must be one of {LEGS_ALLOWED}, got {legs!r}")
+        self.legs = legs
+        self.init_noise = float(init_noise)
+        sim = CrawlerSim(legs, physics)
+        super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
+        low = torch.as_tensor(sim.low, dtype=torch.float32)
+        high = torch.as_tensor(sim.high, dtype=torch.float32)
+        d = self.device
+        self.observation_spec = Composite(
+            joint_angles=Bounded(low, high, shape=(2 * legs,), dtype=torch.float32, device=d),
+            touch=Binary(n=legs, shape=(legs,), dtype=torch.float32, device=d),
+            substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
+            touch_event=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
+            shape=(),
+            device=d,
+        )
+        self._finish_specs(low, high)
+
+    event_key = "touch_event"
+
+    def _observation(self) -> dict[str, torch.Tensor]:
+        sim: CrawlerSim = self.sim
+        return {
+            "joint_angles": torch.as_tensor(sim.q, dtype=torch.float32).clamp_(
+                self._low, self._high
+            ),
+            "touch": torch.as_tensor(sim.touch, dtype=torch.float32),
+        }
+
+    def _reset_sim(self) -> None:
+        sim: CrawlerSim = self.sim
+        if self.init_noise > 0.0:
+            span = (sim.high - sim.low) / 2
+            q0 = self._rng.uniform(-1.0, 1.0, size=span.shape) * span * self.init_noise
+            sim.reset(q0)
+        else:
+            sim.reset()
+
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:  # noqa: D102
+        return self.sim.render(width, height)
+
