@@ -151,7 +151,10 @@ def arm_urdf(links: int) -> str:
     ln = a["reach"] / links
     r, h = a["link_radius"], a["height"]
     parts = ['<?xml version="1.0"?>\n', f'<robot name="arm_{links}link">\n',
-             '  <link name="base"><visual><origin xyz="0 0 0.025"/><geometry>'
+             '  <link name="base"><inertial><mass value="1"/>'
+             '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+             '<visual>'
+             '<origin xyz="0 0 0.025"/><geometry>'
              '<cylinder radius="0.05" length="0.05"/></geometry>'
              '<material name="base"><color rgba="0.2 0.2 0.2 1"/></material></visual></link>\n']
     parent = "base"

@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <robot name="arm_4link">
-  <link name="base"><visual><origin xyz="0 0 0.025"/><geometry><cylinder radius="0.05" length="0.05"/></geometry><material name="base"><color rgba="0.2 0.2 0.2 1"/></material></visual></link>
+  <link name="base"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial><visual><origin xyz="0 0 0.025"/><geometry><cylinder radius="0.05" length="0.05"/></geometry><material name="base"><color rgba="0.2 0.2 0.2 1"/></material></visual></link>
   <joint name="j0" type="revolute"><parent link="base"/><child link="link0"/><origin xyz="0 0 0.0500"/><axis xyz="0 0 1"/><limit lower="-3.141593" upper="3.141593" effort="10" velocity="10"/></joint>
   <link name="link0"><inertial><origin xyz="0.125000 0 0"/><mass value="0.1"/><inertia ixx="2.66667e-05" iyy="0.000534167" izz="0.000534167" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.125000 0 0"/><geometry><box size="0.250000 0.0400 0.0400"/></geometry><material name="l0"><color rgba="0.35 0.35 0.95 1"/></material></visual>

@@ -1,0 +1,304 @@
+"""The multi-link redundant-arm reaching task of Sec. 5.2 (Fig. 11-12) as a TorchRL env.
+
+Layout (all lengths in units of the arm's reach, 1 m): the arm's base is at the origin and it
+starts stretched along +x.  A ring of obstacles (radius 0.55 to 0.75) surrounds the base, cut by
+two slots: the *start slot* around 0 deg and the *goal slot* around 135 deg, with the goal (a
+sphere) at radius 0.92 in the goal slot.  The stretched arm cannot turn (the ring blocks it), a
+curled arm (reach < 0.55) turns freely, so the best reaches take three decision steps, curl,
+rotate, extend, as in Fig. 11-12.  The slots are one-sided (they open clockwise of their axis):
+the scripted curl is a zig-zag ("accordion") that stays inside that band while it folds/unfolds.
+
+Stepping is kinematic: a decision step interpolates the joint angles linearly from the current
+angles to the targets in substeps (no point of the arm moves more than ``max_travel`` = 0.1 per
+substep, half the ring's thickness, so no obstacle is tunnelled through), sets each substep's
+pose with ``resetJointStatesMultiDof`` and asks PyBullet's own collision detection
+(``performCollisionDetection`` + ``getContactPoints``) for contacts.  At the first contact with an
+obstacle the arm stops at the last contact-free substep (``collision`` = True); if the tip touches
+the goal the episode terminates with reward 1.  Links of the arm do not collide with each other
+(PyBullet's default for one multibody; think of the links as stacked in layers).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+import torch
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+
+from ._base import BulletEnvBase, StepInfo
+from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
+from ._urdf import ARM
+
+LINKS_MIN = 2
+LINKS_PAPER = (4, 8)
+_MAX_LINKS = 32
+_SAMPLES = 17  # poses sampled to size the substeps
+
+
+@dataclass(frozen=True)
+class ArmLayout:
+    """Obstacle ring, slots and goal (angles in radians, lengths in units of the reach)."""
+
+    ring_inner: float = 0.55
+    ring_outer: float = 0.75
+    start_axis: float = 0.0
+    goal_axis: float = math.radians(135.0)
+    goal_radius_pos: float = 0.92
+    goal_size: float = 0.07
+    margin: float = 0.05  # free band on the counter-clockwise side of each slot axis
+    box_step_deg: float = 5.0  # angular size of the ring's boxes
+    curl: float = math.radians(80.0)  # zig-zag half angle of the scripted curl
+    max_travel: float = 0.1  # max displacement of any arm point per collision-checked substep
+
+
+def _slot_width(links: int, lay: ArmLayout) -> float:
+    """Clockwise half-width of a slot: the accordion's band where it crosses the ring."""
+    ln = ARM["reach"] / links
+    # the zig-zag with half angle a has length cos(a); it reaches the ring when cos(a) >= inner
+    a = math.acos(lay.ring_inner)
+    return ln * math.sin(a) + lay.margin
+
+
+def arm_keyposes(links: int, layout: ArmLayout | None = None) -> tuple[np.ndarray, ...]:
+    """The curl, rotate and extend targets of the three-step solution (Fig. 11-12).
+
+    Curl: a zig-zag ("accordion") with half angle ``a = layout.curl`` along the start axis, on
+    its clockwise side (joint 0 = axis - a, then bends +2a, -2a, +2a, ...); the linear path from
+    the stretched arm to it only shortens the zig-zag along the axis.  Rotate: the same shape
+    turned to the goal axis (reach < ring_inner, so it passes the ring).  Extend: straight along
+    the goal axis; the tip meets the goal on the way.
+    """
+    lay = layout or ArmLayout()
+    a = lay.curl
+    bends = np.array([(2 * a if i % 2 == 0 else -2 * a) for i in range(links - 1)])
+    curl = np.concatenate([[lay.start_axis - a], bends])
+    rotated = np.concatenate([[lay.goal_axis - a], bends])
+    extended = np.zeros(links)
+    extended[0] = lay.goal_axis
+    return curl, rotated, extended
+
+
+def ring_boxes(links: int, lay: ArmLayout) -> list[tuple[float, float, float]]:
+    """(x, y, yaw) of the ring's boxes, leaving out those that overlap a slot's band."""
+    w_cw = _slot_width(links, lay)
+    r_mid = 0.5 * (lay.ring_inner + lay.ring_outer)
+    half_r = 0.5 * (lay.ring_outer - lay.ring_inner)
+    half_t = lay.ring_outer * math.tan(math.radians(lay.box_step_deg) / 2) * 1.05
+    boxes = []
+    n = int(round(360.0 / lay.box_step_deg))
+    for k in range(n):
+        th = math.radians(k * lay.box_step_deg)
+        corners = [
+            ((r_mid + sr * half_r) * math.cos(th) - st * half_t * math.sin(th),
+             (r_mid + sr * half_r) * math.sin(th) + st * half_t * math.cos(th))
+            for sr in (-1, 1) for st in (-1, 1)
+        ]
+        blocked = False
+        for axis in (lay.start_axis, lay.goal_axis):
+            ca, sa = math.cos(axis), math.sin(axis)
+            for x, y in corners:
+                along, perp = x * ca + y * sa, -x * sa + y * ca
+                if along > 0 and -w_cw <= perp <= lay.margin:
+                    blocked = True
+        if blocked:
+            continue
+        boxes.append((r_mid * math.cos(th), r_mid * math.sin(th), th))
+    return boxes
+
+
+class ArmSim:
+    """PyBullet core of the arm task: kinematic, collision-checked joint interpolation."""
+
+    def __init__(self, links: int, layout: ArmLayout | None = None) -> None:
+        self.links = links
+        self.lay = layout or ArmLayout()
+        lay = self.lay
+        self.client = BulletClient()
+        cid = self.client.id
+        self.plane = load_plane(cid)
+        self.arm = p.loadURDF(urdf_path("arm", links), useFixedBase=True, physicsClientId=cid)
+        self.joints = list(range(links))
+        self.tip_link = links  # the fixed "tip" sphere
+        h = ARM["height"]
+        # the floor is only drawn: no contacts between it and the arm
+        for j in range(-1, links + 1):
+            p.setCollisionFilterPair(self.arm, self.plane, j, -1, 0, physicsClientId=cid)
+        half = [0.5 * (lay.ring_outer - lay.ring_inner),
+                lay.ring_outer * math.tan(math.radians(lay.box_step_deg) / 2) * 1.05, 0.05]
+        boxes = ring_boxes(links, lay)
+        cols = p.createCollisionShapeArray(
+            [p.GEOM_BOX] * len(boxes), halfExtents=[half] * len(boxes),
+            collisionFramePositions=[[x, y, 0.0] for x, y, _ in boxes],
+            collisionFrameOrientations=[p.getQuaternionFromEuler([0, 0, t]) for *_, t in boxes],
+            physicsClientId=cid,
+        )
+        self.obstacles = p.createMultiBody(0, cols, -1, [0, 0, h], physicsClientId=cid)
+        # drawn by visual-only bodies (createVisualShapeArray crashes pybullet 3.2.7 here);
+        # bodies without a collision shape cost nothing in the collision queries
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.45, 0.45, 0.45, 1],
+                                  physicsClientId=cid)
+        for x, y, t in boxes:
+            p.createMultiBody(0, -1, vis, [x, y, h], p.getQuaternionFromEuler([0, 0, t]),
+                              physicsClientId=cid)
+        gx = lay.goal_radius_pos * math.cos(lay.goal_axis)
+        gy = lay.goal_radius_pos * math.sin(lay.goal_axis)
+        self.goal_xy = np.array([gx, gy])
+        gcol = p.createCollisionShape(p.GEOM_SPHERE, radius=lay.goal_size, physicsClientId=cid)
+        gvis = p.createVisualShape(p.GEOM_SPHERE, radius=lay.goal_size,
+                                   rgbaColor=[0.1, 0.75, 0.2, 0.9], physicsClientId=cid)
+        self.goal = p.createMultiBody(0, gcol, gvis, [gx, gy, h], physicsClientId=cid)
+        shoulder, bend = ARM["shoulder_limit"], ARM["bend_limit"]
+        self.low = np.array([-shoulder] + [-bend] * (links - 1))
+        self.high = -self.low
+        ln = ARM["reach"] / links
+        self._link = ln
+        self._s = np.linspace(0.0, 1.0, _SAMPLES)
+        self.q = np.zeros(links)
+        self._set(self.q)
+
+    def _set(self, q: np.ndarray) -> None:
+        p.resetJointStatesMultiDof(
+            self.arm, self.joints, q.reshape(-1, 1).tolist(), physicsClientId=self.client.id
+        )
+
+    def _contacts(self) -> tuple[bool, bool]:
+        """(collided with an obstacle, tip touches the goal) at the current pose."""
+        cid = self.client.id
+        p.performCollisionDetection(physicsClientId=cid)
+        hit = goal = False
+        for c in p.getContactPoints(bodyA=self.arm, physicsClientId=cid):
+            if c[2] == self.obstacles:
+                hit = True
+            elif c[2] == self.goal and c[3] == self.tip_link:
+                goal = True
+        return hit, goal
+
+    def reset(self, q0: np.ndarray | None = None) -> None:
+        self.q = np.zeros(self.links) if q0 is None else np.asarray(q0, dtype=np.float64)
+        self._set(self.q)
+
+    def substeps_for(self, targets: np.ndarray) -> int:
+        """Substeps of the interpolation: no arm point travels more than ``max_travel`` in one.
+
+        The planar forward kinematics of ``_SAMPLES`` poses along the joint-space line give each
+        joint's (and the tip's) largest chord between neighbouring samples; link points move
+        affinely between their end joints, so the largest speed is at a joint or the tip.  The
+        path is cut so that the fastest point moves at most ``max_travel`` per substep.
+        """
+        s = self._s
+        q = self.q[None, :] + s[:, None] * (targets - self.q)[None, :]
+        ang = np.cumsum(q, axis=1)
+        xy = np.cumsum(self._link * np.stack([np.cos(ang), np.sin(ang)], axis=-1), axis=1)
+        chord = np.sqrt(np.max(np.sum(np.diff(xy, axis=0) ** 2, axis=-1)))
+        travel = chord * (len(s) - 1) * 1.1  # 10 % for the chord-vs-arc gap
+        return max(1, math.ceil(travel / self.lay.max_travel))
+
+    def step(self, targets: np.ndarray) -> tuple[float, StepInfo]:
+        """One decision step (Sec. 5.2): move toward ``targets``; stop at a collision or goal."""
+        q0 = self.q
+        n = self.substeps_for(targets)
+        delta = (targets - q0) / n
+        for k in range(1, n + 1):
+            q = targets if k == n else q0 + k * delta
+            self._set(q)
+            hit, goal = self._contacts()
+            if hit:  # back to the last contact-free pose
+                self.q = q0 + (k - 1) * delta
+                self._set(self.q)
+                return 0.0, StepInfo(substeps=k, event=True)
+            if goal:
+                self.q = q
+                return 1.0, StepInfo(substeps=k, event=False, terminated=True)
+        self.q = targets.copy()
+        return 0.0, StepInfo(substeps=n, event=False)
+
+    def tip_xy(self) -> np.ndarray:
+        s = p.getLinkState(self.arm, self.tip_link, computeForwardKinematics=1,
+                           physicsClientId=self.client.id)
+        return np.array(s[4][:2])
+
+    def render(self, width: int = 320, height: int = 320) -> np.ndarray:
+        return tiny_render(self.client.id, (0.0, 0.0, 0.0), 2.6, 0.0, -89.0, width, height)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+class ArmEnv(BulletEnvBase):
+    """Planar K-link redundant arm reaching a goal behind obstacles (Sec. 5.2, Fig. 11-12).
+
+    Observation ``"joint_angles"``: ``Bounded`` float32 ``[K]`` (rad; shoulder within +-pi,
+    bends within +-160 deg).  Action ``"action"``: target angles, ``Bounded`` float32 ``[K]``,
+    clipped to the limits.  A decision step moves the joints linearly toward the targets and
+    stops at the first collision (PyBullet collision detection).  Reward: 1 when the tip reaches
+    the goal (then ``terminated``; ``reset()`` puts the arm back at its start), else 0.  The best
+    solutions take three steps (curl, rotate, extend; ``scripted.arm_solution``).  Extra keys:
+    ``"substeps"`` (int64 ``[1]``, collision-checked poses) and ``"collision"`` (bool ``[1]``).
+    ``max_steps`` (optional) truncates long episodes.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch.envs import ArmEnv
+        >>> from rrcc_torch.envs.scripted import arm_solution
+        >>> env = ArmEnv(links=4)
+        >>> td = env.reset()
+        >>> for target in arm_solution(4):
+        ...     td["action"] = torch.as_tensor(target, dtype=torch.float32)
+        ...     td = env.step(td)["next"]
+        >>> bool(td["terminated"]), float(td["reward"])
+        (True, 1.0)
+        >>> env.close()
+    """
+
+    event_key = "collision"
+
+    def __init__(
+        self,
+        links: int = 4,
+        seed: int | None = None,
+        max_steps: int | None = None,
+        device: str | torch.device = "cpu",
+        init_noise: float = 0.0,
+        layout: ArmLayout | None = None,
+    ) -> None:
+        if not isinstance(links, int) or not LINKS_MIN <= links <= _MAX_LINKS:
+            raise ValueError(
+                f"links must be an int in [{LINKS_MIN}, {_MAX_LINKS}] (the paper uses "
+                f"{LINKS_PAPER}), got {links!r}"
+            )
+        self.links = links
+        self.init_noise = float(init_noise)
+        sim = ArmSim(links, layout)
+        super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
+        low = torch.as_tensor(sim.low, dtype=torch.float32)
+        high = torch.as_tensor(sim.high, dtype=torch.float32)
+        d = self.device
+        self.observation_spec = Composite(
+            joint_angles=Bounded(low, high, shape=(links,), dtype=torch.float32, device=d),
+            substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
+            collision=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
+            shape=(),
+            device=d,
+        )
+        self._finish_specs(low, high)
+
+    def _observation(self) -> dict[str, torch.Tensor]:
+        q = torch.as_tensor(self.sim.q, dtype=torch.float32)
+        return {"joint_angles": q.clamp_(self._low, self._high)}
+
+    def _reset_sim(self) -> None:
+        sim: ArmSim = self.sim
+        if self.init_noise > 0.0:
+            # small perturbation of the stretched start pose, kept collision-free
+            for _ in range(100):
+                q0 = self._rng.uniform(-1.0, 1.0, size=self.links) * self.init_noise
+                sim.reset(q0)
+                if not sim._contacts()[0]:
+                    return
+        sim.reset()
+
+    def render(self, width: int = 320, height: int = 320) -> np.ndarray:  # noqa: D102
+        return self.sim.render(width, height)
