@@ -1,6 +1,16 @@
-"""PyBullet environments of the paper (Sec. 5), installed as ``rrcc_torch.envs``."""
+"""PyBullet environments of the paper (Sec. 5), installed as ``rrcc_torch.envs``.
+
+* ``CrawlerEnv`` — the several-legged crawling robot (Sec. 5.1), 1-4 legs.
+* ``ArmEnv`` — the planar redundant-arm reaching task (Sec. 5.2), K >= 2 links (paper: 4, 8).
+
+Importing this package registers the gymnasium ids ``rrcc/Crawler-v0`` (kwarg ``legs``) and
+``rrcc/Arm-v0`` (kwarg ``links``).
+"""
 
 from .arm import ArmEnv
 from .crawler import CrawlerEnv
+from .gym_api import register_gym_envs
 
-__all__ = ["ArmEnv", "CrawlerEnv"]
+register_gym_envs()
+
+__all__ = ["ArmEnv", "CrawlerEnv", "register_gym_envs"]

@@ -1,0 +1,138 @@
+"""Gymnasium versions of the two environments and their registration.
+
+``gymnasium.make("rrcc/Crawler-v0", legs=3)`` and ``gymnasium.make("rrcc/Arm-v0", links=8)``
+run the same PyBullet cores as the TorchRL envs.  Observations are ``Dict`` spaces with the same
+keys as the TorchRL envs (``"joint_angles"`` Box float32, crawler also ``"touch"`` MultiBinary),
+so ``torchrl.envs.GymEnv`` wrapping them yields the same keys.  ``info`` carries
+``"substeps"`` and ``"touch_event"`` / ``"collision"``.  Neither id sets a time limit (the crawler
+is a continuing task); pass ``max_episode_steps=`` to ``gymnasium.make`` to add one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ._base import check_action
+from .arm import LINKS_MIN, ArmLayout, ArmSim
+from .crawler import LEGS_ALLOWED, CrawlerPhysics, CrawlerSim
+
+CRAWLER_ID = "rrcc/Crawler-v0"
+ARM_ID = "rrcc/Arm-v0"
+
+
+class _BulletGym(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    event_key = "event"
+
+    def __init__(self, sim: Any, render_mode: str | None) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.sim = sim
+        self.render_mode = render_mode
+        low, high = sim.low.astype(np.float32), sim.high.astype(np.float32)
+        self._low, self._high = low, high
+        self.action_space = spaces.Box(low, high, dtype=np.float32)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        self.sim.reset()
+        return self._obs(), {"substeps": 0, self.event_key: False}
+
+    def step(
+        self, action: Any
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        targets = check_action(action, self.action_space.shape[0])
+        targets = np.clip(targets, self.sim.low, self.sim.high)
+        reward, info = self.sim.step(targets)
+        out = {"substeps": info.substeps, self.event_key: info.event}
+        return self._obs(), float(reward), bool(info.terminated), False, out
+
+    def render(self) -> np.ndarray | None:
+        return self.sim.render() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        sim = self.__dict__.get("sim")
+        if sim is not None:
+            sim.close()
+
+    def _angles(self) -> np.ndarray:
+        return np.clip(self.sim.q.astype(np.float32), self._low, self._high)
+
+
+class CrawlerGym(_BulletGym):
+    """Gymnasium crawler (Sec. 5.1); see ``CrawlerEnv`` for the semantics.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import rrcc_torch.envs  # registers the ids
+        >>> env = gym.make("rrcc/Crawler-v0", legs=3)
+        >>> obs, info = env.reset(seed=0)
+        >>> sorted(obs)
+        ['joint_angles', 'touch']
+        >>> env.close()
+    """
+
+    event_key = "touch_event"
+
+    def __init__(
+        self, legs: int = 2, render_mode: str | None = None,
+        physics: CrawlerPhysics | None = None,
+    ) -> None:
+        if legs not in LEGS_ALLOWED:
+            raise ValueError(f"legs must be one of {LEGS_ALLOWED}, got {legs!r}")
+        super().__init__(CrawlerSim(legs, physics), render_mode)
+        self.observation_space = spaces.Dict({
+            "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
+            "touch": spaces.MultiBinary(legs),
+        })
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {"joint_angles": self._angles(), "touch": self.sim.touch.astype(np.int8)}
+
+
+class ArmGym(_BulletGym):
+    """Gymnasium redundant-arm reaching task (Sec. 5.2); see ``ArmEnv`` for the semantics.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import rrcc_torch.envs  # registers the ids
+        >>> env = gym.make("rrcc/Arm-v0", links=8)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs["joint_angles"].shape
+        (8,)
+        >>> env.close()
+    """
+
+    event_key = "collision"
+
+    def __init__(
+        self, links: int = 4, render_mode: str | None = None, layout: ArmLayout | None = None
+    ) -> None:
+        if not isinstance(links, int) or links < LINKS_MIN or links > 32:
+            raise ValueError(f"links must be an int in [{LINKS_MIN}, 32], got {links!r}")
+        super().__init__(ArmSim(links, layout), render_mode)
+        self.observation_space = spaces.Dict({
+            "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
+        })
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {"joint_angles": self._angles()}
+
+
+def register_gym_envs() -> None:
+    """Register ``rrcc/Crawler-v0`` and ``rrcc/Arm-v0`` (idempotent)."""
+    if CRAWLER_ID not in gym.registry:
+        gym.register(id=CRAWLER_ID, entry_point="rrcc_torch.envs.gym_api:CrawlerGym",
+                     kwargs={"legs": 2})
+    if ARM_ID not in gym.registry:
+        gym.register(id=ARM_ID, entry_point="rrcc_torch.envs.gym_api:ArmGym",
+                     kwargs={"links": 4})
