@@ -1,0 +1,35 @@
+"""Every public class has a docstring with a runnable example, and the examples run."""
+
+import doctest
+import importlib
+import inspect
+import pkgutil
+
+import pytest
+
+import rrcc_torch
+
+
+def _modules():
+    names = [rrcc_torch.__name__]
+    for info in pkgutil.walk_packages(rrcc_torch.__path__, prefix="rrcc_torch."):
+        names.append(info.name)
+    return sorted(set(names))
+
+
+@pytest.mark.parametrize("name", _modules())
+def test_module_examples_run(name):
+    module = importlib.import_module(name)
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0
+
+
+def test_every_public_class_has_a_runnable_example():
+    missing = []
+    for name in _modules():
+        module = importlib.import_module(name)
+        for attr in getattr(module, "__all__", []):
+            obj = getattr(module, attr)
+            if inspect.isclass(obj) and ">>>" not in (obj.__doc__ or ""):
+                missing.append(f"{name}.{attr}")
+    assert not missing, f"classes without an example: {missing}"

@@ -1,0 +1,131 @@
+"""GibbsBoltzmannPolicy as a TorchRL actor: specs, keys, batches, exploration, collectors."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.collectors import Collector
+from torchrl.data import Binary, Bounded, Composite
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss
+from rrcc_torch.toy import TargetEnv
+
+OBS = Composite(joint_angles=Bounded(-1.0, 1.0, shape=(4,)), touch=Binary(n=2, dtype=torch.float32))
+ACT = Bounded(torch.tensor([-1.0, 0.0, -2.0]), torch.tensor([1.0, 0.5, 2.0]), shape=(3,))
+
+
+def _obs(*batch, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {"joint_angles": torch.rand(*batch, 4, generator=gen) * 2 - 1,
+         "touch": (torch.rand(*batch, 2, generator=gen) > 0.5).float()}, batch)
+
+
+def test_from_specs_concatenates_composite_entries_with_binary_dims_on_two_cells():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    assert policy.in_keys == ["joint_angles", "touch"]
+    assert policy.out_keys == ["action", "action_cells"]
+    assert policy.state_coding.cells.tolist() == [10, 10, 10, 10, 2, 2]
+    assert policy.theta.shape == (400, 400)
+    assert policy.sweeps == 15  # 5 x action dimension
+
+
+@pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
+def test_actions_are_cell_centres_inside_the_action_bounds(batch):
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    td = policy(_obs(*batch))
+    action, cells = td["action"], td["action_cells"]
+    assert action.shape == (*batch, 3) and cells.shape == (*batch, 3)
+    assert cells.dtype == torch.long
+    assert ACT.is_in(action.reshape(-1, 3)[0])
+    width = (ACT.space.high - ACT.space.low) / 10
+    assert torch.allclose(action, ACT.space.low + (cells + 0.5) * width)
+
+
+def test_seeded_policies_repeat_their_actions_exactly():
+    a = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=3)
+    b = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=3)
+    with torch.no_grad():
+        a.theta.normal_(generator=torch.Generator().manual_seed(0))
+        b.theta.copy_(a.theta)
+    for step in range(5):
+        obs = _obs(4, seed=step)
+        assert torch.equal(a(obs.clone())["action_cells"], b(obs.clone())["action_cells"])
+
+
+def test_deterministic_mode_returns_the_coordinate_ascent_maximiser():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, Bounded(-1.0, 1.0, shape=(2,)), cells=8, seed=0)
+    with torch.no_grad():
+        policy.theta.normal_(generator=torch.Generator().manual_seed(0)).mul_(50)
+    obs = _obs(16)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        first = policy(obs.clone())["action_cells"]
+        second = policy(obs.clone())["action_cells"]
+    assert torch.equal(first, second)
+    v, _ = policy.energy_weights(policy.state_indices(obs))
+    exact = policy.gibbs.exact_mode(v)
+    assert torch.allclose(policy.gibbs.energy(v, first), policy.gibbs.energy(v, exact), atol=1e-5)
+    with set_exploration_type(ExplorationType.RANDOM):
+        sampled = torch.stack([policy(obs.clone())["action_cells"] for _ in range(5)])
+    assert not (sampled == first).all()
+
+
+def test_exact_sampler_option_draws_from_the_flat_distribution():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, Bounded(-1.0, 1.0, shape=(2,)), cells=5, seed=0,
+                                             sampler="exact")
+    with torch.no_grad():
+        policy.theta.normal_(generator=torch.Generator().manual_seed(0)).mul_(20)
+    obs = _obs().expand(4000).clone()
+    cells = policy(obs)["action_cells"]
+    v, _ = policy.energy_weights(policy.state_indices(obs[:1]))
+    exact = policy.gibbs.exact_probs(v, torch.ones(1))[0]
+    counts = torch.bincount(cells[:, 0] * 5 + cells[:, 1], minlength=25).float() / 4000
+    assert 0.5 * (counts - exact).abs().sum() < 0.05
+
+
+def test_state_dict_round_trip_restores_codings_and_sampler_tables():
+    a = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=1)
+    b = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=2)
+    with torch.no_grad():
+        a.theta.normal_(generator=torch.Generator().manual_seed(0)).mul_(10)
+    b.load_state_dict(a.state_dict())
+    obs = _obs(8)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(a(obs.clone())["action_cells"], b(obs.clone())["action_cells"])
+    assert torch.equal(a.gibbs.outside_table, b.gibbs.outside_table)
+
+
+def test_bad_observations_raise_value_errors():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    obs = _obs(2)
+    obs["joint_angles"][0, 0] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        policy(obs)
+    with pytest.raises(KeyError, match="touch"):
+        policy(TensorDict({"joint_angles": torch.zeros(4)}, []))
+    with pytest.raises(ValueError, match="Bounded"):
+        GibbsBoltzmannPolicy.from_specs(OBS, Binary(n=2), cells=10)
+    with pytest.raises(ValueError, match="unknown sampler"):
+        GibbsBoltzmannPolicy.from_specs(OBS, ACT, sampler="metropolis")
+
+
+def test_policy_and_loss_drop_into_a_torchrl_collector():
+    env = TargetEnv(dim=2, seed=0)
+    policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec, cells=10,
+                                             seed=0)
+    loss = NGACLoss(policy)
+    optim = loss.make_optimizer(alpha_p=0.01)
+    collector = Collector(env, policy, frames_per_batch=16, total_frames=64,
+                          auto_register_policy_transforms=False)
+    batches = 0
+    for batch in collector:
+        assert batch["action_cells"].shape == (16, 2)
+        assert env.action_spec.is_in(batch["action"][0])
+        out = loss(batch)
+        optim.zero_grad()
+        sum(out[k] for k in out.keys() if k.startswith("loss_")).backward()
+        optim.step()
+        batches += 1
+    collector.shutdown()
+    assert batches == 4
+    assert policy.theta.abs().sum() > 0  # the actor moved
