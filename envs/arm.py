@@ -136,13 +136,7 @@ class ArmSim:
             physicsClientId=cid,
         )
         self.obstacles = p.createMultiBody(0, cols, -1, [0, 0, h], physicsClientId=cid)
-        # drawn by visual-only bodies (createVisualShapeArray crashes pybullet 3.2.7 here);
-        # bodies without a collision shape cost nothing in the collision queries
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.45, 0.45, 0.45, 1],
-                                  physicsClientId=cid)
-        for x, y, t in boxes:
-            p.createMultiBody(0, -1, vis, [x, y, h], p.getQuaternionFromEuler([0, 0, t]),
-                              physicsClientId=cid)
+        self._boxes, self._half, self._drawn = boxes, half, False
         gx = lay.goal_radius_pos * math.cos(lay.goal_axis)
         gy = lay.goal_radius_pos * math.sin(lay.goal_axis)
         self.goal_xy = np.array([gx, gy])
@@ -220,8 +214,22 @@ class ArmSim:
                            physicsClientId=self.client.id)
         return np.array(s[4][:2])
 
+    def _draw_ring(self) -> None:
+        """Visual-only bodies for the ring, made on the first ``render()`` (cheap construction;
+        ``createVisualShapeArray`` crashes pybullet 3.2.7 with this many shapes)."""
+        cid, h = self.client.id, ARM["height"]
+        half = [self._half[0], self._half[1] / 1.05, self._half[2]]  # no z-fighting overlaps
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half,
+                                  rgbaColor=[0.45, 0.45, 0.45, 1], physicsClientId=cid)
+        for x, y, t in self._boxes:
+            p.createMultiBody(0, -1, vis, [x, y, h], p.getQuaternionFromEuler([0, 0, t]),
+                              physicsClientId=cid)
+        self._drawn = True
+
     def render(self, width: int = 320, height: int = 320) -> np.ndarray:
-        return tiny_render(self.client.id, (0.0, 0.0, 0.0), 2.6, 0.0, -89.0, width, height)
+        if not self._drawn:
+            self._draw_ring()
+        return tiny_render(self.client.id, (0.0, 0.0, 0.0), 3.0, 0.0, -89.0, width, height)
 
     def close(self) -> None:
         self.client.close()

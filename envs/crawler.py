@@ -168,7 +168,7 @@ class CrawlerSim:
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:
         x, z, _ = self.body_pose()
-        return tiny_render(self.client.id, (x, 0.0, 0.05), 0.55, 30.0, -20.0, width, height)
+        return tiny_render(self.client.id, (x, 0.0, 0.05), 0.5, 15.0, -12.0, width, height)
 
     def close(self) -> None:
         self.client.close()

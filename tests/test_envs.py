@@ -1,0 +1,244 @@
+"""API tests of the PyBullet environments (issue 3): specs, gymnasium, seeding, bad input."""
+
+from __future__ import annotations
+
+import gc
+import resource
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from rrcc_torch.envs import ArmEnv, CrawlerEnv
+from rrcc_torch.envs._urdf import ASSETS, COMMITTED, asset_name, render_text
+from torchrl.data import Binary, Bounded
+from torchrl.envs import GymEnv, SerialEnv
+from torchrl.envs.utils import check_env_specs
+
+VARIANTS = [("crawler", n) for n in (1, 2, 3, 4)] + [("arm", 4), ("arm", 8)]
+
+
+def make(kind: str, n: int, **kw) -> CrawlerEnv | ArmEnv:
+    return CrawlerEnv(legs=n, **kw) if kind == "crawler" else ArmEnv(links=n, **kw)
+
+
+@pytest.mark.parametrize("kind,n", VARIANTS)
+def test_check_env_specs_passes_for_every_variant(kind: str, n: int) -> None:
+    env = make(kind, n, seed=0)
+    check_env_specs(env)
+    env.close()
+
+
+def test_crawler_specs_follow_the_interface_contract() -> None:
+    env = CrawlerEnv(legs=3)
+    obs = env.observation_spec
+    assert isinstance(obs["joint_angles"], Bounded) and obs["joint_angles"].shape == (6,)
+    assert obs["joint_angles"].dtype == torch.float32
+    assert isinstance(obs["touch"], Binary) and obs["touch"].shape == (3,)
+    assert obs["touch"].dtype == torch.float32
+    assert obs["substeps"].dtype == torch.int64 and obs["touch_event"].dtype == torch.bool
+    act = env.action_spec
+    assert isinstance(act, Bounded) and act.shape == (6,) and act.dtype == torch.float32
+    torch.testing.assert_close(act.space.low, obs["joint_angles"].space.low)
+    assert env.reward_spec.shape == (1,) and env.reward_spec.dtype == torch.float32
+    for key in ("done", "terminated", "truncated"):
+        assert env.full_done_spec[key].shape == (1,)
+        assert env.full_done_spec[key].dtype == torch.bool
+    assert env.batch_size == torch.Size([])
+    td = env.rollout(4)
+    assert set(td["next"].keys()) >= {"joint_angles", "touch", "substeps", "touch_event",
+                                       "reward", "done", "terminated", "truncated"}
+    assert set(td["next", "touch"].unique().tolist()) <= {0.0, 1.0}
+    env.close()
+
+
+def test_arm_specs_follow_the_interface_contract() -> None:
+    env = ArmEnv(links=8)
+    obs = env.observation_spec
+    assert isinstance(obs["joint_angles"], Bounded) and obs["joint_angles"].shape == (8,)
+    assert obs["collision"].dtype == torch.bool and obs["substeps"].dtype == torch.int64
+    assert env.action_spec.shape == (8,) and "touch" not in obs.keys()
+    env.close()
+
+
+@pytest.mark.parametrize("kind,n", [("crawler", 1), ("crawler", 4), ("arm", 4), ("arm", 8)])
+def test_gymnasium_env_checker_accepts_registered_ids(kind: str, n: int) -> None:
+    env = (gym.make("rrcc/Crawler-v0", legs=n) if kind == "crawler"
+           else gym.make("rrcc/Arm-v0", links=n))
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_torchrl_gymenv_wraps_the_gymnasium_ids_with_the_same_keys() -> None:
+    env = GymEnv("rrcc/Crawler-v0", legs=2)
+    check_env_specs(env)
+    assert {"joint_angles", "touch"} <= set(env.observation_spec.keys())
+    env.close()
+    env = GymEnv("rrcc/Arm-v0", links=4)
+    check_env_specs(env)
+    env.close()
+
+
+def test_serial_env_vectorises_the_unbatched_env() -> None:
+    env = SerialEnv(2, lambda: CrawlerEnv(legs=2))
+    td = env.rollout(3)
+    assert td.batch_size == torch.Size([2, 3])
+    env.close()
+
+
+@pytest.mark.parametrize("kind,n", [("crawler", 3), ("arm", 8)])
+def test_same_seed_and_actions_give_identical_trajectories(kind: str, n: int) -> None:
+    def run(seed: int) -> torch.Tensor:
+        env = make(kind, n, init_noise=0.1)
+        env.set_seed(seed)
+        gen = torch.Generator().manual_seed(123)
+        td = env.reset()
+        rows = []
+        low, high = env.action_spec.space.low, env.action_spec.space.high
+        for _ in range(40):
+            td["action"] = low + (high - low) * torch.rand(low.shape, generator=gen)
+            out, td = env.step_and_maybe_reset(td)
+            rows.append(torch.cat([out["next", "joint_angles"], out["next", "reward"]]))
+        env.close()
+        return torch.stack(rows)
+
+    a, b, c = run(7), run(7), run(8)
+    assert torch.equal(a, b)
+    assert not torch.equal(a, c)  # the seed drives the start-pose noise
+
+
+def test_gym_reset_with_seed_is_deterministic() -> None:
+    env = gym.make("rrcc/Crawler-v0", legs=2)
+    rng = np.random.default_rng(0)
+    acts = [rng.uniform(-1, 1, 4).astype(np.float32) for _ in range(20)]
+    runs = []
+    for _ in range(2):
+        env.reset(seed=3)
+        runs.append([env.step(a)[0]["joint_angles"].copy() for a in acts])
+    np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
+    env.close()
+
+
+@pytest.mark.parametrize("kind,n", [("crawler", 2), ("arm", 4)])
+def test_bad_actions_raise_value_error_naming_the_problem_and_env_stays_usable(
+    kind: str, n: int
+) -> None:
+    env = make(kind, n)
+    dim = env.action_spec.shape[0]
+    td = env.reset()
+    cases = {
+        "shape": torch.zeros(dim + 1),
+        "dtype": torch.zeros(dim, dtype=torch.int64),
+        "NaN": torch.full((dim,), float("nan")),
+        "inf": torch.tensor([float("inf")] + [0.0] * (dim - 1)),
+    }
+    for word, action in cases.items():
+        td["action"] = action
+        with pytest.raises(ValueError, match=word):
+            env.step(td)
+    td["action"] = torch.zeros(dim)
+    out = env.step(td)  # still usable
+    assert out["next", "joint_angles"].shape == (dim,)
+    env.close()
+
+
+def test_gym_bad_action_raises_value_error() -> None:
+    env = gym.make("rrcc/Arm-v0", links=4).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3, dtype=np.float32))
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.full(4, np.nan, dtype=np.float32))
+    env.close()
+
+
+def test_out_of_range_targets_are_clipped_to_the_joint_limits() -> None:
+    env = ArmEnv(links=4)
+    td = env.reset()
+    high = env.action_spec.space.high
+    # a huge curl on the last joint only: clipped to its limit, which the arm reaches
+    target = torch.zeros(4)
+    target[3] = 100.0
+    td["action"] = target
+    out = env.step(td)["next"]
+    if not bool(out["collision"]):
+        assert out["joint_angles"][3] == pytest.approx(float(high[3]), abs=1e-5)
+    crawler = CrawlerEnv(legs=1)
+    td = crawler.reset()
+    td["action"] = torch.tensor([-50.0, 0.0])
+    out = crawler.step(td)["next"]
+    assert float(out["joint_angles"][0]) >= float(crawler.action_spec.space.low[0]) - 1e-6
+    assert float(out["joint_angles"][0]) < -0.5  # it went toward the (clipped) target
+    env.close()
+    crawler.close()
+
+
+@pytest.mark.parametrize(
+    "factory,match",
+    [(lambda: CrawlerEnv(legs=0), r"\(1, 2, 3, 4\)"), (lambda: CrawlerEnv(legs=5), "legs"),
+     (lambda: ArmEnv(links=1), r"\[2, 32\]"), (lambda: ArmEnv(links=40), "links")],
+)
+def test_leg_and_link_counts_out_of_range_are_rejected_with_allowed_values(factory, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        factory()
+
+
+def test_crawler_is_continuing_and_truncates_only_with_max_steps() -> None:
+    env = CrawlerEnv(legs=2)
+    td = env.rollout(30, break_when_any_done=False)
+    assert not td["next", "done"].any()
+    env.close()
+    env = CrawlerEnv(legs=2, max_steps=5)
+    td = env.rollout(10)
+    assert td.shape[0] == 5 and bool(td["next", "truncated"][-1])
+    assert not td["next", "terminated"].any()
+    env.close()
+
+
+@pytest.mark.parametrize("kind,n", [("crawler", 2), ("arm", 8)])
+def test_render_returns_an_rgb_array_from_tiny_renderer(kind: str, n: int) -> None:
+    env = make(kind, n)
+    img = env.render(width=64, height=48)
+    assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 1.0
+    env.close()
+
+
+def _rss_kb() -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def test_500_create_close_cycles_leave_no_client_connected_and_memory_flat() -> None:
+    ids = []
+    for _ in range(20):  # warm-up: allocator pools, torch and pybullet lazy state
+        CrawlerEnv(legs=1).close()
+    before = _rss_kb()
+    for i in range(500):
+        env = CrawlerEnv(legs=1) if i % 5 else ArmEnv(links=4)
+        ids.append(env.client_id)
+        env.close()
+        assert env.client_id == -1
+    after = _rss_kb()
+    assert not any(p.isConnected(physicsClientId=i) for i in ids)
+    assert after - before < 20_000, f"RSS grew by {after - before} kB over 500 cycles"
+
+
+def test_garbage_collection_disconnects_the_client() -> None:
+    env = CrawlerEnv(legs=1)
+    cid = env.client_id
+    assert p.isConnected(physicsClientId=cid)
+    del env
+    gc.collect()
+    assert not p.isConnected(physicsClientId=cid)
+
+
+def test_committed_urdf_assets_match_the_generator() -> None:
+    for kind, counts in COMMITTED.items():
+        for n in counts:
+            text = (ASSETS / asset_name(kind, n)).read_text()
+            assert text == render_text(kind, n), f"re-run python -m rrcc_torch.envs._urdf ({n})"
