@@ -25,11 +25,17 @@ class Transition(NamedTuple):
     reward: torch.Tensor  # [B]
     bootstrap: torch.Tensor  # [B] float: 0 where the episode terminated, else 1
 
-    def pairs(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Row/column indices ``[B, T_s, T_a]`` of the active ``F_j(s) G_k(a)`` products."""
-        rows = self.state_idx[:, :, None].expand(-1, -1, self.action_idx.shape[-1])
-        cols = self.action_idx[:, None, :].expand(-1, self.state_idx.shape[-1], -1)
-        return rows, cols
+    def outer_update(self, target: torch.Tensor, coef: torch.Tensor) -> torch.Tensor:
+        """``target + Σ_b coef_b F(s_b) G(a_b)ᵀ`` (each active pair of transition ``b`` moves by
+        ``coef_b``), as one dense rank-B update; ``target`` is ``[2T_s, 2T_a]``."""
+        f = _indicator(self.state_idx, target.shape[0])
+        g = _indicator(self.action_idx, target.shape[1])
+        return torch.addmm(target, (f * coef[:, None]).T, g)
+
+
+def _indicator(idx: torch.Tensor, size: int) -> torch.Tensor:
+    """Dense 0/1 rows ``[B, size]`` with ones at ``idx [B, T]``."""
+    return torch.zeros(idx.shape[0], size).scatter_(1, idx, 1.0)
 
 
 class LinearTDLoss(LossModule):
@@ -101,26 +107,27 @@ class LinearTDLoss(LossModule):
     def transition(self, tensordict: TensorDictBase) -> Transition:
         """Read and check one batch of transitions."""
         keys = self.tensor_keys
-        td = tensordict.reshape(-1) if tensordict.batch_dims != 1 else tensordict
         actor = self.actor_network
-        nxt = td.get("next", None)
+        nxt = tensordict.get("next", None)
         if nxt is None:
             raise KeyError("the loss needs the transition's 'next' entries (a collector's output)")
-        cells = td.get(keys.action_cells, None)
+        cells = tensordict.get(keys.action_cells, None)
         if cells is None:
             raise KeyError(f"the loss reads the action cells at {keys.action_cells!r}, "
                            "which the policy writes")
+        cells = cells.reshape(-1, actor.action_dim)
         reward = nxt.get(keys.reward).reshape(-1).to(torch.float32)
         if not torch.isfinite(reward).all():
             raise ValueError("reward contains NaN or inf")
         ended = nxt.get(keys.terminated, None)
         if ended is None:
             ended = nxt.get(keys.done)
+        d_s = actor.state_coding.in_dim
         return Transition(
-            state_idx=actor.state_indices(td),
-            action_idx=actor.action_indices(cells.reshape(td.shape[0], -1)),
-            action_cells=cells.reshape(td.shape[0], -1),
-            next_state_idx=actor.state_indices(nxt),
+            state_idx=actor.state_coding(actor.observation(tensordict).reshape(-1, d_s)),
+            action_idx=actor.action_indices(cells),
+            action_cells=cells,
+            next_state_idx=actor.state_coding(actor.observation(nxt).reshape(-1, d_s)),
             reward=reward,
             bootstrap=1.0 - ended.reshape(-1).to(torch.float32),
         )

@@ -55,13 +55,13 @@ class _GridCoding(nn.Module):
         Values outside ``[low, high]`` are clamped to the boundary cell.
         """
         x = as_float_input(x, self.in_dim)
-        frac = (x - self.low) / (self.high - self.low)
-        idx = torch.floor(frac * self.cells).long()
+        idx = torch.floor((x - self.low) * (self.cells / (self.high - self.low))).long()
         return torch.minimum(idx.clamp_min(0), self.cells - 1)
 
-    def cell_centres(self, cells: torch.Tensor) -> torch.Tensor:
+    def cell_centres(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
         """Centre of grid cells ``[*B, d]`` (long) in input units, float32."""
-        cells = as_cell_input(cells, self.cells)
+        if check:
+            cells = as_cell_input(cells, self.cells)
         width = (self.high - self.low) / self.cells
         return self.low + (cells.float() + 0.5) * width
 

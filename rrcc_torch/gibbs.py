@@ -15,9 +15,12 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from rrcc_torch import _gibbs_kernels
 from rrcc_torch.coding import RectangularCoarseCoding
 
 __all__ = ["GibbsSampler"]
+
+BACKENDS = ("auto", "numba", "torch")
 
 
 class GibbsSampler(nn.Module):
@@ -26,6 +29,9 @@ class GibbsSampler(nn.Module):
     Args:
         coding: the action coding whose grid (``coding.cells``) defines the discrete actions.
         max_exact_cells: the largest joint grid the exact (flat) methods will enumerate.
+        backend: ``"numba"`` runs the scan as a compiled loop (fast at small batches),
+            ``"torch"`` as batched tensor operations; ``"auto"`` picks numba when it imports.
+            Both draw the same noise from the same generator and give the same samples.
 
     All methods take a flat batch: ``v`` is ``[B, T]`` and ``scale`` is ``[B]``; actions are
     cell indices ``[B, D]`` (long). Batched chains are independent.
@@ -49,8 +55,16 @@ class GibbsSampler(nn.Module):
     inside_table: torch.Tensor
     cell_mask: torch.Tensor
 
-    def __init__(self, coding: RectangularCoarseCoding, max_exact_cells: int = 100_000):
+    def __init__(self, coding: RectangularCoarseCoding, max_exact_cells: int = 100_000,
+                 backend: str = "auto"):
         super().__init__()
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+        if backend == "numba" and not _gibbs_kernels.AVAILABLE:
+            raise ValueError("backend='numba' needs the numba package")
+        if backend == "auto":
+            backend = "numba" if _gibbs_kernels.AVAILABLE else "torch"
+        self.backend = backend
         self.coding = coding
         self.max_exact_cells = int(max_exact_cells)
         self._build_tables()
@@ -76,13 +90,18 @@ class GibbsSampler(nn.Module):
         # feature index n_feat is a dummy: never outside, weight 0 (pads the per-axis lists)
         axis_features = torch.full((dim, width), n_feat, dtype=torch.long)
         outside = torch.zeros(dim, n_max, width, dtype=torch.long)
+        axis_lo = torch.zeros(dim, width, dtype=torch.long)  # the dummy spans the whole axis
+        axis_hi = cells[:, None].expand(dim, width).clone()
         cell = torch.arange(n_max)
         for n, feats in enumerate(per_axis):
             axis_features[n, : len(feats)] = feats
             lo, hi = lower[feats, n], upper[feats, n]
+            axis_lo[n, : len(feats)], axis_hi[n, : len(feats)] = lo, hi
             out = (cell[:, None] < lo[None, :]) | (cell[:, None] >= hi[None, :])
             outside[n, :, : len(feats)] = out.long()
         self.register_buffer("axis_features", axis_features, persistent=False)
+        self.register_buffer("axis_lo", axis_lo, persistent=False)
+        self.register_buffer("axis_hi", axis_hi, persistent=False)
         self.register_buffer("outside_table", outside, persistent=False)
         self.register_buffer("inside_table", (1 - outside).float(), persistent=False)
         mask = torch.where(cell[None, :] < cells[:, None], 0.0, float("-inf"))
@@ -123,7 +142,7 @@ class GibbsSampler(nn.Module):
         greedy: bool,
     ) -> torch.Tensor:
         batch, dim = cells.shape
-        cells = cells.clone()
+        cells = cells.contiguous().clone()
         counts = self._outside_counts(cells)
         v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
         v_axis = v_ext[:, self.axis_features] * scale[:, None, None]  # [B, D, M]
@@ -132,6 +151,16 @@ class GibbsSampler(nn.Module):
         if not greedy:  # Gumbel-max sampling; all noise drawn at once
             u = torch.rand(sweeps, dim, batch, n_max, generator=generator)
             noise = -torch.log(-torch.log(u.clamp_(1e-20, 1.0 - 1e-7)))
+        if self.backend == "numba":
+            cells_np = cells.numpy()
+            empty = torch.zeros(0, 1, 1, 1)
+            _gibbs_kernels.scan(
+                cells_np, counts.numpy(), v_axis.contiguous().numpy(),
+                self.axis_features.numpy(), self.axis_lo.numpy(), self.axis_hi.numpy(),
+                self.coding.cells.numpy(), (empty if noise is None else noise).numpy(),
+                sweeps, greedy,
+            )
+            return cells
         for sweep in range(sweeps):
             changed = False
             for n in range(dim):  # Eq. 9: resample axis n given the others

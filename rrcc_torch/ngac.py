@@ -84,9 +84,8 @@ class NGACLoss(LinearTDLoss):
 
     def advantage(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
         """Â(s, a) = ψᵀ w (Fig. 3 step 2): the mean of ``w`` over the active pairs."""
-        rows = state_idx[:, :, None]
-        cols = action_idx[:, None, :]
-        return self.advantage_weights[rows, cols].mean((-1, -2))
+        rows = nn.functional.embedding_bag(state_idx, self.advantage_weights, mode="sum")
+        return rows.gather(-1, action_idx).sum(-1) / (state_idx.shape[-1] * action_idx.shape[-1])
 
     def _terms(self, tr: Transition) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         value = self.state_value(tr.state_idx)
@@ -99,11 +98,7 @@ class NGACLoss(LinearTDLoss):
         """``w_new``: ``w`` after the SGD step of lr ``alpha`` on ``loss_advantage`` (step 4)."""
         n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
         per_pair = self.alpha * self._advantage_scale / (n_s * n_a) * (td_error - adv.detach())
-        per_pair = per_pair / td_error.shape[0]
-        w_new = self.advantage_weights.detach().clone()
-        rows, cols = tr.pairs()
-        w_new.index_put_((rows, cols), per_pair[:, None, None].expand_as(rows), accumulate=True)
-        return w_new
+        return tr.outer_update(self.advantage_weights.detach(), per_pair / td_error.shape[0])
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tr = self.transition(tensordict)
@@ -143,12 +138,11 @@ class NGACLoss(LinearTDLoss):
         td_error = target - value
         batch, n_s = tr.state_idx.shape
         critic_step = self.alpha * self._critic_scale / n_s * td_error / batch
-        w_new = self._advantage_step(tr, td_error, adv)
         self.critic_weights.index_put_(
-            (tr.state_idx,), critic_step[:, None].expand_as(tr.state_idx), accumulate=True
+            (tr.state_idx.flatten(),), critic_step.repeat_interleave(n_s), accumulate=True
         )
-        self.advantage_weights.copy_(w_new)
-        self.actor_network.theta.add_(w_new, alpha=float(alpha_p))
+        self.advantage_weights.copy_(self._advantage_step(tr, td_error, adv))
+        self.actor_network.theta.add_(self.advantage_weights, alpha=float(alpha_p))
         return TensorDict(
             {"td_error": td_error.mean(), "advantage": adv.mean(), "state_value": value.mean()},
             batch_size=[],

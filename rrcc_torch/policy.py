@@ -16,7 +16,6 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
 
-from rrcc_torch._checks import as_float_input
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 
@@ -218,7 +217,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         return self.action_coding.in_dim
 
     def observation(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """The concatenated observation ``[*B, d_s]`` read from the ``in_keys``."""
+        """The concatenated observation ``[*B, d_s]`` read from the ``in_keys`` (the state
+        coding checks it)."""
         parts = []
         for key in self.in_keys:
             value = tensordict.get(key, None)
@@ -227,8 +227,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             if not value.is_floating_point():
                 value = value.float()
             parts.append(value.reshape(*tensordict.batch_size, -1))
-        obs = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
-        return as_float_input(obs, self.state_coding.in_dim, "observation")
+        return torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
 
     def state_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Active state features of Eq. 6 ``[*B, T_s]`` for the tensordict's observation."""
@@ -292,7 +291,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         mode = interaction_type()
         greedy = mode is not None and mode != InteractionType.RANDOM
         cells = self.select_cells(state_idx, greedy=greedy)
-        action = self.action_coding.cell_centres(cells)
+        action = self.action_coding.cell_centres(cells, check=False)
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, -1))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, -1))
         return tensordict

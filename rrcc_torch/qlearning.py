@@ -102,8 +102,6 @@ class QLearningLoss(LinearTDLoss):
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]
         per_pair = self.alpha * self._scale / (n_s * n_a) * (target - q) / batch
-        rows, cols = tr.pairs()
-        self.actor_network.theta.index_put_(
-            (rows, cols), per_pair[:, None, None].expand_as(rows), accumulate=True
-        )
+        theta = self.actor_network.theta
+        theta.copy_(tr.outer_update(theta, per_pair))
         return TensorDict({"td_error": (target - q).mean(), "q_value": q.mean()}, batch_size=[])

@@ -6,7 +6,7 @@ import sys
 import pytest
 import torch
 
-from rrcc_torch import RectangularCoarseCoding
+from rrcc_torch import RectangularCoarseCoding, _gibbs_kernels
 from rrcc_torch.gibbs import GibbsSampler
 
 
@@ -106,3 +106,17 @@ def test_sampling_8d_by_10_cells_runs_in_bounded_memory():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     grown_kib = int(out.stdout.strip().splitlines()[-1])
     assert grown_kib < 100_000  # under 100 MB beyond the imports
+
+
+@pytest.mark.skipif(not _gibbs_kernels.AVAILABLE, reason="numba not installed")
+@pytest.mark.parametrize("dim, cells", [(2, 10), (3, 6), (8, 10)])
+def test_numba_and_torch_backends_give_identical_samples_and_maximisers(dim, cells):
+    coding = RectangularCoarseCoding([-1.0] * dim, [1.0] * dim, 200, cells=cells, seed=2)
+    fast, ref = GibbsSampler(coding, backend="numba"), GibbsSampler(coding, backend="torch")
+    v = torch.randn(100, 200, generator=torch.Generator().manual_seed(0))
+    scale = torch.rand(100) + 0.5
+    a = fast.sample(v, scale, 7, generator=torch.Generator().manual_seed(1))
+    b = ref.sample(v, scale, 7, generator=torch.Generator().manual_seed(1))
+    assert torch.equal(a, b)
+    starts = ref.uniform_cells(300).reshape(100, 3, dim)
+    assert torch.equal(fast.ascend(v, starts)[0], ref.ascend(v, starts)[0])
