@@ -47,8 +47,9 @@ def bounds_from_spec(
 ) -> tuple[list[NestedKey], list[float], list[float], list[int]]:
     """Keys, per-dimension ``low``/``high`` and ``cells`` of a (Composite) observation spec.
 
-    The entries named by ``keys`` (default: every leaf of a ``Composite`` in its key order; the
-    key ``"observation"`` for a plain spec) are flattened and concatenated in that order.
+    The entries named by ``keys`` (default: every leaf of a ``Composite`` in its key order,
+    except those under ``"info"``, which hold per-step diagnostics rather than state; the key
+    ``"observation"`` for a plain spec) are flattened and concatenated in that order.
     ``Bounded`` entries get ``cells`` cells per dimension; ``Binary`` entries 2 cells;
     ``Categorical`` entries one cell per category.
     """
@@ -56,7 +57,8 @@ def bounds_from_spec(
         leaves = {"observation": spec}
     else:
         if keys is None:
-            keys = [k for k in spec.keys(True, True)]
+            keys = [k for k in spec.keys(True, True)
+                    if not (isinstance(k, tuple) and k[0] == "info")]
         leaves = {}
         for k in keys:
             if k not in spec.keys(True, True):
@@ -169,10 +171,11 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         """Build the policy from an env's specs.
 
         ``observation_spec`` may be a ``Composite``: its leaves (or ``observation_keys``) are
-        flattened and concatenated in key order, ``Bounded`` entries coded on ``state_cells``
-        cells per dimension (default ``cells``), ``Binary`` ones on 2 cells. ``action_spec`` (a
-        ``Bounded`` spec, or a ``Composite`` holding ``action_key``) gives the action box, cut
-        into ``cells`` cells per axis. ``seed`` fixes both codings and the sampler.
+        flattened and concatenated in key order (entries under ``"info"`` are skipped),
+        ``Bounded`` entries coded on ``state_cells`` cells per dimension (default ``cells``),
+        ``Binary`` ones on 2 cells. ``action_spec`` (a ``Bounded`` spec, or a ``Composite``
+        holding ``action_key``) gives the action box, cut into ``cells`` cells per axis.
+        ``seed`` fixes both codings and the sampler.
         """
         if isinstance(action_spec, Composite):
             action_spec = action_spec[action_key]

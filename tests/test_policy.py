@@ -129,3 +129,18 @@ def test_policy_and_loss_drop_into_a_torchrl_collector():
     collector.shutdown()
     assert batches == 4
     assert policy.theta.abs().sum() > 0  # the actor moved
+
+
+def test_from_specs_skips_info_entries_and_accepts_explicit_keys():
+    from torchrl.data import Unbounded
+
+    spec = OBS.clone()
+    spec["info"] = Composite(substeps=Unbounded(shape=(1,), dtype=torch.int64),
+                             touch_event=Binary(n=1, dtype=torch.bool))
+    policy = GibbsBoltzmannPolicy.from_specs(spec, ACT, cells=10, seed=0)
+    assert policy.in_keys == ["joint_angles", "touch"]
+    only_angles = GibbsBoltzmannPolicy.from_specs(spec, ACT, cells=10, seed=0,
+                                                  observation_keys=["joint_angles"])
+    assert only_angles.in_keys == ["joint_angles"]
+    with pytest.raises(ValueError, match="Unbounded"):
+        GibbsBoltzmannPolicy.from_specs(spec, ACT, observation_keys=[("info", "substeps")])
