@@ -34,10 +34,10 @@ CRAWLER = {
     "lower": 0.04,  # knee -> tip centre
     "tip_radius": 0.008,
     "knee_radius": 0.008,
-    "body_mass": 0.6,
-    "leg_mass": 0.03,  # per link
+    "body_mass": 0.3,
+    "leg_mass": 0.05,  # per link
     "hip_limit": math.radians(60.0),  # symmetric limits keep the robot mirror-symmetric, so a
-    "knee_limit": math.radians(90.0),  # uniform random policy has zero expected drift
+    "knee_limit": math.radians(120.0),  # uniform random policy has zero expected drift
     "effort": 3.0,  # N m
     "velocity": 8.0,  # rad/s, motor speed limit
 }

@@ -33,12 +33,13 @@ class CrawlerPhysics:
     ``max_substeps`` (the time cap, 1 s).
     """
 
-    time_step: float = 1.0 / 100.0
-    solver_iterations: int = 10
-    max_substeps: int = 100
+    time_step: float = 1.0 / 200.0
+    solver_iterations: int = 20
+    max_substeps: int = 200
     arrive_tol: float = 0.02
     stall_tol: float = 1e-3
-    stall_substeps: int = 2
+    stall_substeps: int = 4
+    position_gain: float = 1.0
     tip_friction: float = 1.0
     body_friction: float = 0.3
 
@@ -115,7 +116,8 @@ class CrawlerSim:
         for j, t in zip(self.joints, targets, strict=True):
             p.setJointMotorControl2(
                 self.robot, j, p.POSITION_CONTROL, targetPosition=float(t), force=self.effort,
-                maxVelocity=self.velocity, physicsClientId=cid,
+                maxVelocity=self.velocity, positionGain=self.phys.position_gain, velocityGain=1.0,
+                physicsClientId=cid,
             )
 
     def reset(self, q0: np.ndarray | None = None) -> None:

@@ -1,8 +1,8 @@
 """Hand-written controllers for the two environments (used by tests, benchmarks and docs).
 
-* ``CrawlerGait`` — a four-pose crawl cycle per leg (reach forward in the air, plant, pull back,
-  lift), legs in two groups half a cycle apart, as the paper's learned gaits "move two legs
-  alternately" (Sec. 5.1).
+* ``CrawlerGait`` — a rowing cycle per leg (stroke, lift, swing, plant) driven by the touch
+  sensors, legs in two groups half a cycle apart (Sec. 5.1: learned gaits "move two legs
+  alternately").
 * ``arm_solution`` — the three decision steps of Fig. 11-12 (curl, rotate, extend).
 """
 
@@ -14,64 +14,72 @@ from typing import Any
 
 import numpy as np
 
-from ._urdf import CRAWLER
-
 # Hip angle > 0 swings the foot backwards (-x), so pulling a planted foot from a negative to a
-# positive hip angle drags the body forwards.  Knee > 0 folds the shank backwards, lifting the foot.
-_HIP = math.radians(40.0)
-_LIFT = math.radians(80.0)
-CRAWL_POSES = (
-    (-_HIP, _LIFT),  # 0: swing the foot forwards in the air
-    (-_HIP, 0.0),  # 1: plant it (the step ends when the touch sensor switches on)
-    (_HIP, 0.0),  # 2: pull back: the planted foot drags the body forwards
-    (_HIP, _LIFT),  # 3: lift the foot (ends when the touch sensor switches off)
-)
+# positive hip angle drags the body forwards.  Knee > 0 folds the shank backwards and up.
+_FRONT = math.radians(20.0)  # hip angle where the foot is planted
+_BACK = math.radians(30.0)  # hip angle where the stroke ends
+_BACK_KNEE = math.radians(30.0)  # knee at the stroke's end: the foot just on the ground
+_FOLD = math.radians(110.0)  # knee fold that keeps the foot clear of the ground while swinging
 
 
 class CrawlerGait:
-    """Closed-loop scripted crawl for any leg count.
+    """Closed-loop scripted crawl for any leg count (a rowing cycle per leg).
 
-    Call it with the last observation (a mapping with ``"touch_event"``, e.g. the TensorDict
-    from ``env.reset()``/``env.step()['next']``, or gymnasium's ``info``); it returns the next
-    target angles as a numpy array ``[2L]``.  A phase is repeated while a touch event cut the
-    previous step short, and advanced once a step ended by itself (arrived or stalled).
+    Each leg cycles through: *stroke* (planted foot pulled from hip -20 deg to +30 deg: it drags
+    the body forwards), *lift* (fold the knee back, 110 deg), *swing* (folded leg forwards, clear
+    of the ground), *plant* (unfold the knee until the touch sensor switches on).  A phase ends
+    when its leg's joints arrive, or for *plant* when its touch bit switches on.  Odd legs
+    start half a cycle later, so two groups alternate, as the paper's learned
+    gaits "move two legs alternately" (Sec. 5.1).
+
+    Call it with the last observation (a mapping with ``"joint_angles"`` and ``"touch"``: the
+    TensorDict from ``env.reset()``/``env.step()['next']`` or gymnasium's observation); it
+    returns the next target angles as a numpy array ``[2L]``.
 
     Example:
+        >>> import torch
         >>> from rrcc_torch.envs import CrawlerEnv
         >>> from rrcc_torch.envs.scripted import CrawlerGait
-        >>> import torch
-        >>> env = CrawlerEnv(legs=2); gait = CrawlerGait(2); td = env.reset()
-        >>> total = 0.0
-        >>> for _ in range(40):
+        >>> env = CrawlerEnv(legs=2); gait = CrawlerGait(2); td = env.reset(); x = 0.0
+        >>> for _ in range(100):
         ...     td["action"] = torch.as_tensor(gait(td), dtype=torch.float32)
-        ...     td = env.step(td)["next"]
-        ...     total += float(td["reward"])  # doctest: +SKIP
+        ...     td = env.step(td)["next"]; x += float(td["reward"])
+        >>> x > 10.0  # centimetres forward
+        True
         >>> env.close()
     """
 
-    def __init__(self, legs: int, hip: float = _HIP, lift: float = _LIFT) -> None:
+    STROKE, LIFT, SWING, PLANT = range(4)
+
+    def __init__(self, legs: int, front: float = _FRONT, back: float = _BACK,
+                 fold: float = _FOLD, back_knee: float = _BACK_KNEE, tol: float = 0.05) -> None:
         self.legs = legs
-        self.poses = ((-hip, lift), (-hip, 0.0), (hip, 0.0), (hip, lift))
-        self.phase = 0
-        self._started = False
-        self.hip_limit, self.knee_limit = CRAWLER["hip_limit"], CRAWLER["knee_limit"]
+        self.front, self.back, self.fold, self.tol = front, back, fold, tol
+        self.back_knee = back_knee
+        self.reset()
 
     def reset(self) -> None:
-        self.phase = 0
-        self._started = False
+        self.phase = [self.STROKE if i % 2 == 0 else self.SWING for i in range(self.legs)]
 
-    def __call__(self, obs: Mapping[str, Any] | None = None) -> np.ndarray:
-        event = False
-        if obs is not None and "touch_event" in obs:
-            event = bool(np.asarray(obs["touch_event"]).reshape(-1)[0])
-        if self._started and not event:
-            self.phase = (self.phase + 1) % len(self.poses)
-        self._started = True
+    def _target(self, phase: int) -> tuple[float, float]:
+        return {
+            self.STROKE: (self.back, self.back_knee),
+            self.LIFT: (self.back, self.fold),
+            self.SWING: (-self.front, self.fold),
+            self.PLANT: (-self.front, 0.0),
+        }[phase]
+
+    def __call__(self, obs: Mapping[str, Any]) -> np.ndarray:
+        q = np.asarray(obs["joint_angles"], dtype=np.float64).reshape(-1)
+        touch = np.asarray(obs["touch"], dtype=np.float64).reshape(-1)
         out = np.empty(2 * self.legs)
         for i in range(self.legs):
-            # two groups half a cycle apart; with one leg there is only group 0
-            k = (self.phase + 2 * (i % 2)) % len(self.poses)
-            out[2 * i: 2 * i + 2] = self.poses[k]
+            ph = self.phase[i]
+            hip, knee = self._target(ph)
+            arrived = abs(q[2 * i] - hip) < self.tol and abs(q[2 * i + 1] - knee) < self.tol
+            if (ph != self.PLANT and arrived) or (ph == self.PLANT and (touch[i] > 0.5 or arrived)):
+                ph = self.phase[i] = (ph + 1) % 4
+            out[2 * i: 2 * i + 2] = self._target(ph)
         return out
 
 

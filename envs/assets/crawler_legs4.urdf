@@ -6,7 +6,7 @@
   <joint name="slide_x" type="prismatic"><parent link="world"/><child link="root_x"/><axis xyz="1 0 0"/><limit lower="-1000" upper="1000" effort="0" velocity="1000"/></joint>
   <joint name="slide_z" type="prismatic"><parent link="root_x"/><child link="root_z"/><axis xyz="0 0 1"/><limit lower="-1" upper="10" effort="0" velocity="1000"/></joint>
   <joint name="pitch" type="continuous"><parent link="root_z"/><child link="body"/><axis xyz="0 1 0"/></joint>
-  <link name="body"><inertial><origin xyz="0 0 0.0700"/><mass value="0.6"/><inertia ixx="0.0026" iyy="0.00306" izz="0.0053" ixy="0" ixz="0" iyz="0"/></inertial>
+  <link name="body"><inertial><origin xyz="0 0 0.0700"/><mass value="0.3"/><inertia ixx="0.0013" iyy="0.00153" izz="0.00265" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.0000 0 0.0700"/><geometry><box size="0.2400 0.2200 0.0200"/></geometry><material name="body"><color rgba="0.25 0.45 0.8 1"/></material></visual>
     <visual><origin xyz="0.1000 0 0.0300"/><geometry><box size="0.0400 0.2200 0.0600"/></geometry><material name="body"><color rgba="0.25 0.45 0.8 1"/></material></visual>
     <visual><origin xyz="-0.1000 0 0.0300"/><geometry><box size="0.0400 0.2200 0.0600"/></geometry><material name="body"><color rgba="0.25 0.45 0.8 1"/></material></visual>
@@ -15,45 +15,45 @@
     <collision><origin xyz="-0.1000 0 0.0300"/><geometry><box size="0.0400 0.2200 0.0600"/></geometry></collision>
   </link>
   <joint name="hip0" type="revolute"><parent link="body"/><child link="upper0"/><origin xyz="0 -0.0750 0.0600"/><axis xyz="0 1 0"/><limit lower="-1.047198" upper="1.047198" effort="3.0" velocity="8.0"/></joint>
-  <link name="upper0"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <link name="upper0"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.008 0.008 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
-  <joint name="knee0" type="revolute"><parent link="upper0"/><child link="lower0"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-1.570796" upper="1.570796" effort="3.0" velocity="8.0"/></joint>
-  <link name="lower0"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <joint name="knee0" type="revolute"><parent link="upper0"/><child link="lower0"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-2.094395" upper="2.094395" effort="3.0" velocity="8.0"/></joint>
+  <link name="lower0"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.007 0.007 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <visual><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry><material name="tip"><color rgba="0.85 0.1 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <joint name="hip1" type="revolute"><parent link="body"/><child link="upper1"/><origin xyz="0 -0.0250 0.0600"/><axis xyz="0 1 0"/><limit lower="-1.047198" upper="1.047198" effort="3.0" velocity="8.0"/></joint>
-  <link name="upper1"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <link name="upper1"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.008 0.008 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
-  <joint name="knee1" type="revolute"><parent link="upper1"/><child link="lower1"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-1.570796" upper="1.570796" effort="3.0" velocity="8.0"/></joint>
-  <link name="lower1"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <joint name="knee1" type="revolute"><parent link="upper1"/><child link="lower1"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-2.094395" upper="2.094395" effort="3.0" velocity="8.0"/></joint>
+  <link name="lower1"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.007 0.007 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <visual><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry><material name="tip"><color rgba="0.85 0.1 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <joint name="hip2" type="revolute"><parent link="body"/><child link="upper2"/><origin xyz="0 0.0250 0.0600"/><axis xyz="0 1 0"/><limit lower="-1.047198" upper="1.047198" effort="3.0" velocity="8.0"/></joint>
-  <link name="upper2"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <link name="upper2"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.008 0.008 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
-  <joint name="knee2" type="revolute"><parent link="upper2"/><child link="lower2"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-1.570796" upper="1.570796" effort="3.0" velocity="8.0"/></joint>
-  <link name="lower2"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <joint name="knee2" type="revolute"><parent link="upper2"/><child link="lower2"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-2.094395" upper="2.094395" effort="3.0" velocity="8.0"/></joint>
+  <link name="lower2"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.007 0.007 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <visual><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry><material name="tip"><color rgba="0.85 0.1 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <joint name="hip3" type="revolute"><parent link="body"/><child link="upper3"/><origin xyz="0 0.0750 0.0600"/><axis xyz="0 1 0"/><limit lower="-1.047198" upper="1.047198" effort="3.0" velocity="8.0"/></joint>
-  <link name="upper3"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <link name="upper3"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.008 0.008 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
-  <joint name="knee3" type="revolute"><parent link="upper3"/><child link="lower3"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-1.570796" upper="1.570796" effort="3.0" velocity="8.0"/></joint>
-  <link name="lower3"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.03"/><inertia ixx="4.25e-06" iyy="4.25e-06" izz="5e-07" ixy="0" ixz="0" iyz="0"/></inertial>
+  <joint name="knee3" type="revolute"><parent link="upper3"/><child link="lower3"/><origin xyz="0 0 -0.0400"/><axis xyz="0 1 0"/><limit lower="-2.094395" upper="2.094395" effort="3.0" velocity="8.0"/></joint>
+  <link name="lower3"><inertial><origin xyz="0 0 -0.0200"/><mass value="0.05"/><inertia ixx="7.08333e-06" iyy="7.08333e-06" izz="8.33333e-07" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 -0.0200"/><geometry><box size="0.007 0.007 0.0400"/></geometry><material name="leg"><color rgba="0.9 0.55 0.1 1"/></material></visual>
     <visual><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry><material name="tip"><color rgba="0.85 0.1 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 -0.0400"/><geometry><sphere radius="0.008"/></geometry></collision>
