@@ -24,13 +24,16 @@ LEGS_ALLOWED = (1, 2, 3, 4)
 class CrawlerPhysics:
     """Simulation settings of the crawler (see docs/envs.md, "Physics settings").
 
-    ``time_step`` 1/100 s with 10 solver iterations: the robot is light and slow (tips move at most
-    8 rad/s x 0.088 m = 0.7 m/s, i.e. 7 mm per step, below the 8 mm tip radius), it has no
-    closed loops and only point contacts, so 10 PGS iterations converge (a test checks that the
-    resting body neither sinks nor creeps).  The decision step ends when every joint is within
-    ``arrive_tol`` rad of its target, when the joints stall (all move less than ``stall_tol`` rad
-    in a substep, e.g. a leg pressed on the ground), when a touch sensor changes, or after
-    ``max_substeps`` (the time cap, 1 s).
+    ``time_step`` 1/200 s, 20 PGS solver iterations and motor ``position_gain`` 1: the cheapest
+    settings found at which the joint motors hold their targets under load (knee error ~1 deg;
+    at 1/100 s with 10 iterations the knees buckled) and a held start pose neither sinks nor
+    creeps (tested).  The reference 1/240 s with 100 iterations gives the same qualitative
+    behaviour (scripted gait forward, random zero drift) with about half the gait's speed, see
+    docs/envs.md.  Tips move at most 8 rad/s x 0.088 m = 0.7 m/s, 3.5 mm per substep, below the
+    8 mm tip radius.  The decision step ends when every joint is within ``arrive_tol`` rad of its
+    target, when the joints stall (all move less than ``stall_tol`` rad per substep for
+    ``stall_substeps`` substeps, e.g. a leg pressed on the ground), when a touch sensor changes,
+    or after ``max_substeps`` (the time cap, 1 s).
     """
 
     time_step: float = 1.0 / 200.0
