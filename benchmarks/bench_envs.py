@@ -31,7 +31,7 @@ def bench_env(kind: str, n: int, steps: int) -> tuple[float, float, float]:
     for _ in range(steps):
         td["action"] = env.action_spec.rand()
         out, td = env.step_and_maybe_reset(td)
-        sub += int(out["next", "substeps"])
+        sub += int(out["next", "info", "substeps"])
         rew += float(out["next", "reward"])
     dt = time.perf_counter() - t0
     env.close()

@@ -100,14 +100,29 @@ class BulletEnvBase(EnvBase):
     ) -> dict[str, torch.Tensor]:
         out = self._observation()
         d = self.device
-        out["substeps"] = torch.tensor([substeps], dtype=torch.int64, device=d)
-        out[self.event_key] = torch.tensor([event], dtype=torch.bool, device=d)
+        # per-step diagnostics live under "info": they are not part of the state
+        out["info"] = {
+            "substeps": torch.tensor([substeps], dtype=torch.int64, device=d),
+            self.event_key: torch.tensor([event], dtype=torch.bool, device=d),
+        }
         out["terminated"] = torch.tensor([terminated], device=d)
         out["truncated"] = torch.tensor([truncated], device=d)
         out["done"] = torch.tensor([terminated or truncated], device=d)
         return out
 
+    def hold_next_reset(self) -> None:
+        """Make the next reset return the current state instead of restarting.
+
+        The trainers use it to resume a run exactly: they replay the logged actions into a fresh
+        env, hold it, and a TorchRL collector's initial reset then starts from that state.
+        """
+        self._hold = True
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        if self.__dict__.get("_hold", False):
+            self._hold = False
+            return TensorDict(self._pack(0, False, False, False), batch_size=(),
+                              device=self.device)
         self._reset_sim()
         self._count = 0
         return TensorDict(self._pack(0, False, False, False), batch_size=(), device=self.device)

@@ -243,8 +243,9 @@ class ArmEnv(BulletEnvBase):
     clipped to the limits.  A decision step moves the joints linearly toward the targets and
     stops at the first collision (PyBullet collision detection).  Reward: 1 when the tip reaches
     the goal (then ``terminated``; ``reset()`` puts the arm back at its start), else 0.  The best
-    solutions take three steps (curl, rotate, extend; ``scripted.arm_solution``).  Extra keys:
-    ``"substeps"`` (int64 ``[1]``, collision-checked poses) and ``"collision"`` (bool ``[1]``).
+    solutions take three steps (curl, rotate, extend; ``scripted.arm_solution``).  Extra keys,
+    under ``"info"``: ``("info", "substeps")`` (int64 ``[1]``, collision-checked poses) and
+    ``("info", "collision")`` (bool ``[1]``).
     ``max_steps`` (optional) truncates long episodes.
 
     Example:
@@ -286,8 +287,11 @@ class ArmEnv(BulletEnvBase):
         d = self.device
         self.observation_spec = Composite(
             joint_angles=Bounded(low, high, shape=(links,), dtype=torch.float32, device=d),
-            substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
-            collision=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
+            info=Composite(
+                substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
+                collision=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
+                shape=(), device=d,
+            ),
             shape=(),
             device=d,
         )

@@ -188,8 +188,9 @@ class CrawlerEnv(BulletEnvBase):
     ``Bounded`` float32 ``[2L]`` (out-of-range targets are clipped to the limits).  One decision
     step drives the motors until the joints arrive, a touch sensor changes, the joints stall, or
     1 s passes; reward = forward displacement of the body in **cm**.  Continuing task: only
-    ``max_steps`` (if given) truncates.  Extra keys: ``"substeps"`` (int64 ``[1]``, 1/100 s
-    each) and ``"touch_event"`` (bool ``[1]``, a touch change ended the step).
+    ``max_steps`` (if given) truncates.  Extra keys, under ``"info"`` (diagnostics, not state):
+    ``("info", "substeps")`` (int64 ``[1]``, 1/200 s each) and ``("info", "touch_event")``
+    (bool ``[1]``, a touch change ended the step).
 
     Example:
         >>> from rrcc_torch.envs import CrawlerEnv
@@ -221,8 +222,11 @@ class CrawlerEnv(BulletEnvBase):
         self.observation_spec = Composite(
             joint_angles=Bounded(low, high, shape=(2 * legs,), dtype=torch.float32, device=d),
             touch=Binary(n=legs, shape=(legs,), dtype=torch.float32, device=d),
-            substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
-            touch_event=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
+            info=Composite(
+                substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
+                touch_event=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
+                shape=(), device=d,
+            ),
             shape=(),
             device=d,
         )

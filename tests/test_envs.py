@@ -38,7 +38,8 @@ def test_crawler_specs_follow_the_interface_contract() -> None:
     assert obs["joint_angles"].dtype == torch.float32
     assert isinstance(obs["touch"], Binary) and obs["touch"].shape == (3,)
     assert obs["touch"].dtype == torch.float32
-    assert obs["substeps"].dtype == torch.int64 and obs["touch_event"].dtype == torch.bool
+    assert obs["info", "substeps"].dtype == torch.int64
+    assert obs["info", "touch_event"].dtype == torch.bool
     act = env.action_spec
     assert isinstance(act, Bounded) and act.shape == (6,) and act.dtype == torch.float32
     torch.testing.assert_close(act.space.low, obs["joint_angles"].space.low)
@@ -48,8 +49,9 @@ def test_crawler_specs_follow_the_interface_contract() -> None:
         assert env.full_done_spec[key].dtype == torch.bool
     assert env.batch_size == torch.Size([])
     td = env.rollout(4)
-    assert set(td["next"].keys()) >= {"joint_angles", "touch", "substeps", "touch_event",
-                                       "reward", "done", "terminated", "truncated"}
+    assert set(td["next"].keys()) >= {"joint_angles", "touch", "info", "reward", "done",
+                                       "terminated", "truncated"}
+    assert set(td["next", "info"].keys()) == {"substeps", "touch_event"}
     assert set(td["next", "touch"].unique().tolist()) <= {0.0, 1.0}
     env.close()
 
@@ -58,8 +60,10 @@ def test_arm_specs_follow_the_interface_contract() -> None:
     env = ArmEnv(links=8)
     obs = env.observation_spec
     assert isinstance(obs["joint_angles"], Bounded) and obs["joint_angles"].shape == (8,)
-    assert obs["collision"].dtype == torch.bool and obs["substeps"].dtype == torch.int64
+    assert obs["info", "collision"].dtype == torch.bool
+    assert obs["info", "substeps"].dtype == torch.int64
     assert env.action_spec.shape == (8,) and "touch" not in obs.keys()
+    assert set(obs["info"].keys()) == {"substeps", "collision"}
     env.close()
 
 
@@ -163,7 +167,7 @@ def test_out_of_range_targets_are_clipped_to_the_joint_limits() -> None:
     target[3] = 100.0
     td["action"] = target
     out = env.step(td)["next"]
-    if not bool(out["collision"]):
+    if not bool(out["info", "collision"]):
         assert out["joint_angles"][3] == pytest.approx(float(high[3]), abs=1e-5)
     crawler = CrawlerEnv(legs=1)
     td = crawler.reset()
@@ -242,3 +246,16 @@ def test_committed_urdf_assets_match_the_generator() -> None:
         for n in counts:
             text = (ASSETS / asset_name(kind, n)).read_text()
             assert text == render_text(kind, n), f"re-run python -m rrcc_torch.envs._urdf ({n})"
+
+
+@pytest.mark.parametrize("make", [lambda: CrawlerEnv(legs=2), lambda: ArmEnv(links=4)],
+                         ids=["crawler", "arm"])
+def test_hold_next_reset_keeps_the_current_state_for_one_reset(make) -> None:
+    env = make()
+    td = env.reset()
+    td["action"] = env.action_spec.rand()
+    after = env.step(td)["next"]["joint_angles"]
+    env.hold_next_reset()
+    assert torch.equal(env.reset()["joint_angles"], after)  # held: the state is kept
+    assert not torch.equal(env.reset()["joint_angles"], after)  # the hold lasts one reset
+    env.close()

@@ -72,7 +72,7 @@ def test_touch_event_ends_the_decision_step_before_the_joints_arrive() -> None:
     td = env.reset()
     td["action"] = torch.tensor([0.0, math.radians(110.0)])  # fold the knee: the foot lifts
     out = env.step(td)["next"]
-    assert bool(out["touch_event"]) and float(out["touch"][0]) == 0.0
+    assert bool(out["info", "touch_event"]) and float(out["touch"][0]) == 0.0
     assert abs(float(out["joint_angles"][1]) - math.radians(110.0)) > 0.05
     env.close()
 
@@ -87,7 +87,7 @@ def test_scripted_arm_solution_reaches_goal_in_three_decision_steps(links: int) 
         td = env.step(td)["next"]
         rewards.append(float(td["reward"]))
         dones.append(bool(td["terminated"]))
-        assert not bool(td["collision"])
+        assert not bool(td["info", "collision"])
     assert rewards == [0.0, 0.0, 1.0] and dones == [False, False, True]
     td = env.reset()  # back at the start
     assert torch.equal(td["joint_angles"], torch.zeros(links))
@@ -102,7 +102,7 @@ def test_rotating_the_stretched_arm_collides(links: int) -> None:
     target[0] = math.radians(135.0)
     td["action"] = target
     out = env.step(td)["next"]
-    assert bool(out["collision"]) and not bool(out["terminated"])
+    assert bool(out["info", "collision"]) and not bool(out["terminated"])
     assert float(out["joint_angles"][0]) < math.radians(10.0)  # stopped near the start
     env.close()
 
