@@ -44,8 +44,14 @@ class TargetEnv(EnvBase):
     def _target(self) -> torch.Tensor:
         return torch.rand(self.dim, generator=self._gen)
 
+    def hold_next_reset(self) -> None:
+        """Make the next reset keep the current target (used to resume a run exactly)."""
+        self._hold = True
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        self._current = self._target()
+        if not getattr(self, "_hold", False):
+            self._current = self._target()
+        self._hold = False
         false = torch.zeros(1, dtype=torch.bool)
         return TensorDict(
             {"observation": self._current.clone(), "done": false, "terminated": false.clone()},

@@ -1,0 +1,119 @@
+"""Online training, exact resume, checkpoint safety, the CLI, and TorchRL's own Trainer."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+from rrcc_torch.trainers import CheckpointError, load_checkpoint, train
+from rrcc_torch.trainers.cli import main as cli_main
+
+
+def test_interrupted_and_resumed_run_ends_with_identical_parameters(tmp_path):
+    straight = train(task="crawler-1", algo="ngac", steps=2000, seed=3, checkpoint_every=500,
+                     out=tmp_path / "straight")
+    train(task="crawler-1", algo="ngac", steps=2000, seed=3, checkpoint_every=500,
+          out=tmp_path / "resumed", stop_after=1000)
+    interrupted = load_checkpoint(tmp_path / "resumed" / "checkpoint.pt")
+    assert interrupted["step"] == 1000
+    resumed = train(task="crawler-1", algo="ngac", steps=2000, seed=3, checkpoint_every=500,
+                    out=tmp_path / "resumed", resume=True)
+    for (name, a), (_, b) in zip(straight.loss.state_dict().items(),
+                                 resumed.loss.state_dict().items(), strict=True):
+        assert torch.equal(a, b), name
+    assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
+
+
+def test_qlearning_resume_on_the_toy_task_is_exact(tmp_path):
+    a = train(task="target-2", algo="qlearning", steps=600, seed=0, window=100,
+              checkpoint_every=100, out=tmp_path / "a")
+    train(task="target-2", algo="qlearning", steps=600, seed=0, window=100, checkpoint_every=100,
+          out=tmp_path / "b", stop_after=250)
+    b = train(task="target-2", algo="qlearning", steps=600, seed=0, window=100,
+              checkpoint_every=100, out=tmp_path / "b", resume=True)
+    assert torch.equal(a.policy.theta, b.policy.theta)
+
+
+def test_sgd_route_trains_exactly_like_the_in_place_step():
+    a = train(task="target-2", algo="ngac", steps=300, seed=1, window=100, update="step")
+    b = train(task="target-2", algo="ngac", steps=300, seed=1, window=100, update="sgd")
+    assert torch.allclose(a.policy.theta, b.policy.theta, atol=1e-5)
+    assert torch.allclose(a.loss.critic_weights, b.loss.critic_weights, atol=1e-4)
+
+
+def test_corrupt_truncated_and_foreign_checkpoints_give_clear_errors(tmp_path):
+    train(task="target-2", steps=100, seed=0, window=50, out=tmp_path / "run")
+    good = tmp_path / "run" / "checkpoint.pt"
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"\x00not a checkpoint" * 10)
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(corrupt)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:2000])
+    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+        load_checkpoint(truncated)
+    with pytest.raises(CheckpointError, match="task 'target-2', not 'crawler-2'"):
+        load_checkpoint(good, task="crawler-2")
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    with pytest.raises(CheckpointError, match="not an rrcc checkpoint"):
+        load_checkpoint(other)
+    with pytest.raises(CheckpointError, match="task 'target-2'"):
+        train(task="crawler-1", steps=100, out=tmp_path / "run", resume=True)
+
+
+def test_checkpoints_load_with_weights_only(tmp_path):
+    train(task="target-2", steps=100, seed=0, window=50, out=tmp_path)
+    payload = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert payload["step"] == 100 and payload["config"]["task"] == "target-2"
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "--task", "crawler-9"], "invalid choice: 'crawler-9' (choose from"),
+        (["train", "--algo", "ppo"], "invalid choice: 'ppo' (choose from"),
+        (["reproduce", "fig99"], "invalid choice: 'fig99' (choose from"),
+        (["train", "--steps", "many"], "invalid int value"),
+    ],
+)
+def test_cli_bad_arguments_get_argparse_messages_naming_allowed_values(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_train_writes_curve_plot_and_checkpoint(tmp_path):
+    out = tmp_path / "cli"
+    cmd = [sys.executable, "-m", "rrcc_torch.trainers.cli", "train", "--task", "target-2",
+           "--steps", "200", "--window", "100", "--out", str(out), "--no-progress"]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    assert "last window average reward" in done.stdout
+    assert {"curve.csv", "curve.png", "checkpoint.pt"} <= {p.name for p in out.iterdir()}
+    assert (out / "logs").is_dir()  # TorchRL's CSV logger
+    evaluated = subprocess.run([sys.executable, "-m", "rrcc_torch.trainers.cli", "eval",
+                                str(out / "checkpoint.pt"), "--steps", "100"],
+                               capture_output=True, text=True, check=True)
+    assert "uniform random" in evaluated.stdout
+
+
+def test_policy_and_loss_run_inside_torchrl_trainer(tmp_path):
+    from torchrl.collectors import Collector
+    from torchrl.trainers import Trainer
+
+    from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss
+    from rrcc_torch.toy import TargetEnv
+
+    env = TargetEnv(seed=0)
+    policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec, cells=10,
+                                             seed=0)
+    loss = NGACLoss(policy)
+    collector = Collector(env, policy, frames_per_batch=1, total_frames=50,
+                          auto_register_policy_transforms=False)
+    trainer = Trainer(collector=collector, total_frames=50, frame_skip=1, loss_module=loss,
+                      optimizer=loss.make_optimizer(alpha_p=0.01), optim_steps_per_batch=1,
+                      clip_grad_norm=False, progress_bar=False,
+                      save_trainer_file=tmp_path / "trainer.pt")
+    trainer.train()
+    assert policy.theta.abs().sum() > 0

@@ -1,0 +1,64 @@
+"""Checkpoints: safe to load (``torch.load(weights_only=True)``), checked, written atomically."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+__all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "policy_state", "save_checkpoint"]
+
+FORMAT = "rrcc-checkpoint/1"
+_REQUIRED = ("format", "config", "step", "loss")
+
+
+class CheckpointError(ValueError):
+    """A file that is not a usable checkpoint: corrupt, truncated, or for another task."""
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` (tensors, numbers, strings, lists and dicts only) atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"format": FORMAT, **payload}, tmp)
+    os.replace(tmp, path)  # a crash mid-write never leaves a half-written checkpoint
+    return path
+
+
+def load_checkpoint(path: str | Path, task: str | None = None, algo: str | None = None
+                    ) -> dict[str, Any]:
+    """Load and check a checkpoint; ``CheckpointError`` names what is wrong.
+
+    Only tensors and plain containers are unpickled (``weights_only=True``). ``task``/``algo``,
+    when given, must match the run the checkpoint came from.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # corrupt, truncated, or not a torch file at all
+        raise CheckpointError(
+            f"{path} is not a readable rrcc checkpoint (corrupt or truncated file): {err}"
+        ) from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not an rrcc checkpoint (expected format {FORMAT!r})")
+    missing = [k for k in _REQUIRED if k not in payload]
+    if missing:
+        raise CheckpointError(f"{path} lacks the entries {missing}")
+    config = payload["config"]
+    for name, wanted in (("task", task), ("algo", algo)):
+        if wanted is not None and config.get(name) != wanted:
+            raise CheckpointError(
+                f"{path} is a checkpoint for {name} {config.get(name)!r}, not {wanted!r}"
+            )
+    return payload
+
+
+def policy_state(payload: dict[str, Any]) -> dict[str, torch.Tensor]:
+    """The policy's ``state_dict`` inside a checkpoint's loss state."""
+    prefix = "actor_network."
+    return {k[len(prefix):]: v for k, v in payload["loss"].items() if k.startswith(prefix)}

@@ -1,0 +1,66 @@
+"""Evaluate and load trained policies, and the pretrained checkpoints shipped with the package."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
+from rrcc_torch.trainers.online import make_agent
+from rrcc_torch.trainers.tasks import Task, get_task
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
+
+from rrcc_torch.policy import GibbsBoltzmannPolicy
+
+__all__ = ["PRETRAINED_DIR", "average_reward", "load_policy", "load_pretrained", "pretrained_names"]
+
+PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+
+
+def pretrained_names() -> list[str]:
+    """Names of the shipped checkpoints, ``"<task>-<algo>"``."""
+    return sorted(p.stem for p in PRETRAINED_DIR.glob("*.pt"))
+
+
+def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
+    """A ready policy (and its task) from a checkpoint file written by the trainers."""
+    payload = load_checkpoint(path)
+    config = payload["config"]
+    task = get_task(config["task"])
+    env = task.env(0)
+    try:
+        policy, _ = make_agent(task, config["algo"], env, config["seed"])
+    finally:
+        env.close()
+    try:
+        policy.load_state_dict(policy_state(payload))
+    except RuntimeError as err:
+        raise CheckpointError(f"{path} does not fit the {task.name} policy: {err}") from err
+    return policy, task
+
+
+def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
+    """A shipped policy by task (``"crawler-4"``: its best algorithm) or ``"<task>-<algo>"``.
+
+    Example:
+        >>> from rrcc_torch.trainers import load_pretrained, pretrained_names
+        >>> names = pretrained_names()
+        >>> policy = load_pretrained(names[0]) if names else None
+    """
+    names = pretrained_names()
+    if name not in names:
+        matches = [n for n in names if n.rsplit("-", 1)[0] == name]
+        if not matches:
+            raise ValueError(f"no pretrained policy {name!r}; shipped: {names}")
+        name = "-".join([name, "ngac"]) if f"{name}-ngac" in matches else matches[0]
+    return load_policy(PRETRAINED_DIR / f"{name}.pt")[0]
+
+
+def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False) -> float:
+    """Average reward per decision step over ``steps`` steps (``policy=None``: uniform random)."""
+    policy = policy if policy is not None else RandomPolicy(env.action_spec)
+    mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
+    with torch.no_grad(), set_exploration_type(mode):
+        rollout = env.rollout(steps, policy, break_when_any_done=False)
+    return rollout["next", "reward"].sum().item() / steps

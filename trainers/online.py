@@ -1,0 +1,239 @@
+"""Online training: one update per decision step (the paper's setting), on a TorchRL collector.
+
+Read top to bottom: build the env and the agent, restore a checkpoint if asked, then loop over
+the collector's one-frame batches, update, log window averages, checkpoint.
+
+Resuming is exact: a checkpoint holds the agent, the optimiser, the RNG states and the action
+cells taken so far. The env is rebuilt from its seed and the actions are replayed into it
+(PyBullet cannot restore contact caches from a file, so replay is the only exact way back to the
+same physical state), then the collector starts from that state.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
+from rrcc_torch.trainers.tasks import Task, get_task
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+from torchrl.record.loggers import Logger
+
+from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
+
+__all__ = ["ALGOS", "TrainConfig", "TrainResult", "make_agent", "train"]
+
+ALGOS = ("ngac", "qlearning")
+UPDATES = ("step", "sgd")
+CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a run (saved in its checkpoints)."""
+
+    task: str = "crawler-2"
+    algo: str = "ngac"
+    steps: int = 20_000
+    seed: int = 0
+    alpha_p: float = 0.001  # the actor's step (Sec. 5.1: 0.001, 0.0005 or 0.00025)
+    window: int = 1000  # decision steps per point of the learning curve (Fig. 7-14)
+    checkpoint_every: int = 10_000
+    update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
+
+    def check(self) -> None:
+        get_task(self.task)
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; choose one of {ALGOS}")
+        if self.update not in UPDATES:
+            raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
+        if self.steps < 1 or self.window < 1 or self.checkpoint_every < 1:
+            raise ValueError("steps, window and checkpoint_every must be >= 1")
+
+
+@dataclass
+class TrainResult:
+    config: TrainConfig
+    curve: list[dict[str, float]]  # one row per window
+    policy: GibbsBoltzmannPolicy
+    loss: NGACLoss | QLearningLoss
+    seconds: float
+    out: Path | None
+
+
+def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
+               ) -> tuple[GibbsBoltzmannPolicy, NGACLoss | QLearningLoss]:
+    """The paper's agent for ``task``: 200 + 200 rectangles, 5 × D sweeps, γ 0.9, α 0.2."""
+    if algo == "ngac":
+        policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec,
+                                                 cells=task.cells, seed=seed)
+        return policy, NGACLoss(policy)
+    if algo == "qlearning":
+        policy = QBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec,
+                                             cells=task.cells, seed=seed)
+        return policy, QLearningLoss(policy)
+    raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
+
+
+def _replay(env: EnvBase, policy: GibbsBoltzmannPolicy, cells: torch.Tensor) -> None:
+    """Drive a fresh env through the logged actions, as the collector did, and hold it there."""
+    if not hasattr(env, "hold_next_reset"):
+        raise ValueError(f"{type(env).__name__} cannot be resumed: it has no hold_next_reset()")
+    td = env.reset()
+    for row in cells.long():
+        td.set("action", policy.action_coding.cell_centres(row, check=False))
+        _, td = env.step_and_maybe_reset(td)
+    env.hold_next_reset()  # the collector's first reset returns this state
+
+
+def _read_curve(path: Path, upto: int) -> list[dict[str, float]]:
+    if not path.is_file():
+        return []
+    with path.open() as fh:
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    return [r for r in rows if r["step"] <= upto]
+
+
+def _write_curve(path: Path, rows: list[dict[str, float]]) -> None:
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def train(
+    config: TrainConfig | None = None,
+    out: str | Path | None = None,
+    *,
+    resume: bool = False,
+    logger: Logger | None = None,
+    progress: bool = False,
+    on_window: Callable[[dict[str, float]], None] | None = None,
+    stop_after: int | None = None,
+    **overrides: Any,
+) -> TrainResult:
+    """Train online for ``config.steps`` decision steps; keyword overrides patch the config.
+
+    ``out`` (optional) receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at the
+    end) and ``curve.csv``; ``resume=True`` continues the run found there. ``stop_after``
+    ends this call after that many steps of this call, as an interruption would (tests).
+
+    Example:
+        >>> from rrcc_torch.trainers import train
+        >>> result = train(task="target-2", algo="ngac", steps=200, seed=0, window=100)
+        >>> [row["step"] for row in result.curve]
+        [100.0, 200.0]
+    """
+    config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
+    config.check()
+    task = get_task(config.task)
+    out_dir = Path(out) if out is not None else None
+    ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
+    curve_path = out_dir / "curve.csv" if out_dir else None
+
+    torch.manual_seed(config.seed)
+    env = task.env(config.seed)
+    policy, loss = make_agent(task, config.algo, env, config.seed)
+    optimizer = None
+    if config.update == "sgd":
+        optimizer = (loss.make_optimizer(config.alpha_p) if config.algo == "ngac"
+                     else loss.make_optimizer())
+    actions = torch.zeros(config.steps, policy.action_dim, dtype=torch.int16)  # cells taken
+    step, curve, elapsed = 0, [], 0.0
+    rng_states = None
+
+    if resume and ckpt_path is not None and ckpt_path.is_file():
+        state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
+        saved = state["config"]
+        if saved["seed"] != config.seed:
+            raise ValueError(f"{ckpt_path} is seed {saved['seed']}, not {config.seed}")
+        loss.load_state_dict(state["loss"])
+        if optimizer is not None and state.get("optimizer") is not None:
+            optimizer.load_state_dict(state["optimizer"])
+        rng_states = state["rng"]
+        step, elapsed = int(state["step"]), float(state["seconds"])
+        actions[:step] = state["actions"][:step]
+        curve = _read_curve(curve_path, step)
+        _replay(env, policy, state["actions"])
+
+    def checkpoint() -> None:
+        if ckpt_path is None:
+            return
+        save_checkpoint(ckpt_path, {
+            "config": asdict(config), "step": step, "seconds": elapsed,
+            "loss": loss.state_dict(),
+            "optimizer": optimizer.state_dict() if optimizer is not None else None,
+            "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
+            "actions": actions[:step].clone(),
+        })
+        _write_curve(curve_path, curve)
+
+    remaining = config.steps - step
+    if stop_after is not None:
+        remaining = min(remaining, stop_after)
+    bar = None
+    if progress and remaining > 0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.steps, initial=step, desc=f"{config.task} {config.algo}",
+                   unit="step")
+    reward_sum, td_sum, start = 0.0, 0.0, time.perf_counter() - elapsed
+    if remaining > 0:
+        collector = Collector(env, policy, frames_per_batch=1, total_frames=remaining,
+                              auto_register_policy_transforms=False)
+        if rng_states is not None:  # after the collector's set-up, which runs the policy once
+            torch.set_rng_state(rng_states["torch"])
+            policy.generator.set_state(rng_states["policy"])
+        for batch in collector:
+            stats = _update(loss, optimizer, batch, config)
+            actions[step] = batch["action_cells"].reshape(-1)
+            step += 1
+            reward_sum += float(batch["next", "reward"].sum())
+            td_sum += float(stats["td_error"])
+            if step % config.window == 0:
+                row = {"step": float(step), "avg_reward": reward_sum / config.window,
+                       "td_error": td_sum / config.window,
+                       "seconds": time.perf_counter() - start}
+                curve.append(row)
+                reward_sum = td_sum = 0.0
+                if logger is not None:
+                    for key in ("avg_reward", "td_error"):
+                        logger.log_scalar(key, row[key], step=step)
+                if on_window is not None:
+                    on_window(row)
+                if bar is not None:
+                    bar.set_postfix(avg_reward=f"{row['avg_reward']:.3f}")
+            if bar is not None:
+                bar.update(1)
+            if step % config.checkpoint_every == 0 or step == config.steps:
+                elapsed = time.perf_counter() - start
+                checkpoint()
+        collector.shutdown()
+    if bar is not None:
+        bar.close()
+    elapsed = time.perf_counter() - start
+    if step % config.checkpoint_every != 0 and step != config.steps:
+        checkpoint()  # interrupted on purpose (stop_after): save where we are
+    env.close()
+    return TrainResult(config, curve, policy, loss, elapsed, out_dir)
+
+
+def _update(loss: NGACLoss | QLearningLoss, optimizer: torch.optim.Optimizer | None,
+            batch: TensorDictBase, config: TrainConfig) -> TensorDictBase:
+    """One update of Fig. 3 (NGAC) or of Q-learning on one transition."""
+    if optimizer is None:
+        return loss.step(batch, config.alpha_p) if config.algo == "ngac" else loss.step(batch)
+    out = loss(batch)
+    optimizer.zero_grad()
+    sum(value for key, value in out.items() if key.startswith("loss_")).backward()
+    optimizer.step()
+    return out

@@ -1,0 +1,158 @@
+"""The paper's learning-curve experiments (Fig. 7-10, 13-14) as resumable sweeps.
+
+Each run (algorithm × seed) trains online with :func:`~rrcc_torch.trainers.train` in its own
+work folder (checkpointed, so a killed run resumes) and, when it finishes, its curve is copied to
+``results/<figure>/runs/<label>_seed<k>.csv``. A rerun skips finished runs, so a sweep can span
+several sessions; :func:`aggregate` turns whatever has finished into ``results/<figure>.csv``
+(mean and std over runs per window) and ``results/<figure>.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing as mp
+import shutil
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "aggregate", "run_sweep"]
+
+FIGURES: dict[str, str] = {
+    "fig7": "crawler-1", "fig8": "crawler-2", "fig9": "crawler-3", "fig10": "crawler-4",
+    "fig13": "arm-4", "fig14": "arm-8",
+}
+# decision steps per run (see docs/results.md for why these lengths)
+DEFAULT_STEPS: dict[str, int] = {fig: 30_000 for fig in FIGURES}
+# the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
+LABELS: dict[str, tuple[str, float]] = {
+    "ngac-0.001": ("ngac", 0.001),
+    "ngac-0.0005": ("ngac", 0.0005),
+    "ngac-0.00025": ("ngac", 0.00025),
+    "qlearning": ("qlearning", 0.001),
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    figure: str
+    label: str
+    seed: int
+    steps: int
+    results: str
+    work: str
+
+    @property
+    def final_csv(self) -> Path:
+        return Path(self.results) / self.figure / "runs" / f"{self.label}_seed{self.seed}.csv"
+
+    @property
+    def work_dir(self) -> Path:
+        return Path(self.work) / self.figure / f"{self.label}_seed{self.seed}"
+
+
+def _finished(job: Job) -> bool:
+    path = job.final_csv
+    if not path.is_file():
+        return False
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return bool(rows) and int(float(rows[-1]["step"])) >= job.steps
+
+
+def _run(job: Job) -> str:
+    import torch
+    from rrcc_torch.trainers.online import train
+
+    torch.set_num_threads(1)
+    algo, alpha_p = LABELS[job.label]
+    train(task=FIGURES[job.figure], algo=algo, alpha_p=alpha_p, steps=job.steps, seed=job.seed,
+          out=job.work_dir, resume=True, checkpoint_every=max(1000, job.steps // 10))
+    job.final_csv.parent.mkdir(parents=True, exist_ok=True)
+    tmp = job.final_csv.with_suffix(".tmp")
+    shutil.copyfile(job.work_dir / "curve.csv", tmp)
+    tmp.replace(job.final_csv)  # written only when the run has finished
+    return f"{job.figure} {job.label} seed {job.seed}"
+
+
+def run_sweep(figure: str, seeds: int = 10, steps: int = 30_000, workers: int = 2,
+              results: str | Path = "results", work: str | Path = "runs/reproduce",
+              labels: list[str] | None = None, log=print) -> Path:
+    """Run every (label, seed) of ``figure`` not finished yet, then aggregate."""
+    if figure not in FIGURES:
+        raise ValueError(f"unknown figure {figure!r}; choose one of {sorted(FIGURES)}")
+    labels = labels or list(LABELS)
+    jobs = [Job(figure, label, seed, steps, str(results), str(work))
+            for seed in range(seeds) for label in labels]  # seed-major: partial sweeps balance
+    todo = [job for job in jobs if not _finished(job)]
+    log(f"{figure} ({FIGURES[figure]}): {len(jobs) - len(todo)} of {len(jobs)} runs done, "
+        f"{len(todo)} to run with {workers} worker(s)")
+    start = time.perf_counter()
+    if todo:
+        if workers <= 1:
+            for job in todo:
+                log(f"finished {_run(job)}")
+        else:
+            with mp.get_context("spawn").Pool(workers) as pool:
+                for name in pool.imap_unordered(_run, todo):
+                    log(f"finished {name} ({time.perf_counter() - start:.0f} s)")
+    return aggregate(figure, results, steps=steps)
+
+
+def _read_runs(folder: Path) -> dict[str, list[list[dict[str, float]]]]:
+    runs: dict[str, list[list[dict[str, float]]]] = {}
+    for path in sorted(folder.glob("*_seed*.csv")):
+        label = path.stem.rsplit("_seed", 1)[0]
+        with path.open() as fh:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        if rows:
+            runs.setdefault(label, []).append(rows)
+    return runs
+
+
+def aggregate(figure: str, results: str | Path = "results", steps: int | None = None) -> Path:
+    """Mean/std over finished runs per label and window; writes CSV, PNG and a summary JSON."""
+    from rrcc_torch.trainers.plots import plot_curves
+
+    results = Path(results)
+    runs = _read_runs(results / figure / "runs")
+    if steps is not None:  # only runs of the sweep's length count
+        runs = {k: [r for r in v if int(r[-1]["step"]) == steps] for k, v in runs.items()}
+        runs = {k: v for k, v in runs.items() if v}
+    rows, series, summary = [], {}, {}
+    for label in [lb for lb in LABELS if lb in runs]:
+        curves = runs[label]
+        n_windows = min(len(c) for c in curves)
+        steps_axis, means, stds = [], [], []
+        for i in range(n_windows):
+            values = [c[i]["avg_reward"] for c in curves]
+            mean = statistics.fmean(values)
+            std = statistics.pstdev(values) if len(values) > 1 else 0.0
+            step = curves[0][i]["step"]
+            rows.append({"label": label, "step": step, "mean": mean, "std": std,
+                         "runs": len(values)})
+            steps_axis.append(step)
+            means.append(mean)
+            stds.append(std)
+        final = [c[n_windows - 1]["avg_reward"] for c in curves]
+        summary[label] = {
+            "runs": len(curves), "final_mean": statistics.fmean(final),
+            "final_std": statistics.pstdev(final) if len(final) > 1 else 0.0,
+            "steps": steps_axis[-1] if steps_axis else 0,
+            "run_seconds": sum(c[-1]["seconds"] for c in curves),
+        }
+        series[f"{label} (n={len(curves)})"] = (steps_axis, means, stds)
+    out_csv = results / f"{figure}.csv"
+    out_csv.parent.mkdir(parents=True, exist_ok=True)
+    with out_csv.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=["label", "step", "mean", "std", "runs"])
+        writer.writeheader()
+        writer.writerows(rows)
+    (results / f"{figure}.json").write_text(json.dumps(
+        {"figure": figure, "task": FIGURES[figure], "labels": summary}, indent=2) + "\n")
+    if series:
+        plot_curves(series, results / f"{figure}.png",
+                    title=f"{figure}: {FIGURES[figure]} (mean ± std over runs)")
+    return out_csv

@@ -1,0 +1,65 @@
+"""The tasks the trainers know: the paper's testbeds (Sec. 5) and a fast toy task."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from torchrl.envs import EnvBase
+
+__all__ = ["TASKS", "Task", "get_task"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """A named environment with the paper's grid resolution for it (DESIGN D9)."""
+
+    name: str
+    make_env: Callable[[int | None], EnvBase]
+    cells: int  # regular partition of each action (and continuous state) axis
+    figure: str | None = None  # the paper's figure for this task
+
+    def env(self, seed: int | None = None) -> EnvBase:
+        return self.make_env(seed)
+
+
+def _crawler(legs: int) -> Callable[[int | None], EnvBase]:
+    def make(seed: int | None) -> EnvBase:
+        from rrcc_torch.envs import CrawlerEnv
+
+        return CrawlerEnv(legs=legs, seed=seed)
+
+    return make
+
+
+def _arm(links: int) -> Callable[[int | None], EnvBase]:
+    def make(seed: int | None) -> EnvBase:
+        from rrcc_torch.envs import ArmEnv
+
+        return ArmEnv(links=links, seed=seed)
+
+    return make
+
+
+def _target(seed: int | None) -> EnvBase:
+    from rrcc_torch.toy import TargetEnv
+
+    return TargetEnv(dim=2, seed=seed)
+
+
+TASKS: dict[str, Task] = {
+    "crawler-1": Task("crawler-1", _crawler(1), 100, "fig7"),
+    "crawler-2": Task("crawler-2", _crawler(2), 100, "fig8"),
+    "crawler-3": Task("crawler-3", _crawler(3), 100, "fig9"),
+    "crawler-4": Task("crawler-4", _crawler(4), 10, "fig10"),
+    "arm-4": Task("arm-4", _arm(4), 100, "fig13"),
+    "arm-8": Task("arm-8", _arm(8), 10, "fig14"),
+    "target-2": Task("target-2", _target, 20),
+}
+
+
+def get_task(name: str) -> Task:
+    """The task called ``name``; ``ValueError`` naming the known tasks otherwise."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}")
+    return TASKS[name]
