@@ -7,11 +7,12 @@ from collections.abc import Sequence
 import torch
 
 
-def as_float_input(x: torch.Tensor, dim: int, name: str = "input") -> torch.Tensor:
+def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool = True
+                   ) -> torch.Tensor:
     """Return ``x`` as a floating tensor ``[*B, dim]``, or raise ``ValueError`` naming the problem.
 
     Rejects non-tensors, integer or boolean dtypes (floats are needed), a wrong last dimension,
-    and NaN or infinite entries.
+    and (unless ``finite=False``, for callers that check it themselves) NaN or infinite entries.
     """
     if not isinstance(x, torch.Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
@@ -24,7 +25,7 @@ def as_float_input(x: torch.Tensor, dim: int, name: str = "input") -> torch.Tens
             f"{name} must have shape [*batch, {dim}], got {tuple(x.shape)} "
             f"(wrong last dimension)"
         )
-    if not torch.isfinite(x).all():
+    if finite and not torch.isfinite(x).all():
         bad = "NaN" if torch.isnan(x).any() else "inf"
         raise ValueError(f"{name} contains {bad} values")
     return x

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from rrcc_torch import _kernels
 from rrcc_torch._checks import as_cell_input, as_float_input, per_dim
 
 __all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
@@ -44,6 +45,7 @@ class _GridCoding(nn.Module):
         self.register_buffer("low", low_t)
         self.register_buffer("high", high_t)
         self.register_buffer("cells", cells_t)
+        self.register_buffer("scale", cells_t / (high_t - low_t))  # cells per input unit
 
     @property
     def in_dim(self) -> int:
@@ -54,8 +56,8 @@ class _GridCoding(nn.Module):
 
         Values outside ``[low, high]`` are clamped to the boundary cell.
         """
-        x = as_float_input(x, self.in_dim)
-        idx = torch.floor((x - self.low) * (self.cells / (self.high - self.low))).long()
+        x = as_float_input(x, self.in_dim).to(torch.float32)
+        idx = torch.floor((x - self.low) * self.scale).long()
         return torch.minimum(idx.clamp_min(0), self.cells - 1)
 
     def cell_centres(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
@@ -204,7 +206,26 @@ class RectangularCoarseCoding(_GridCoding):
                 "forward returns a fixed number of active indices only with complement=True; "
                 "use active() or dense() for complement=False"
             )
-        return self.indices_from_active(self.active(x))
+        if not _kernels.AVAILABLE or x.device.type != "cpu":
+            return self.indices_from_active(self.active(x))
+        x = as_float_input(x, self.in_dim, finite=False)
+        flat = x.reshape(-1, self.in_dim).to(torch.float32).contiguous()
+        out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
+        ok = _kernels.grid_indices(flat.numpy(), self.low.numpy(), self.scale.numpy(),
+                                   self.cells.numpy(), self.lower.numpy(), self.upper.numpy(),
+                                   out.numpy())
+        if not ok:
+            as_float_input(x, self.in_dim)  # raises, naming NaN or inf
+        return out.reshape(*x.shape[:-1], self.n_features)
+
+    def indices_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
+        """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``."""
+        if not _kernels.AVAILABLE or cells.device.type != "cpu":
+            return self.indices_from_active(self.active_from_cells(cells))
+        flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
+        out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
+        _kernels.cell_indices(flat.numpy(), self.lower.numpy(), self.upper.numpy(), out.numpy())
+        return out.reshape(*cells.shape[:-1], self.n_features)
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:
         """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32."""

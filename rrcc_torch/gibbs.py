@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from rrcc_torch import _gibbs_kernels
+from rrcc_torch import _kernels
 from rrcc_torch.coding import RectangularCoarseCoding
 
 __all__ = ["GibbsSampler"]
@@ -60,10 +60,10 @@ class GibbsSampler(nn.Module):
         super().__init__()
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
-        if backend == "numba" and not _gibbs_kernels.AVAILABLE:
+        if backend == "numba" and not _kernels.AVAILABLE:
             raise ValueError("backend='numba' needs the numba package")
         if backend == "auto":
-            backend = "numba" if _gibbs_kernels.AVAILABLE else "torch"
+            backend = "numba" if _kernels.AVAILABLE else "torch"
         self.backend = backend
         self.coding = coding
         self.max_exact_cells = int(max_exact_cells)
@@ -154,7 +154,7 @@ class GibbsSampler(nn.Module):
         if self.backend == "numba":
             cells_np = cells.numpy()
             empty = torch.zeros(0, 1, 1, 1)
-            _gibbs_kernels.scan(
+            _kernels.scan(
                 cells_np, counts.numpy(), v_axis.contiguous().numpy(),
                 self.axis_features.numpy(), self.axis_lo.numpy(), self.axis_hi.numpy(),
                 self.coding.cells.numpy(), (empty if noise is None else noise).numpy(),

@@ -238,8 +238,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
 
     def action_indices(self, cells: torch.Tensor) -> torch.Tensor:
         """Active action features of Eq. 7 ``[*B, T_a]`` for actions given as cells."""
-        coding = self.action_coding
-        return coding.indices_from_active(coding.active_from_cells(cells))
+        return self.action_coding.indices_from_cells(cells)
 
     def state_action_weights(self, state_idx: torch.Tensor) -> torch.Tensor:
         """``u = F(s)ᵀ θ``: ``[*B, 2T_a]``, the sum of θ's rows of the active state features."""

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from rrcc_torch import RectangularCoarseCoding, RegularGridCoding
+from rrcc_torch import RectangularCoarseCoding, RegularGridCoding, _kernels
 
 
 def _uniform_inputs(cells: list[int], n: int, seed: int = 0) -> torch.Tensor:
@@ -148,3 +148,22 @@ def test_regular_grid_is_one_hot_on_the_cells():
     expected = (x[:, 0] * 4).long() * 5 + (x[:, 1] * 5).long()
     assert torch.equal(grid(x).squeeze(-1), expected)
     assert RegularGridCoding.with_features(0.0, 1.0, 256, dim=8).out_features == 256
+
+
+@pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
+def test_compiled_and_torch_paths_give_the_same_indices_even_on_grid_lines():
+    coding = RectangularCoarseCoding([-1.0, 0.0, 2.0], [1.0, 1.0, 7.0], 200, cells=[10, 100, 7],
+                                     seed=0)
+    gen = torch.Generator().manual_seed(0)
+    x = torch.rand(2000, 3, generator=gen) * 1.2 - 0.1
+    # points exactly on grid lines, and outside the box
+    cells = torch.stack(
+        [torch.randint(int(c) + 1, (500,), generator=gen) for c in coding.cells], -1
+    )
+    on_lines = coding.low + cells / coding.scale
+    x = torch.cat([coding.low + x * (coding.high - coding.low), on_lines])
+    reference = coding.indices_from_active(coding.active(x))
+    assert torch.equal(coding(x), reference)
+    c = coding.cell_index(x)
+    assert torch.equal(coding.indices_from_cells(c), coding.indices_from_active(
+        coding.active_from_cells(c)))

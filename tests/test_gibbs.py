@@ -6,7 +6,7 @@ import sys
 import pytest
 import torch
 
-from rrcc_torch import RectangularCoarseCoding, _gibbs_kernels
+from rrcc_torch import RectangularCoarseCoding, _kernels
 from rrcc_torch.gibbs import GibbsSampler
 
 
@@ -108,7 +108,7 @@ def test_sampling_8d_by_10_cells_runs_in_bounded_memory():
     assert grown_kib < 100_000  # under 100 MB beyond the imports
 
 
-@pytest.mark.skipif(not _gibbs_kernels.AVAILABLE, reason="numba not installed")
+@pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
 @pytest.mark.parametrize("dim, cells", [(2, 10), (3, 6), (8, 10)])
 def test_numba_and_torch_backends_give_identical_samples_and_maximisers(dim, cells):
     coding = RectangularCoarseCoding([-1.0] * dim, [1.0] * dim, 200, cells=cells, seed=2)

@@ -18,7 +18,7 @@ from rrcc_torch.trainers.tasks import TASKS
 __all__ = ["main"]
 
 DEFAULT_TASK, DEFAULT_STEPS = "crawler-1", 10_000  # bare `rrcc train`: about a minute or two
-FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig13", "fig14"]
+FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig13", "fig14", "curves"]
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,7 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("--steps", type=int, default=40)
     rd.add_argument("--seed", type=int, default=0)
 
-    rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments")
+    rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments "
+                        "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed)")
     rp.add_argument("figure", choices=FIGURE_CHOICES)
     rp.add_argument("--seeds", type=int, default=10)
     rp.add_argument("--steps", type=int, default=None, help="decision steps per run")
@@ -136,10 +137,10 @@ def _reproduce(args: argparse.Namespace) -> None:
 
         run_fig2(out_dir=str(args.results))
         return
-    from rrcc_torch.trainers.reproduce import DEFAULT_STEPS, run_sweep
+    from rrcc_torch.trainers.reproduce import FIGURES, run_sweep
 
-    steps = args.steps or DEFAULT_STEPS[args.figure]
-    run_sweep(args.figure, seeds=args.seeds, steps=steps, workers=args.workers,
+    figures = list(FIGURES) if args.figure == "curves" else args.figure  # curves: Fig. 7-14
+    run_sweep(figures, seeds=args.seeds, steps=args.steps, workers=args.workers,
               results=args.results)
 
 

@@ -77,28 +77,37 @@ def _run(job: Job) -> str:
     return f"{job.figure} {job.label} seed {job.seed}"
 
 
-def run_sweep(figure: str, seeds: int = 10, steps: int = 30_000, workers: int = 2,
-              results: str | Path = "results", work: str | Path = "runs/reproduce",
-              labels: list[str] | None = None, log=print) -> Path:
-    """Run every (label, seed) of ``figure`` not finished yet, then aggregate."""
-    if figure not in FIGURES:
-        raise ValueError(f"unknown figure {figure!r}; choose one of {sorted(FIGURES)}")
+def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None,
+              workers: int = 2, results: str | Path = "results",
+              work: str | Path = "runs/reproduce", labels: list[str] | None = None,
+              log=print) -> list[Path]:
+    """Run every (figure, label, seed) not finished yet, then aggregate each figure.
+
+    Several figures are interleaved seed by seed, so a sweep cut short has the first seeds of
+    every figure and label. ``steps`` defaults to :data:`DEFAULT_STEPS` per figure.
+    """
+    figures = [figure] if isinstance(figure, str) else list(figure)
+    for fig in figures:
+        if fig not in FIGURES:
+            raise ValueError(f"unknown figure {fig!r}; choose one of {sorted(FIGURES)}")
     labels = labels or list(LABELS)
-    jobs = [Job(figure, label, seed, steps, str(results), str(work))
-            for seed in range(seeds) for label in labels]  # seed-major: partial sweeps balance
+    jobs = [Job(fig, label, seed, steps or DEFAULT_STEPS[fig], str(results), str(work))
+            for seed in range(seeds) for fig in figures for label in labels]
     todo = [job for job in jobs if not _finished(job)]
-    log(f"{figure} ({FIGURES[figure]}): {len(jobs) - len(todo)} of {len(jobs)} runs done, "
+    log(f"{', '.join(figures)}: {len(jobs) - len(todo)} of {len(jobs)} runs done, "
         f"{len(todo)} to run with {workers} worker(s)")
     start = time.perf_counter()
     if todo:
         if workers <= 1:
             for job in todo:
                 log(f"finished {_run(job)}")
+                aggregate(job.figure, results, steps=job.steps)
         else:
             with mp.get_context("spawn").Pool(workers) as pool:
-                for name in pool.imap_unordered(_run, todo):
+                for job, name in zip(todo, pool.imap(_run, todo), strict=True):
                     log(f"finished {name} ({time.perf_counter() - start:.0f} s)")
-    return aggregate(figure, results, steps=steps)
+                    aggregate(job.figure, results, steps=job.steps)
+    return [aggregate(fig, results, steps=steps or DEFAULT_STEPS[fig]) for fig in figures]
 
 
 def _read_runs(folder: Path) -> dict[str, list[list[dict[str, float]]]]:
