@@ -179,6 +179,9 @@ def main() -> None:
     parser.add_argument("--blocks", type=int, default=None,
                         help="blocks of 1e5 cells timed for the factored flat method where "
                              "the grid has more (default 10, 3 with --quick)")
+    parser.add_argument("--json", type=str, default=None,
+                        help="also write the 8-D ratio here (docs/results.md reads "
+                             "results/bench_selection.json)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     min_time = 0.2 if args.quick else 1.0
@@ -217,6 +220,15 @@ def main() -> None:
           f"(numba) {fmt_time(last['gibbs_numba'])} per action; exact flat selection "
           f"{fmt_time(last['flat_factored'])} (factored) -> ratio "
           f"{last['flat_factored'] / last['gibbs_numba']:.3g} x; the paper claims >= 1e4 x.")
+    if args.json:
+        import json
+
+        with open(args.json, "w") as fh:
+            json.dump({"ratio_8d": last["flat_factored"] / last["gibbs_numba"],
+                       "gibbs_8d_s": last["gibbs_numba"], "flat_8d_s": last["flat_factored"],
+                       "sweeps": last["sweeps"], "machine": machine(),
+                       "command": "python benchmarks/bench_selection.py --json "
+                                  "results/bench_selection.json"}, fh, indent=2)
 
 if __name__ == "__main__":
     main()

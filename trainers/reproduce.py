@@ -26,6 +26,7 @@ FIGURES: dict[str, str] = {
 }
 # decision steps per run (see docs/results.md for why these lengths)
 DEFAULT_STEPS: dict[str, int] = {fig: 30_000 for fig in FIGURES}
+TAIL = 5  # windows averaged per run for the end-of-training numbers (5 x 1000 steps)
 # the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
 LABELS: dict[str, tuple[str, float]] = {
     "ngac-0.001": ("ngac", 0.001),
@@ -145,9 +146,12 @@ def aggregate(figure: str, results: str | Path = "results", steps: int | None = 
             steps_axis.append(step)
             means.append(mean)
             stds.append(std)
-        final = [c[n_windows - 1]["avg_reward"] for c in curves]
+        # "end of training": each run's average over its last TAIL windows
+        tail = min(TAIL, n_windows)
+        final = [statistics.fmean(r["avg_reward"] for r in c[n_windows - tail:n_windows])
+                 for c in curves]
         summary[label] = {
-            "runs": len(curves), "final_mean": statistics.fmean(final),
+            "runs": len(curves), "tail_windows": tail, "final_mean": statistics.fmean(final),
             "final_std": statistics.pstdev(final) if len(final) > 1 else 0.0,
             "steps": steps_axis[-1] if steps_axis else 0,
             "run_seconds": sum(c[-1]["seconds"] for c in curves),

@@ -1,0 +1,200 @@
+"""Write docs/results.md from the committed results: our figures beside the paper's statements,
+and each claim of DESIGN.md answered yes or no with the numbers.
+
+Run ``python -m rrcc_torch.trainers.report`` after a sweep; every number on the page comes from
+``results/`` (and ``results/bench_selection.json`` for the sampling-cost claim).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+from rrcc_torch.trainers.reproduce import FIGURES, LABELS, aggregate
+
+__all__ = ["write_report"]
+
+PAPER = {
+    "fig7": "Q-learning outperforms NGAC when the spaces are small (one leg).",
+    "fig8": "NGAC improves as the state-action space grows (two legs).",
+    "fig9": "NGAC improves further (three legs); NGAC's spread is larger than Q-learning's.",
+    "fig10": "NGAC best in the largest crawler (four legs); Q-learning not much different from "
+             "the small spaces.",
+    "fig13": "NGAC is comparable to Q-learning on the 4-link arm.",
+    "fig14": "NGAC is fairly good on the 8-link arm; its spread is larger in all cases.",
+}
+NGAC = [label for label in LABELS if label.startswith("ngac")]
+TIE = 0.002  # distinction rates this close count as a tie (the sampling error of 10^4 pairs)
+
+
+def _load(results: Path, figure: str) -> dict | None:
+    path = results / f"{figure}.json"
+    if not path.is_file():
+        return None
+    data = json.loads(path.read_text())
+    return data if data.get("labels") else None
+
+
+def _fmt(entry: dict) -> str:
+    return f"{entry['final_mean']:.3f} ± {entry['final_std']:.3f}"
+
+
+def _best_ngac(labels: dict) -> tuple[str, dict] | None:
+    present = [(lb, labels[lb]) for lb in NGAC if lb in labels]
+    return max(present, key=lambda kv: kv[1]["final_mean"]) if present else None
+
+
+def _runs_note(data: dict) -> str:
+    counts = sorted({e["runs"] for e in data["labels"].values()})
+    return f"n = {'/'.join(map(str, counts))} run(s) per learner"
+
+
+def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
+    if data is None:
+        return "not run yet", ""
+    labels = data["labels"]
+    best = _best_ngac(labels)
+    if best is None or "qlearning" not in labels:
+        return "not run yet", ""
+    name, ngac = best
+    q = labels["qlearning"]
+    ngac_wins = ngac["final_mean"] > q["final_mean"]
+    answer = "yes" if ngac_wins == ngac_should_win else "no"
+    gap = abs(ngac["final_mean"] - q["final_mean"])
+    spread = max(ngac["final_std"], q["final_std"])
+    clear = "clear" if gap > spread else "within one std"
+    detail = (f"best NGAC ({name}) {_fmt(ngac)} vs Q-learning {_fmt(q)} "
+              f"({clear}; {_runs_note(data)})")
+    return answer, detail
+
+
+def _fig2_claim(results: Path) -> tuple[str, str]:
+    path = results / "fig2.csv"
+    if not path.is_file():
+        return "not run yet", ""
+    rows = list(csv.DictReader(path.open()))
+    parts, answers = [], []
+    for dim in ("2", "8"):
+        grid = {r["n_features"]: float(r["mean"]) for r in rows
+                if r["dim"] == dim and r["method"] == "grid"}
+        rand = {r["n_features"]: float(r["mean"]) for r in rows
+                if r["dim"] == dim and r["method"] == "random"}
+        shared = [n for n in grid if n in rand]
+        wins = sum(rand[n] > grid[n] + TIE for n in shared)
+        losses = sum(rand[n] < grid[n] - TIE for n in shared)
+        ties = len(shared) - wins - losses
+        answers.append(losses == 0 and wins > 0)
+        parts.append(f"{dim}-D: random better at {wins}, tied at {ties}, worse at {losses} of "
+                     f"{len(shared)} equal feature counts")
+    return ("yes" if all(answers) else "no"), "; ".join(parts)
+
+
+def _dimension_claim(results: Path) -> tuple[str, str]:
+    crawler = [_load(results, f) for f in ("fig7", "fig8", "fig9", "fig10")]
+    if any(d is None for d in crawler):
+        return "not run yet", "needs Fig. 7-10"
+    ngac = [_best_ngac(d["labels"])[1]["final_mean"] for d in crawler]
+    q = [d["labels"]["qlearning"]["final_mean"] for d in crawler]
+    ngac_up = ngac[-1] > ngac[0] and ngac[2] > ngac[0]
+    q_flat = not (q[-1] > q[0] and q[2] > q[0])
+    detail = (f"best NGAC at 1-4 legs: {', '.join(f'{v:.3f}' for v in ngac)}; "
+              f"Q-learning: {', '.join(f'{v:.3f}' for v in q)}")
+    return ("yes" if ngac_up and q_flat else "no"), detail
+
+
+def _spread_claim(results: Path) -> tuple[str, str]:
+    figures = [f for f in FIGURES if _load(results, f) is not None]
+    if not figures:
+        return "not run yet", ""
+    larger = []
+    for f in figures:
+        labels = _load(results, f)["labels"]
+        best = _best_ngac(labels)
+        if best and "qlearning" in labels:
+            larger.append((f, best[1]["final_std"] > labels["qlearning"]["final_std"]))
+    count = sum(flag for _, flag in larger)
+    detail = (f"NGAC's std over runs larger in {count} of {len(larger)} figures "
+              f"({', '.join(f for f, flag in larger if flag) or 'none'})")
+    return ("yes" if larger and count == len(larger) else "no"), detail
+
+
+def _selection_claim(results: Path) -> tuple[str, str]:
+    path = results / "bench_selection.json"
+    if not path.is_file():
+        return "not measured", "run benchmarks/bench_selection.py"
+    data = json.loads(path.read_text())
+    ratio = float(data["ratio_8d"])
+    return ("yes" if ratio >= 1e4 else "no"), f"flat / Gibbs cost at 8-D × 10 cells: {ratio:.3g}×"
+
+
+def write_report(results: str | Path = "results", out: str | Path = "docs/results.md",
+                 refresh: bool = True) -> Path:
+    """Aggregate the finished runs (``refresh``) and write the results page."""
+    results, out = Path(results), Path(out)
+    if refresh:
+        for figure in FIGURES:
+            if (results / figure / "runs").is_dir():
+                aggregate(figure, results)
+    lines = [
+        "# Results",
+        "",
+        "Generated by `python -m rrcc_torch.trainers.report` from `results/` (do not edit by "
+        "hand). Curves: average reward per decision step over windows of 1000 steps, mean ± std "
+        "over runs; *end of training* is each run's average over its last 5 windows, then "
+        "mean ± std over runs. Sweeps: `rrcc reproduce curves --seeds 10 --workers 2` "
+        "(resumable; the page states how many runs have finished).",
+        "",
+        "## Claims",
+        "",
+        "| claim (DESIGN.md) | reproduced? | numbers |",
+        "| --- | --- | --- |",
+    ]
+    claims = [
+        ("random coding distinguishes nearby inputs better than a grid (Fig. 2)",
+         _fig2_claim(results)),
+        ("Q-learning wins with 1 leg (Fig. 7)", _wins(_load(results, "fig7"), False)),
+        ("NGAC wins with 3 legs (Fig. 9)", _wins(_load(results, "fig9"), True)),
+        ("NGAC wins with 4 legs (Fig. 10)", _wins(_load(results, "fig10"), True)),
+        ("NGAC wins with 8 links (Fig. 14)", _wins(_load(results, "fig14"), True)),
+        ("NGAC improves with dimension while Q-learning does not (Fig. 7-10)",
+         _dimension_claim(results)),
+        ("NGAC's spread is larger", _spread_claim(results)),
+        ("Gibbs sampling costs ≥ 10⁴ × less than flat selection at 8-D × 10 cells",
+         _selection_claim(results)),
+    ]
+    for claim, (answer, detail) in claims:
+        lines.append(f"| {claim} | **{answer}** | {detail} |")
+    lines += ["", "## Fig. 2: distinction rate", "",
+              "![Fig. 2](../results/fig2.png)", ""]
+    for figure, task in FIGURES.items():
+        data = _load(results, figure)
+        lines += [f"## {figure}: {task}", "", f"Paper: {PAPER[figure]}", ""]
+        if data is None:
+            lines += ["Not run yet.", ""]
+            continue
+        lines += [f"![{figure}](../results/{figure}.png)", "",
+                  "| learner | runs | steps | end of training | run time (s, summed) |",
+                  "| --- | ---: | ---: | ---: | ---: |"]
+        for label, entry in data["labels"].items():
+            lines.append(f"| {label} | {entry['runs']} | {int(entry['steps'])} | {_fmt(entry)} "
+                         f"| {entry['run_seconds']:.0f} |")
+        total = sum(e["run_seconds"] for e in data["labels"].values())
+        lines += ["", f"Summed run time of the finished runs: {total / 3600:.2f} h of one core.",
+                  ""]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, default=Path("results"))
+    parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    args = parser.parse_args(argv)
+    print(f"wrote {write_report(args.results, args.out)}")
+
+
+if __name__ == "__main__":
+    main()
