@@ -25,11 +25,14 @@ class Transition(NamedTuple):
     reward: torch.Tensor  # [B]
     bootstrap: torch.Tensor  # [B] float: 0 where the episode terminated, else 1
 
-    def outer_update(self, target: torch.Tensor, coef: torch.Tensor) -> torch.Tensor:
+    def outer_update(self, target: torch.Tensor, coef: torch.Tensor, inplace: bool = False
+                     ) -> torch.Tensor:
         """``target + Σ_b coef_b F(s_b) G(a_b)ᵀ`` (each active pair of transition ``b`` moves by
         ``coef_b``), as one dense rank-B update; ``target`` is ``[2T_s, 2T_a]``."""
         f = _indicator(self.state_idx, target.shape[0])
         g = _indicator(self.action_idx, target.shape[1])
+        if inplace:
+            return target.addmm_((f * coef[:, None]).T, g)
         return torch.addmm(target, (f * coef[:, None]).T, g)
 
 

@@ -106,6 +106,7 @@ class GibbsSampler(nn.Module):
         self.register_buffer("inside_table", (1 - outside).float(), persistent=False)
         mask = torch.where(cell[None, :] < cells[:, None], 0.0, float("-inf"))
         self.register_buffer("cell_mask", mask, persistent=False)
+        self._grid_features: torch.Tensor | None = None  # exact methods: built on first use
 
     # ------------------------------------------------------------------ helpers
     def uniform_cells(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -231,8 +232,9 @@ class GibbsSampler(nn.Module):
 
     def exact_logits(self, v: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
         """Unnormalised log-probabilities of every grid cell, ``[B, C]`` (Eq. 4)."""
-        g = self.active(self.grid()).to(v.dtype)  # [C, T]
-        return (v @ g.T) * scale[:, None]
+        if self._grid_features is None:
+            self._grid_features = self.active(self.grid()).to(torch.float32)  # [C, T], cached
+        return (v @ self._grid_features.to(v.dtype).T) * scale[:, None]
 
     def exact_probs(self, v: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
         """The exact Boltzmann distribution over the flat grid, ``[B, C]`` (Eq. 4)."""

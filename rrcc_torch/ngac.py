@@ -93,12 +93,13 @@ class NGACLoss(LinearTDLoss):
         target = tr.reward + self.gamma * tr.bootstrap * next_value
         return value, target, self.advantage(tr.state_idx, tr.action_idx)
 
-    def _advantage_step(self, tr: Transition, td_error: torch.Tensor, adv: torch.Tensor
-                        ) -> torch.Tensor:
+    def _advantage_step(self, tr: Transition, td_error: torch.Tensor, adv: torch.Tensor,
+                        inplace: bool = False) -> torch.Tensor:
         """``w_new``: ``w`` after the SGD step of lr ``alpha`` on ``loss_advantage`` (step 4)."""
         n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
         per_pair = self.alpha * self._advantage_scale / (n_s * n_a) * (td_error - adv.detach())
-        return tr.outer_update(self.advantage_weights.detach(), per_pair / td_error.shape[0])
+        return tr.outer_update(self.advantage_weights.detach(), per_pair / td_error.shape[0],
+                               inplace=inplace)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tr = self.transition(tensordict)
@@ -141,7 +142,7 @@ class NGACLoss(LinearTDLoss):
         self.critic_weights.index_put_(
             (tr.state_idx.flatten(),), critic_step.repeat_interleave(n_s), accumulate=True
         )
-        self.advantage_weights.copy_(self._advantage_step(tr, td_error, adv))
+        self._advantage_step(tr, td_error, adv, inplace=True)
         self.actor_network.theta.add_(self.advantage_weights, alpha=float(alpha_p))
         return TensorDict(
             {"td_error": td_error.mean(), "advantage": adv.mean(), "state_value": value.mean()},

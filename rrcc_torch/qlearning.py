@@ -102,6 +102,5 @@ class QLearningLoss(LinearTDLoss):
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]
         per_pair = self.alpha * self._scale / (n_s * n_a) * (target - q) / batch
-        theta = self.actor_network.theta
-        theta.copy_(tr.outer_update(theta, per_pair))
+        tr.outer_update(self.actor_network.theta, per_pair, inplace=True)
         return TensorDict({"td_error": (target - q).mean(), "q_value": q.mean()}, batch_size=[])
