@@ -117,3 +117,17 @@ def test_policy_and_loss_run_inside_torchrl_trainer(tmp_path):
                       save_trainer_file=tmp_path / "trainer.pt")
     trainer.train()
     assert policy.theta.abs().sum() > 0
+
+
+def test_default_crawler_1_training_ends_clearly_above_the_random_policy():
+    from rrcc_torch.trainers.cli import DEFAULT_STEPS, DEFAULT_TASK
+    from rrcc_torch.trainers.evaluate import average_reward
+    from rrcc_torch.trainers.tasks import get_task
+
+    assert DEFAULT_TASK == "crawler-1"
+    result = train(task=DEFAULT_TASK, algo="ngac", steps=DEFAULT_STEPS, seed=0)
+    env = get_task(DEFAULT_TASK).env(0)
+    random = average_reward(env, None, steps=2000)
+    env.close()
+    assert abs(random) < 0.1  # the random policy does not drift (cm per step)
+    assert result.curve[-1]["avg_reward"] > random + 0.15

@@ -17,7 +17,7 @@ from rrcc_torch.trainers.tasks import TASKS
 
 __all__ = ["main"]
 
-DEFAULT_TASK, DEFAULT_STEPS = "crawler-1", 10_000  # bare `rrcc train`: about a minute or two
+DEFAULT_TASK, DEFAULT_STEPS = "crawler-1", 15_000  # bare `rrcc train`: about a minute
 FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig13", "fig14", "curves"]
 
 

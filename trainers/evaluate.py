@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import torch
@@ -13,7 +14,8 @@ from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_ty
 
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
-__all__ = ["PRETRAINED_DIR", "average_reward", "load_policy", "load_pretrained", "pretrained_names"]
+__all__ = ["PRETRAINED_DIR", "average_reward", "load_policy", "load_pretrained",
+           "pretrained_manifest", "pretrained_names"]
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
@@ -41,7 +43,8 @@ def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
 
 
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
-    """A shipped policy by task (``"crawler-4"``: its best algorithm) or ``"<task>-<algo>"``.
+    """A shipped policy by task (``"crawler-4"``: the algorithm that trained best) or by
+    ``"<task>-<algo>"``.
 
     Example:
         >>> from rrcc_torch.trainers import load_pretrained, pretrained_names
@@ -53,8 +56,15 @@ def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
         matches = [n for n in names if n.rsplit("-", 1)[0] == name]
         if not matches:
             raise ValueError(f"no pretrained policy {name!r}; shipped: {names}")
-        name = "-".join([name, "ngac"]) if f"{name}-ngac" in matches else matches[0]
+        manifest = pretrained_manifest()
+        name = max(matches, key=lambda n: manifest.get(n, {}).get("train_end_reward", 0.0))
     return load_policy(PRETRAINED_DIR / f"{name}.pt")[0]
+
+
+def pretrained_manifest() -> dict:
+    """Where each shipped policy came from and how it evaluated (``manifest.json``)."""
+    path = PRETRAINED_DIR / "manifest.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False) -> float:
