@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import torch
+
 from rrcc_torch.envs import ArmEnv, CrawlerEnv
 
 VARIANTS = [("crawler", 1), ("crawler", 2), ("crawler", 3), ("crawler", 4), ("arm", 4), ("arm", 8)]

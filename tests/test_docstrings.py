@@ -8,12 +8,16 @@ import pkgutil
 import pytest
 
 import rrcc_torch
+import rrcc_torch.envs
+import rrcc_torch.trainers
 
 
 def _modules():
-    names = [rrcc_torch.__name__]
-    for info in pkgutil.walk_packages(rrcc_torch.__path__, prefix="rrcc_torch."):
-        names.append(info.name)
+    names = []
+    for package in (rrcc_torch, rrcc_torch.envs, rrcc_torch.trainers):
+        names.append(package.__name__)
+        for info in pkgutil.walk_packages(package.__path__, prefix=package.__name__ + "."):
+            names.append(info.name)
     return sorted(set(names))
 
 

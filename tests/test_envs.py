@@ -11,11 +11,12 @@ import pybullet as p
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
-from rrcc_torch.envs import ArmEnv, CrawlerEnv
-from rrcc_torch.envs._urdf import ASSETS, COMMITTED, asset_name, render_text
 from torchrl.data import Binary, Bounded
 from torchrl.envs import GymEnv, SerialEnv
 from torchrl.envs.utils import check_env_specs
+
+from rrcc_torch.envs import ArmEnv, CrawlerEnv
+from rrcc_torch.envs._urdf import ASSETS, COMMITTED, asset_name, render_text
 
 VARIANTS = [("crawler", n) for n in (1, 2, 3, 4)] + [("arm", 4), ("arm", 8)]
 

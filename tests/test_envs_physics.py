@@ -8,6 +8,7 @@ import numpy as np
 import pybullet as p
 import pytest
 import torch
+
 from rrcc_torch.envs import ArmEnv, CrawlerEnv
 from rrcc_torch.envs.arm import ArmSim, arm_keyposes
 from rrcc_torch.envs.crawler import CrawlerSim

@@ -15,10 +15,10 @@ import doctest
 
 import pytest
 import torch
-from rrcc_torch.trainers import fig2
-from rrcc_torch.trainers.fig2 import distinction_rate, draw_pairs, features_differ, run_fig2
 
 from rrcc_torch import RectangularCoarseCoding, RegularGridCoding
+from rrcc_torch.trainers import fig2
+from rrcc_torch.trainers.fig2 import distinction_rate, draw_pairs, features_differ, run_fig2
 
 PAIRS = 3000
 

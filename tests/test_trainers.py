@@ -5,6 +5,7 @@ import sys
 
 import pytest
 import torch
+
 from rrcc_torch.trainers import CheckpointError, load_checkpoint, train
 from rrcc_torch.trainers.cli import main as cli_main
 

@@ -15,7 +15,19 @@ _REQUIRED = ("format", "config", "step", "loss")
 
 
 class CheckpointError(ValueError):
-    """A file that is not a usable checkpoint: corrupt, truncated, or for another task."""
+    """A file that is not a usable checkpoint: corrupt, truncated, or for another task.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> from rrcc_torch.trainers import CheckpointError, load_checkpoint
+        >>> bad = pathlib.Path(tempfile.mkdtemp()) / "bad.pt"
+        >>> _ = bad.write_bytes(b"not a checkpoint")
+        >>> try:
+        ...     load_checkpoint(bad)
+        ... except CheckpointError as err:
+        ...     print("corrupt" in str(err))
+        True
+    """
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:

@@ -77,6 +77,7 @@ def _policy_and_task(name: str):
 
 def _train(args: argparse.Namespace) -> None:
     import torch
+
     from rrcc_torch.trainers.online import train
     from rrcc_torch.trainers.plots import plot_curve
 

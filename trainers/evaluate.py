@@ -6,13 +6,13 @@ import json
 from pathlib import Path
 
 import torch
-from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
-from rrcc_torch.trainers.online import make_agent
-from rrcc_torch.trainers.tasks import Task, get_task
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
 from rrcc_torch.policy import GibbsBoltzmannPolicy
+from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
+from rrcc_torch.trainers.online import make_agent
+from rrcc_torch.trainers.tasks import Task, get_task
 
 __all__ = ["PRETRAINED_DIR", "average_reward", "load_policy", "load_pretrained",
            "pretrained_manifest", "pretrained_names"]

@@ -19,14 +19,14 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
-from rrcc_torch.trainers.tasks import Task, get_task
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
+from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
+from rrcc_torch.trainers.tasks import Task, get_task
 
 __all__ = ["ALGOS", "TrainConfig", "TrainResult", "make_agent", "train"]
 
@@ -37,7 +37,14 @@ CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
 
 @dataclass
 class TrainConfig:
-    """Everything that defines a run (saved in its checkpoints)."""
+    """Everything that defines a run (saved in its checkpoints).
+
+    Example:
+        >>> from rrcc_torch.trainers import TrainConfig, train
+        >>> config = TrainConfig(task="target-2", algo="qlearning", steps=100, window=50)
+        >>> len(train(config).curve)
+        2
+    """
 
     task: str = "crawler-2"
     algo: str = "ngac"
@@ -60,6 +67,15 @@ class TrainConfig:
 
 @dataclass
 class TrainResult:
+    """What :func:`train` returns: the config, the curve, the trained policy and loss.
+
+    Example:
+        >>> from rrcc_torch.trainers import train
+        >>> result = train(task="target-2", steps=100, window=100)
+        >>> result.curve[0]["step"], type(result.policy).__name__
+        (100.0, 'GibbsBoltzmannPolicy')
+    """
+
     config: TrainConfig
     curve: list[dict[str, float]]  # one row per window
     policy: GibbsBoltzmannPolicy

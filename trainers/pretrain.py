@@ -17,6 +17,7 @@ import statistics
 from pathlib import Path
 
 import torch
+
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, TAIL

@@ -65,6 +65,7 @@ def _finished(job: Job) -> bool:
 
 def _run(job: Job) -> str:
     import torch
+
     from rrcc_torch.trainers.online import train
 
     torch.set_num_threads(1)

@@ -12,7 +12,18 @@ __all__ = ["TASKS", "Task", "get_task"]
 
 @dataclass(frozen=True)
 class Task:
-    """A named environment with the paper's grid resolution for it (DESIGN D9)."""
+    """A named environment with the paper's grid resolution for it (DESIGN D9).
+
+    Example:
+        >>> from rrcc_torch.trainers import get_task
+        >>> task = get_task("crawler-4")
+        >>> task.cells, task.figure
+        (10, 'fig10')
+        >>> env = task.env(seed=0)
+        >>> env.action_spec.shape
+        torch.Size([8])
+        >>> env.close()
+    """
 
     name: str
     make_env: Callable[[int | None], EnvBase]
