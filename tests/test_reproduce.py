@@ -1,0 +1,60 @@
+"""Sweeps resume and skip finished runs; aggregation and the results page's claim logic."""
+
+import csv
+import json
+
+from rrcc_torch.trainers.report import write_report
+from rrcc_torch.trainers.reproduce import aggregate, run_sweep
+
+
+def _write_run(folder, label, seed, values):
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / f"{label}_seed{seed}.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=["step", "avg_reward", "td_error", "seconds"])
+        writer.writeheader()
+        for i, v in enumerate(values):
+            writer.writerow({"step": 1000 * (i + 1), "avg_reward": v, "td_error": 0.0,
+                             "seconds": 10.0 * (i + 1)})
+
+
+def test_sweep_writes_finished_runs_and_a_rerun_skips_them(tmp_path):
+    where = {"results": tmp_path / "results", "work": tmp_path / "work"}
+    lines: list[str] = []
+    run_sweep("fig13", seeds=1, steps=1000, workers=1, labels=["ngac-0.001", "qlearning"],
+              log=lines.append, **where)
+    runs = sorted(p.name for p in (tmp_path / "results" / "fig13" / "runs").iterdir())
+    assert runs == ["ngac-0.001_seed0.csv", "qlearning_seed0.csv"]
+    assert (tmp_path / "results" / "fig13.png").is_file()
+    lines.clear()
+    run_sweep("fig13", seeds=1, steps=1000, workers=1, labels=["ngac-0.001", "qlearning"],
+              log=lines.append, **where)
+    assert lines == ["fig13: 2 of 2 runs done, 0 to run with 1 worker(s)"]
+
+
+def test_aggregate_gives_mean_and_std_over_runs_and_the_tail_average(tmp_path):
+    runs = tmp_path / "fig7" / "runs"
+    _write_run(runs, "qlearning", 0, [0.0] * 5 + [1.0] * 5)
+    _write_run(runs, "qlearning", 1, [0.0] * 5 + [3.0] * 5)
+    aggregate("fig7", tmp_path)
+    summary = json.loads((tmp_path / "fig7.json").read_text())["labels"]["qlearning"]
+    assert summary["runs"] == 2 and summary["final_mean"] == 2.0 and summary["final_std"] == 1.0
+    rows = list(csv.DictReader((tmp_path / "fig7.csv").open()))
+    assert rows[-1]["mean"] == "2.0" and rows[-1]["std"] == "1.0"
+
+
+def test_claims_are_answered_from_the_numbers(tmp_path):
+    for figure, ngac, q in [("fig7", 1.0, 2.0), ("fig8", 1.5, 2.0), ("fig9", 3.0, 2.0),
+                            ("fig10", 4.0, 2.0), ("fig14", 0.1, 0.2)]:
+        runs = tmp_path / figure / "runs"
+        for seed, jitter in enumerate([-0.5, 0.5]):
+            _write_run(runs, "ngac-0.001", seed, [ngac + jitter] * 5)
+            _write_run(runs, "qlearning", seed, [q + jitter / 10] * 5)
+    out = write_report(tmp_path, tmp_path / "results.md")
+    text = out.read_text()
+    assert "| Q-learning wins with 1 leg (Fig. 7) | **yes** |" in text
+    assert "| NGAC wins with 4 legs (Fig. 10) | **yes** |" in text
+    assert "| NGAC wins with 8 links (Fig. 14) | **no** |" in text
+    assert "| NGAC improves with dimension while Q-learning does not (Fig. 7-10) | **yes** |" \
+        in text
+    assert "| NGAC's spread is larger | **yes** |" in text
+    assert "Not run yet." in text  # fig13 has no runs
