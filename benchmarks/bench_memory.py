@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import torch
+
 from rrcc_torch.trainers import train
 
 STATUS = Path("/proc/self/status")

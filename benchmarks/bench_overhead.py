@@ -33,11 +33,12 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector, RandomPolicy
+
 from rrcc_torch.trainers import train
 from rrcc_torch.trainers.online import make_agent
 from rrcc_torch.trainers.tasks import get_task
-from tensordict import TensorDictBase
-from torchrl.collectors import Collector, RandomPolicy
 
 ALGOS = ("ngac", "qlearning")
 ALPHA_P = 0.001  # the trainer's default actor step

@@ -31,11 +31,11 @@ import time
 from collections.abc import Callable
 
 import torch
-from rrcc_torch.trainers.tasks import get_task
 from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
 from torchrl.envs import EnvBase, ParallelEnv
 
 from rrcc_torch import GibbsBoltzmannPolicy
+from rrcc_torch.trainers.tasks import get_task
 
 POLICIES = ("random", "gibbs")
 METHODS = ("serial", "ParallelEnv", "MultiSyncCollector")
