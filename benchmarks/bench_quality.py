@@ -20,13 +20,10 @@ Usage: ``python benchmarks/bench_quality.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
-import time
-from collections.abc import Callable
 
 import torch
+from _timing import machine, per_call  # benchmarks/_timing.py
 
 from rrcc_torch import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
@@ -36,31 +33,8 @@ BETAS = [1.0, 2.5, 10.0]
 N_FEATURES = 200
 
 
-def machine() -> str:
-    """One line naming the CPU, cores and torch."""
-    model = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            model = next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{model}, nproc={os.cpu_count()}, torch {torch.__version__} (1 thread)"
 
 
-def per_call(fn: Callable[[], object], min_time: float, repeats: int = 5) -> float:
-    """Median seconds per call over ``repeats`` blocks (after a warm-up call)."""
-    fn()
-    t0 = time.perf_counter()
-    fn()
-    once = max(time.perf_counter() - t0, 1e-7)
-    n = max(1, int(min_time / repeats / once))
-    blocks = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        blocks.append((time.perf_counter() - t0) / n)
-    return statistics.median(blocks)
 
 
 def flat_index(cells: torch.Tensor, n_cells: torch.Tensor) -> torch.Tensor:

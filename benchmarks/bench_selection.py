@@ -29,14 +29,9 @@ Usage: ``python benchmarks/bench_selection.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
-import statistics
-import time
-from collections.abc import Callable
 
-import numba
 import torch
+from _timing import machine, per_call  # benchmarks/_timing.py
 
 from rrcc_torch import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
@@ -45,33 +40,8 @@ CASES = [(2, 100), (4, 10), (6, 10), (8, 10)]  # (action dims D, cells per axis 
 N_FEATURES = 200  # T_a (Sec. 5.1)
 
 
-def machine() -> str:
-    """One line naming the CPU, cores and library versions."""
-    model = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            model = next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return (f"{model}, nproc={os.cpu_count()}, torch {torch.__version__} "
-            f"(threads={torch.get_num_threads()}), numba {numba.__version__}")
 
 
-def per_call(fn: Callable[[], object], min_time: float, repeats: int = 5) -> float:
-    """Median seconds per call of ``fn`` over ``repeats`` blocks of about ``min_time / repeats``
-    seconds each (after one warm-up call)."""
-    fn()
-    t0 = time.perf_counter()
-    fn()
-    once = max(time.perf_counter() - t0, 1e-7)
-    n = max(1, int(min_time / repeats / once))
-    blocks = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        blocks.append((time.perf_counter() - t0) / n)
-    return statistics.median(blocks)
 
 
 def axis_inside(coding: RectangularCoarseCoding, n_cells: int) -> list[torch.Tensor]:
