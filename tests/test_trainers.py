@@ -10,6 +10,7 @@ from rrcc_torch.trainers import CheckpointError, load_checkpoint, train
 from rrcc_torch.trainers.cli import main as cli_main
 
 
+@pytest.mark.timeout(900)
 def test_interrupted_and_resumed_run_ends_with_identical_parameters(tmp_path):
     straight = train(task="crawler-1", algo="ngac", steps=2000, seed=3, checkpoint_every=500,
                      out=tmp_path / "straight")
@@ -120,6 +121,7 @@ def test_policy_and_loss_run_inside_torchrl_trainer(tmp_path):
     assert policy.theta.abs().sum() > 0
 
 
+@pytest.mark.timeout(1200)  # about a minute on a quiet 2-core machine
 def test_default_crawler_1_training_ends_clearly_above_the_random_policy():
     from rrcc_torch.trainers.cli import DEFAULT_STEPS, DEFAULT_TASK
     from rrcc_torch.trainers.evaluate import average_reward
