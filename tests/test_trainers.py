@@ -134,3 +134,19 @@ def test_default_crawler_1_training_ends_clearly_above_the_random_policy():
     env.close()
     assert abs(random) < 0.1  # the random policy does not drift (cm per step)
     assert result.curve[-1]["avg_reward"] > random + 0.15
+
+
+def test_cli_render_writes_a_gif_of_a_trained_policy(tmp_path):
+    from PIL import Image
+
+    train(task="crawler-1", steps=50, seed=0, window=50, out=tmp_path / "run")
+    gif = tmp_path / "gait.gif"
+    cli_main(["render", str(tmp_path / "run" / "checkpoint.pt"), "--gif", str(gif),
+              "--steps", "3"])
+    with Image.open(gif) as image:
+        assert image.n_frames == 4 and image.size[0] > 0
+
+
+def test_cli_eval_rejects_an_unknown_policy_name():
+    with pytest.raises(SystemExit, match="neither a checkpoint file nor a pretrained name"):
+        cli_main(["eval", "no-such-policy"])
