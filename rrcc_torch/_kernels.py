@@ -61,6 +61,35 @@ def _cell_indices(cells, lower, upper, out):  # pragma: no cover - compiled
             out[b, j] = j if inside else j + n_feat
 
 
+def _active_cells(cells, lower, upper, out):  # pragma: no cover - compiled
+    """``out[b, j]`` = rectangle ``j`` contains the input given as grid cells ``cells[b]``."""
+    batch, dim = cells.shape
+    n_feat = lower.shape[0]
+    for b in range(batch):
+        for j in range(n_feat):
+            inside = True
+            for i in range(dim):
+                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
+                    inside = False
+                    break
+            out[b, j] = inside
+
+
+def _outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
+    """``out[b, j]``: on how many axes ``cells[b]`` lies outside rectangle ``j``; the last
+    column (the sampler's dummy rectangle) is 0."""
+    batch, dim = cells.shape
+    n_feat = lower.shape[0]
+    for b in range(batch):
+        for j in range(n_feat):
+            count = 0
+            for i in range(dim):
+                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
+                    count += 1
+            out[b, j] = count
+        out[b, n_feat] = 0
+
+
 def _scan(cells, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise, sweeps,
           greedy):  # pragma: no cover - compiled
     batch, dim = cells.shape
@@ -112,5 +141,6 @@ def _scan(cells, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise
 if AVAILABLE:
     _jit = numba.njit(cache=True, nogil=True)
     grid_indices, cell_indices, scan = _jit(_grid_indices), _jit(_cell_indices), _jit(_scan)
+    active_cells, outside_counts = _jit(_active_cells), _jit(_outside_counts)
 else:  # pragma: no cover
-    grid_indices = cell_indices = scan = None
+    grid_indices = cell_indices = scan = active_cells = outside_counts = None

@@ -187,6 +187,15 @@ class RectangularCoarseCoding(_GridCoding):
 
     def active_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
         """``f_j`` for inputs given as grid cells ``[*B, d]`` (long): ``[*B, T]`` bool."""
+        if _kernels.AVAILABLE and cells.device.type == "cpu":
+            flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
+            out = torch.empty(flat.shape[0], self.n_features, dtype=torch.bool)
+            _kernels.active_cells(flat.numpy(), self.lower.numpy(), self.upper.numpy(),
+                                  out.numpy())
+            return out.reshape(*cells.shape[:-1], self.n_features)
+        return self._active_from_cells_torch(cells)
+
+    def _active_from_cells_torch(self, cells: torch.Tensor) -> torch.Tensor:
         c = cells.unsqueeze(-2)  # [*B, 1, d]
         return ((self.lower <= c) & (c < self.upper)).all(-1)
 

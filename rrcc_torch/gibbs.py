@@ -126,8 +126,13 @@ class GibbsSampler(nn.Module):
         return (g * v).sum(-1)
 
     def _outside_counts(self, cells: torch.Tensor) -> torch.Tensor:
-        c = cells.unsqueeze(-2)  # [B, 1, D]
         coding = self.coding
+        if self.backend == "numba":
+            out = torch.empty(cells.shape[0], coding.n_features + 1, dtype=torch.long)
+            _kernels.outside_counts(cells.numpy(), coding.lower.numpy(), coding.upper.numpy(),
+                                    out.numpy())
+            return out
+        c = cells.unsqueeze(-2)  # [B, 1, D]
         out = (c < coding.lower) | (c >= coding.upper)  # [B, T, D]
         counts = out.sum(-1)
         return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)  # + dummy

@@ -162,8 +162,9 @@ def test_compiled_and_torch_paths_give_the_same_indices_even_on_grid_lines():
     )
     on_lines = coding.low + cells / coding.scale
     x = torch.cat([coding.low + x * (coding.high - coding.low), on_lines])
-    reference = coding.indices_from_active(coding.active(x))
-    assert torch.equal(coding(x), reference)
     c = coding.cell_index(x)
-    assert torch.equal(coding.indices_from_cells(c), coding.indices_from_active(
-        coding.active_from_cells(c)))
+    torch_active = coding._active_from_cells_torch(c)  # the uncompiled reference
+    assert torch.equal(coding.active_from_cells(c), torch_active)
+    reference = coding.indices_from_active(torch_active)
+    assert torch.equal(coding(x), reference)
+    assert torch.equal(coding.indices_from_cells(c), reference)

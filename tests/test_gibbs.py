@@ -120,3 +120,11 @@ def test_numba_and_torch_backends_give_identical_samples_and_maximisers(dim, cel
     assert torch.equal(a, b)
     starts = ref.uniform_cells(300).reshape(100, 3, dim)
     assert torch.equal(fast.ascend(v, starts)[0], ref.ascend(v, starts)[0])
+
+
+@pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
+def test_compiled_outside_counts_match_the_torch_ones():
+    coding = RectangularCoarseCoding([-1.0] * 5, [1.0] * 5, 200, cells=7, seed=3)
+    fast, ref = GibbsSampler(coding, backend="numba"), GibbsSampler(coding, backend="torch")
+    cells = ref.uniform_cells(300)
+    assert torch.equal(fast._outside_counts(cells), ref._outside_counts(cells))
