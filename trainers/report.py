@@ -93,8 +93,9 @@ def _fig2_claim(results: Path) -> tuple[str, str]:
 
 def _dimension_claim(results: Path) -> tuple[str, str]:
     crawler = [_load(results, f) for f in ("fig7", "fig8", "fig9", "fig10")]
-    if any(d is None for d in crawler):
-        return "not run yet", "needs Fig. 7-10"
+    if any(d is None or "qlearning" not in d["labels"] or _best_ngac(d["labels"]) is None
+           for d in crawler):
+        return "not run yet", "needs NGAC and Q-learning runs of Fig. 7-10"
     ngac = [_best_ngac(d["labels"])[1]["final_mean"] for d in crawler]
     q = [d["labels"]["qlearning"]["final_mean"] for d in crawler]
     ngac_up = ngac[-1] > ngac[0] and ngac[2] > ngac[0]
