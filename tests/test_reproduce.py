@@ -54,6 +54,7 @@ def test_claims_are_answered_from_the_numbers(tmp_path):
     assert "| Q-learning wins with 1 leg (Fig. 7) | **yes** |" in text
     assert "| NGAC wins with 4 legs (Fig. 10) | **yes** |" in text
     assert "| NGAC wins with 8 links (Fig. 14) | **no** |" in text
+    assert "gap larger than the std" in text
     assert "| NGAC improves with dimension while Q-learning does not (Fig. 7-10) | **yes** |" \
         in text
     assert "| NGAC's spread is larger | **yes** |" in text

@@ -64,7 +64,10 @@ def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
     answer = "yes" if ngac_wins == ngac_should_win else "no"
     gap = abs(ngac["final_mean"] - q["final_mean"])
     spread = max(ngac["final_std"], q["final_std"])
-    clear = "clear" if gap > spread else "within one std"
+    if min(ngac["runs"], q["runs"]) < 2:
+        answer, clear = f"{answer} (tentative)", "one run each, no spread yet"
+    else:
+        clear = "gap larger than the std" if gap > spread else "gap within one std"
     detail = (f"best NGAC ({name}) {_fmt(ngac)} vs Q-learning {_fmt(q)} "
               f"({clear}; {_runs_note(data)})")
     return answer, detail
@@ -102,7 +105,10 @@ def _dimension_claim(results: Path) -> tuple[str, str]:
     q_flat = not (q[-1] > q[0] and q[2] > q[0])
     detail = (f"best NGAC at 1-4 legs: {', '.join(f'{v:.3f}' for v in ngac)}; "
               f"Q-learning: {', '.join(f'{v:.3f}' for v in q)}")
-    return ("yes" if ngac_up and q_flat else "no"), detail
+    answer = "yes" if ngac_up and q_flat else "no"
+    if any(min(e["runs"] for e in d["labels"].values()) < 2 for d in crawler):
+        answer += " (tentative)"
+    return answer, detail
 
 
 def _spread_claim(results: Path) -> tuple[str, str]:
@@ -113,8 +119,11 @@ def _spread_claim(results: Path) -> tuple[str, str]:
     for f in figures:
         labels = _load(results, f)["labels"]
         best = _best_ngac(labels)
-        if best and "qlearning" in labels:
+        if best and "qlearning" in labels and min(best[1]["runs"],
+                                                   labels["qlearning"]["runs"]) >= 2:
             larger.append((f, best[1]["final_std"] > labels["qlearning"]["final_std"]))
+    if not larger:
+        return "not run yet", "needs at least 2 runs per learner"
     count = sum(flag for _, flag in larger)
     detail = (f"NGAC's std over runs larger in {count} of {len(larger)} figures "
               f"({', '.join(f for f, flag in larger if flag) or 'none'})")
