@@ -25,7 +25,7 @@ FIGURES: dict[str, str] = {
     "fig13": "arm-4", "fig14": "arm-8",
 }
 # decision steps per run (see docs/results.md for why these lengths)
-DEFAULT_STEPS: dict[str, int] = {fig: 30_000 for fig in FIGURES}
+DEFAULT_STEPS: dict[str, int] = {fig: 100_000 for fig in FIGURES}
 TAIL = 5  # windows averaged per run for the end-of-training numbers (5 x 1000 steps)
 # the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
 LABELS: dict[str, tuple[str, float]] = {
