@@ -1,9 +1,11 @@
 """Export pretrained policies from finished sweep runs into the package.
 
-For each task and algorithm, the finished run with the best end-of-training reward (the average
-of its last 5 windows) is exported: the policy's weights and config only (no action log, no
-critic), to ``trainers/pretrained/<task>-<algo>.pt``; ``manifest.json`` records where each came
-from and how it evaluates against a uniform random policy on a fresh seed.
+For each task and algorithm, the sweep run (finished or not: its latest checkpoint) with the best
+end-of-training reward (the average of its last 5 windows so far) is evaluated against a uniform
+random policy on a fresh seed; if it beats random by the margin the tests state (``MARGINS``), its
+policy (weights and config only: no action log, no critic) is exported to
+``trainers/pretrained/<task>-<algo>.pt``. ``manifest.json`` records where each shipped policy came
+from and how it evaluated, and why each task without one has none.
 
     python -m rrcc_torch.trainers.pretrain [--work runs/reproduce] [--eval-steps 1000]
 """
@@ -27,6 +29,14 @@ __all__ = ["EVAL_SEED", "export_best"]
 EVAL_SEED = 2024  # a seed no training run used
 
 
+def beats_random(task: str, trained: float, random: float) -> bool:
+    """The shipping margin: crawler +0.1 cm per step over random (a random policy's 1000-step
+    average stays within about 0.03 cm of 0); arm: twice random's reward and at least 0.01."""
+    if task.startswith("crawler"):
+        return trained > random + 0.1
+    return trained > 2 * random and trained > 0.01
+
+
 def _score(curve: Path) -> float | None:
     rows = list(csv.DictReader(curve.open()))
     if not rows:
@@ -39,7 +49,7 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
     """Export the best finished run per (task, algorithm); returns the manifest."""
     work, out = Path(work), Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    manifest = {}
+    manifest: dict = {"not_shipped": {}}
     for figure, task in FIGURES.items():
         for algo in ("ngac", "qlearning"):
             best = None
@@ -51,21 +61,23 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
                     if not ckpt.is_file():
                         continue
                     payload = load_checkpoint(ckpt, task=task, algo=algo)
-                    if payload["step"] < max(min_steps, payload["config"]["steps"]):
-                        continue  # unfinished
+                    if payload["step"] < min_steps:
+                        continue
                     score = _score(run / "curve.csv")
                     if score is not None and (best is None or score > best[0]):
                         best = (score, run, payload)
+            name = f"{task}-{algo}"
+            target = out / f"{name}.pt"
+            target.unlink(missing_ok=True)
             if best is None:
+                manifest["not_shipped"][name] = "no sweep run yet"
                 continue
             score, run, payload = best
             ngac = manifest.get(f"{task}-ngac")
             if algo == "qlearning" and ngac is not None and score <= ngac["train_end_reward"]:
-                print(f"{task}: Q-learning ({score:.4f}) does not beat NGAC; not shipped")
-                (out / f"{task}-{algo}.pt").unlink(missing_ok=True)
+                manifest["not_shipped"][name] = (f"Q-learning trained worse than NGAC "
+                                                 f"({score:.4f} vs {ngac['train_end_reward']:.4f})")
                 continue
-            name = f"{task}-{algo}"
-            target = out / f"{name}.pt"
             save_checkpoint(target, {
                 "config": payload["config"], "step": payload["step"],
                 "loss": {k: v for k, v in payload["loss"].items()
@@ -80,6 +92,13 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
             env = task_obj.env(EVAL_SEED)
             random = average_reward(env, None, eval_steps)
             env.close()
+            if not beats_random(task, trained, random):
+                target.unlink()
+                manifest["not_shipped"][name] = (
+                    f"best run ({run}, step {payload['step']}) evaluated {trained:.4f} against "
+                    f"random {random:.4f}: below the margin")
+                print(f"{name}: not shipped ({manifest['not_shipped'][name]})")
+                continue
             manifest[name] = {
                 "source": str(run), "train_end_reward": score, "steps": payload["step"],
                 "alpha_p": payload["config"]["alpha_p"], "eval_steps": eval_steps,

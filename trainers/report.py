@@ -151,7 +151,7 @@ def _mean_curves(results: Path, figure: str) -> dict[str, list[tuple[float, floa
 
 
 def write_report(results: str | Path = "results", out: str | Path = "docs/results.md",
-                 refresh: bool = True) -> Path:
+                 refresh: bool = True, readme: str | Path | None = None) -> Path:
     """Aggregate the finished runs (``refresh``) and write the results page."""
     results, out = Path(results), Path(out)
     link = os.path.relpath(results, out.parent)  # image links from the page to the results
@@ -191,6 +191,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     ]
     for claim, (answer, detail) in claims:
         lines.append(f"| {claim} | **{answer}** | {detail} |")
+    claims_table = lines[-(len(claims) + 2):]
     lines += ["", "## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
     for figure, task in FIGURES.items():
@@ -216,15 +217,35 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
                   ""]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
+    if readme is not None:
+        _update_readme(Path(readme), claims_table, os.path.relpath(out, Path(readme).parent),
+                       results)
     return out
+
+
+def _update_readme(readme: Path, claims_table: list[str], page: str, results: Path) -> None:
+    """Replace the README's block between ``<!-- results -->`` and ``<!-- /results -->``."""
+    text = readme.read_text()
+    start, end = "<!-- results -->", "<!-- /results -->"
+    if start not in text or end not in text:
+        return
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    figures = [f for f in ("fig7", "fig10") if (results / f"{f}.png").is_file()]
+    images = [f"![{f}]({os.path.relpath(results / f'{f}.png', readme.parent)})" for f in figures]
+    block = [start, f"From [{page}]({page}) (`python -m rrcc_torch.trainers.report "
+             "--readme README.md`):", "", *claims_table, "", *images, end]
+    readme.write_text(head + "\n".join(block) + tail)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, default=Path("results"))
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also refresh this README's results block (e.g. README.md)")
     args = parser.parse_args(argv)
-    print(f"wrote {write_report(args.results, args.out)}")
+    print(f"wrote {write_report(args.results, args.out, readme=args.readme)}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,46 @@
+"""Every shipped pretrained policy beats a uniform random policy on a fresh seed."""
+
+import pytest
+import torch
+
+from rrcc_torch import GibbsBoltzmannPolicy
+from rrcc_torch.trainers import load_pretrained, pretrained_manifest, pretrained_names
+from rrcc_torch.trainers.evaluate import average_reward
+from rrcc_torch.trainers.pretrain import EVAL_SEED, beats_random
+from rrcc_torch.trainers.tasks import get_task
+
+NAMES = pretrained_names()
+PAPER_TASKS = ["crawler-1", "crawler-2", "crawler-3", "crawler-4", "arm-4", "arm-8"]
+FRESH_SEED = 7777  # neither a training seed nor the manifest's evaluation seed
+assert FRESH_SEED != EVAL_SEED
+
+
+def test_manifest_accounts_for_every_paper_task_and_every_shipped_file():
+    manifest = pretrained_manifest()
+    shipped = {k for k in manifest if k != "not_shipped"}
+    assert shipped == set(NAMES)
+    accounted = shipped | set(manifest.get("not_shipped", {}))
+    assert {f"{t}-ngac" for t in PAPER_TASKS} <= accounted  # shipped, or the reason why not
+    for name in shipped:
+        assert manifest[name]["eval_reward"] > manifest[name]["random_reward"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_policy_beats_uniform_random_by_the_stated_margin(name):
+    policy = load_pretrained(name)
+    assert isinstance(policy, GibbsBoltzmannPolicy)
+    task = get_task(name.rsplit("-", 1)[0])
+    policy.generator.manual_seed(FRESH_SEED)
+    torch.manual_seed(FRESH_SEED)
+    env = task.env(FRESH_SEED)
+    trained = average_reward(env, policy, steps=1000)
+    env.close()
+    env = task.env(FRESH_SEED)
+    random = average_reward(env, None, steps=1000)
+    env.close()
+    assert beats_random(task.name, trained, random), (trained, random)
+
+
+def test_unknown_pretrained_name_lists_what_is_shipped():
+    with pytest.raises(ValueError, match="shipped"):
+        load_pretrained("crawler-9")
