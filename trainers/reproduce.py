@@ -30,9 +30,9 @@ TAIL = 5  # windows averaged per run for the end-of-training numbers (5 x 1000 s
 # the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
 LABELS: dict[str, tuple[str, float]] = {
     "ngac-0.001": ("ngac", 0.001),
+    "qlearning": ("qlearning", 0.001),
     "ngac-0.0005": ("ngac", 0.0005),
     "ngac-0.00025": ("ngac", 0.00025),
-    "qlearning": ("qlearning", 0.001),
 }
 
 
@@ -85,8 +85,9 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
               log=print) -> list[Path]:
     """Run every (figure, label, seed) not finished yet, then aggregate each figure.
 
-    Several figures are interleaved seed by seed, so a sweep cut short has the first seeds of
-    every figure and label. ``steps`` defaults to :data:`DEFAULT_STEPS` per figure.
+    Jobs run seed by seed and, within a seed, learner by learner across the figures (in the
+    order of :data:`LABELS`: the paper's main NGAC step and Q-learning first), so a sweep cut
+    short has the first seeds of every figure. ``steps`` defaults to :data:`DEFAULT_STEPS`.
     """
     figures = [figure] if isinstance(figure, str) else list(figure)
     for fig in figures:
@@ -94,7 +95,7 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
             raise ValueError(f"unknown figure {fig!r}; choose one of {sorted(FIGURES)}")
     labels = labels or list(LABELS)
     jobs = [Job(fig, label, seed, steps or DEFAULT_STEPS[fig], str(results), str(work))
-            for seed in range(seeds) for fig in figures for label in labels]
+            for seed in range(seeds) for label in labels for fig in figures]
     todo = [job for job in jobs if not _finished(job)]
     log(f"{', '.join(figures)}: {len(jobs) - len(todo)} of {len(jobs)} runs done, "
         f"{len(todo)} to run with {workers} worker(s)")
