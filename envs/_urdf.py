@@ -71,7 +71,7 @@ def crawler_urdf(legs: int) -> str:
     parts.append(_tiny_link("root_z"))
     parts.append(
         '  <joint name="slide_x" type="prismatic"><parent link="world"/><child link="root_x"/>'
-        '<axis xyz="1 0 0"/><limit lower="-1000" upper="1000" effort="0" velocity="1000"/>'
+        '<axis xyz="1 0 0"/><limit lower="1" upper="-1" effort="0" velocity="1000"/>'
         "</joint>\n"
         '  <joint name="slide_z" type="prismatic"><parent link="root_x"/><child link="root_z"/>'
         '<axis xyz="0 0 1"/><limit lower="-1" upper="10" effort="0" velocity="1000"/></joint>\n'

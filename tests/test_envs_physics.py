@@ -148,3 +148,21 @@ def test_arm_forward_kinematics_matches_pybullet() -> None:
     tip = sim._link * np.array([np.cos(ang).sum(), np.sin(ang).sum()])
     np.testing.assert_allclose(sim.tip_xy(), tip, atol=1e-6)
     sim.close()
+
+
+def test_crawler_track_has_no_end() -> None:
+    # a good gait covers ~1.6 cm per step: 1000 m within 100k steps; the slide must not stop it
+    import pybullet as p
+
+    from rrcc_torch.envs.scripted import CrawlerGait
+
+    env = CrawlerEnv(legs=2)
+    td = env.reset()
+    sim = env.sim
+    p.resetJointState(sim.robot, 0, 999.9, physicsClientId=sim.client.id)
+    gait = CrawlerGait(2)
+    for _ in range(100):
+        td["action"] = torch.as_tensor(gait(td), dtype=torch.float32)
+        td = env.step(td)["next"]
+    assert sim.body_x() > 1000.1  # the old +-1000 m slide limit stopped it at 1000.0
+    env.close()

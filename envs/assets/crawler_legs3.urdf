@@ -3,7 +3,7 @@
   <link name="world"><inertial><mass value="0.001"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
   <link name="root_x"><inertial><mass value="0.001"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
   <link name="root_z"><inertial><mass value="0.001"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
-  <joint name="slide_x" type="prismatic"><parent link="world"/><child link="root_x"/><axis xyz="1 0 0"/><limit lower="-1000" upper="1000" effort="0" velocity="1000"/></joint>
+  <joint name="slide_x" type="prismatic"><parent link="world"/><child link="root_x"/><axis xyz="1 0 0"/><limit lower="1" upper="-1" effort="0" velocity="1000"/></joint>
   <joint name="slide_z" type="prismatic"><parent link="root_x"/><child link="root_z"/><axis xyz="0 0 1"/><limit lower="-1" upper="10" effort="0" velocity="1000"/></joint>
   <joint name="pitch" type="continuous"><parent link="root_z"/><child link="body"/><axis xyz="0 1 0"/></joint>
   <link name="body"><inertial><origin xyz="0 0 0.0700"/><mass value="0.3"/><inertia ixx="0.0008125" iyy="0.00153" izz="0.0021625" ixy="0" ixz="0" iyz="0"/></inertial>
