@@ -47,20 +47,6 @@ def _grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover 
     return True
 
 
-def _cell_indices(cells, lower, upper, out):  # pragma: no cover - compiled
-    """Active feature indices for inputs given as grid cells ``[B, d]``."""
-    batch, dim = cells.shape
-    n_feat = lower.shape[0]
-    for b in range(batch):
-        for j in range(n_feat):
-            inside = True
-            for i in range(dim):
-                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
-                    inside = False
-                    break
-            out[b, j] = j if inside else j + n_feat
-
-
 def _active_cells(cells, lower, upper, out):  # pragma: no cover - compiled
     """``out[b, j]`` = rectangle ``j`` contains the input given as grid cells ``cells[b]``."""
     batch, dim = cells.shape
@@ -140,7 +126,7 @@ def _scan(cells, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise
 
 if AVAILABLE:
     _jit = numba.njit(cache=True, nogil=True)
-    grid_indices, cell_indices, scan = _jit(_grid_indices), _jit(_cell_indices), _jit(_scan)
-    active_cells, outside_counts = _jit(_active_cells), _jit(_outside_counts)
+    grid_indices, active_cells = _jit(_grid_indices), _jit(_active_cells)
+    outside_counts, scan = _jit(_outside_counts), _jit(_scan)
 else:  # pragma: no cover
-    grid_indices = cell_indices = scan = active_cells = outside_counts = None
+    grid_indices = active_cells = outside_counts = scan = None

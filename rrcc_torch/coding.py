@@ -229,12 +229,7 @@ class RectangularCoarseCoding(_GridCoding):
 
     def indices_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
         """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``."""
-        if not _kernels.AVAILABLE or cells.device.type != "cpu":
-            return self.indices_from_active(self.active_from_cells(cells))
-        flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
-        out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
-        _kernels.cell_indices(flat.numpy(), self.lower.numpy(), self.upper.numpy(), out.numpy())
-        return out.reshape(*cells.shape[:-1], self.n_features)
+        return self.indices_from_active(self.active_from_cells(cells))
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:
         """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32."""
