@@ -26,14 +26,15 @@ def test_interrupted_and_resumed_run_ends_with_identical_parameters(tmp_path):
     assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
 
 
-def test_qlearning_resume_on_the_toy_task_is_exact(tmp_path):
+def test_qlearning_resume_mid_window_is_exact_in_parameters_and_curve(tmp_path):
     a = train(task="target-2", algo="qlearning", steps=600, seed=0, window=100,
               checkpoint_every=100, out=tmp_path / "a")
     train(task="target-2", algo="qlearning", steps=600, seed=0, window=100, checkpoint_every=100,
-          out=tmp_path / "b", stop_after=250)
+          out=tmp_path / "b", stop_after=250)  # stops in the middle of a window
     b = train(task="target-2", algo="qlearning", steps=600, seed=0, window=100,
               checkpoint_every=100, out=tmp_path / "b", resume=True)
     assert torch.equal(a.policy.theta, b.policy.theta)
+    assert [r["avg_reward"] for r in a.curve] == [r["avg_reward"] for r in b.curve]
 
 
 def test_sgd_route_trains_exactly_like_the_in_place_step():

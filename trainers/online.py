@@ -166,6 +166,7 @@ def train(
     actions = torch.zeros(config.steps, policy.action_dim, dtype=torch.int16)  # cells taken
     step, curve, elapsed = 0, [], 0.0
     rng_states = None
+    sums = {"reward": 0.0, "td_error": 0.0}  # of the current, unfinished window
 
     if resume and ckpt_path is not None and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
@@ -178,6 +179,7 @@ def train(
         rng_states = state["rng"]
         step, elapsed = int(state["step"]), float(state["seconds"])
         actions[:step] = state["actions"][:step]
+        sums.update(state.get("window", {}))  # a window cut by the checkpoint goes on
         curve = _read_curve(curve_path, step)
         _replay(env, policy, state["actions"])
 
@@ -189,7 +191,7 @@ def train(
             "loss": loss.state_dict(),
             "optimizer": optimizer.state_dict() if optimizer is not None else None,
             "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
-            "actions": actions[:step].clone(),
+            "actions": actions[:step].clone(), "window": dict(sums),
         })
         _write_curve(curve_path, curve)
 
@@ -202,7 +204,7 @@ def train(
 
         bar = tqdm(total=config.steps, initial=step, desc=f"{config.task} {config.algo}",
                    unit="step")
-    reward_sum, td_sum, start = 0.0, 0.0, time.perf_counter() - elapsed
+    start = time.perf_counter() - elapsed
     if remaining > 0:
         collector = Collector(env, policy, frames_per_batch=1, total_frames=remaining,
                               auto_register_policy_transforms=False)
@@ -213,14 +215,14 @@ def train(
             stats = _update(loss, optimizer, batch, config)
             actions[step] = batch["action_cells"].reshape(-1)
             step += 1
-            reward_sum += float(batch["next", "reward"].sum())
-            td_sum += float(stats["td_error"])
+            sums["reward"] += float(batch["next", "reward"].sum())
+            sums["td_error"] += float(stats["td_error"])
             if step % config.window == 0:
-                row = {"step": float(step), "avg_reward": reward_sum / config.window,
-                       "td_error": td_sum / config.window,
+                row = {"step": float(step), "avg_reward": sums["reward"] / config.window,
+                       "td_error": sums["td_error"] / config.window,
                        "seconds": time.perf_counter() - start}
                 curve.append(row)
-                reward_sum = td_sum = 0.0
+                sums.update(reward=0.0, td_error=0.0)
                 if logger is not None:
                     for key in ("avg_reward", "td_error"):
                         logger.log_scalar(key, row[key], step=step)
