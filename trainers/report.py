@@ -13,6 +13,7 @@ import json
 import os
 from pathlib import Path
 
+from rrcc_torch.trainers.pretrain import beats_random
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, aggregate
 
 __all__ = ["write_report"]
@@ -27,6 +28,9 @@ PAPER = {
     "fig14": "NGAC is fairly good on the 8-link arm; its spread is larger in all cases.",
 }
 NGAC = [label for label in LABELS if label.startswith("ngac")]
+# a uniform random policy's reward per decision step (docs/envs.md: crawler drift ~0; the arm
+# reaches the goal on 0.9 % / 0.5 % of random steps)
+RANDOM_REWARD = {"arm-4": 0.009, "arm-8": 0.005}
 TIE = 0.002  # distinction rates this close count as a tie (the sampling error of 10^4 pairs)
 
 
@@ -61,6 +65,11 @@ def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
         return "not run yet", ""
     name, ngac = best
     q = labels["qlearning"]
+    random = RANDOM_REWARD.get(data["task"], 0.0)
+    if not any(beats_random(data["task"], e["final_mean"], random) for e in (ngac, q)):
+        return "undecided", (f"neither learner beats the random policy ({random:.3f}) by the "
+                             f"pretrained margin: best NGAC ({name}) {_fmt(ngac)}, Q-learning "
+                             f"{_fmt(q)} ({_runs_note(data)})")
     ngac_wins = ngac["final_mean"] > q["final_mean"]
     answer = "yes" if ngac_wins == ngac_should_win else "no"
     gap = abs(ngac["final_mean"] - q["final_mean"])
