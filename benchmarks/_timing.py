@@ -45,3 +45,12 @@ def per_call(fn: Callable[[], object], min_time: float, repeats: int = 5) -> flo
             fn()
         blocks.append((time.perf_counter() - t0) / n)
     return statistics.median(blocks)
+
+
+def fmt_time(seconds: float) -> str:
+    """Seconds as a short human string (s, ms or µs, 3 significant digits)."""
+    if seconds >= 1.0:
+        return f"{seconds:.3g} s"
+    if seconds >= 1e-3:
+        return f"{seconds * 1e3:.3g} ms"
+    return f"{seconds * 1e6:.3g} µs"

@@ -25,7 +25,7 @@ import argparse
 
 import numpy as np
 import torch
-from _timing import machine, per_call  # benchmarks/_timing.py
+from _timing import fmt_time, machine, per_call  # benchmarks/_timing.py
 from tensordict import TensorDict
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, RectangularCoarseCoding
@@ -227,14 +227,6 @@ def bench(batch: int, min_time: float) -> list[tuple[str, float, float]]:
                  per_call(lambda: ref.step(obs_np, action_np, next_obs.numpy(), reward_np,
                                            ones_np, ALPHA_P), np_time)))
     return rows
-
-
-def fmt_time(seconds: float) -> str:
-    if seconds >= 1.0:
-        return f"{seconds:.3g} s"
-    if seconds >= 1e-3:
-        return f"{seconds * 1e3:.3g} ms"
-    return f"{seconds * 1e6:.3g} µs"
 
 
 def main() -> None:

@@ -31,7 +31,7 @@ from __future__ import annotations
 import argparse
 
 import torch
-from _timing import machine, per_call  # benchmarks/_timing.py
+from _timing import fmt_time, machine, per_call  # benchmarks/_timing.py
 
 from rrcc_torch import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
@@ -91,14 +91,6 @@ class FactoredFlat:
         inner = torch.multinomial(torch.softmax(self.block_logits(v, block), 0), 1,
                                   generator=generator)
         return block * self.g_tail.shape[0] + int(inner)
-
-
-def fmt_time(seconds: float) -> str:
-    if seconds >= 1.0:
-        return f"{seconds:.3g} s"
-    if seconds >= 1e-3:
-        return f"{seconds * 1e3:.3g} ms"
-    return f"{seconds * 1e6:.3g} µs"
 
 
 def bench_case(dim: int, n_cells: int, min_time: float, max_blocks: int,
