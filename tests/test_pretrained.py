@@ -44,3 +44,12 @@ def test_shipped_policy_beats_uniform_random_by_the_stated_margin(name):
 def test_unknown_pretrained_name_lists_what_is_shipped():
     with pytest.raises(ValueError, match="shipped"):
         load_pretrained("crawler-9")
+
+
+@pytest.mark.skipif("arm-4-ngac" not in NAMES, reason="no shipped arm-4 policy")
+def test_reach_picture_of_the_shipped_arm_policy(tmp_path):
+    from rrcc_torch.trainers.reach_picture import reach_picture
+
+    path, decisions = reach_picture("arm-4", tmp_path / "reach.png", max_steps=12, tries=5)
+    assert path.is_file() and path.stat().st_size > 1000
+    assert decisions == -1 or decisions >= 3  # no solution is shorter than curl-rotate-extend

@@ -203,6 +203,13 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     claims_table = lines[-(len(claims) + 2):]
     lines += ["", "## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
+    for fig, name in (("fig11", "arm-4"), ("fig12", "arm-8")):
+        if (results / f"{fig}.png").is_file():
+            lines += [f"## {fig}: a learned reach of the {name} arm", "",
+                      "Paper: the best solutions take three decisions: curl, rotate, extend. "
+                      f"Ours: `python -m rrcc_torch.trainers.reach_picture {name} --out "
+                      f"results/{fig}.png` (the shipped policy; the title says how many "
+                      "decisions it took).", "", f"![{fig}]({link}/{fig}.png)", ""]
     for figure, task in FIGURES.items():
         data = _load(results, figure)
         lines += [f"## {figure}: {task}", "", f"Paper: {PAPER[figure]}", ""]
