@@ -15,14 +15,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import statistics
 from pathlib import Path
 
 import torch
 
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy
-from rrcc_torch.trainers.reproduce import FIGURES, LABELS, TAIL
+from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
 
 __all__ = ["EVAL_SEED", "export_best"]
 
@@ -38,10 +37,8 @@ def beats_random(task: str, trained: float, random: float) -> bool:
 
 
 def _score(curve: Path) -> float | None:
-    rows = list(csv.DictReader(curve.open()))
-    if not rows:
-        return None
-    return statistics.fmean(float(r["avg_reward"]) for r in rows[-TAIL:])
+    rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(curve.open())]
+    return tail_mean(rows) if rows else None
 
 
 def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINED_DIR,

@@ -113,6 +113,12 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
     return [aggregate(fig, results, steps=steps or DEFAULT_STEPS[fig]) for fig in figures]
 
 
+def tail_mean(curve: list[dict[str, float]], upto: int | None = None) -> float:
+    """A run's end-of-training reward: the mean of its last ``TAIL`` windows (of ``upto``)."""
+    rows = curve[:upto] if upto is not None else curve
+    return statistics.fmean(r["avg_reward"] for r in rows[-TAIL:])
+
+
 def _read_runs(folder: Path) -> dict[str, list[list[dict[str, float]]]]:
     runs: dict[str, list[list[dict[str, float]]]] = {}
     for path in sorted(folder.glob("*_seed*.csv")):
@@ -150,8 +156,7 @@ def aggregate(figure: str, results: str | Path = "results", steps: int | None = 
             stds.append(std)
         # "end of training": each run's average over its last TAIL windows
         tail = min(TAIL, n_windows)
-        final = [statistics.fmean(r["avg_reward"] for r in c[n_windows - tail:n_windows])
-                 for c in curves]
+        final = [tail_mean(c, n_windows) for c in curves]
         summary[label] = {
             "runs": len(curves), "tail_windows": tail, "final_mean": statistics.fmean(final),
             "final_std": statistics.pstdev(final) if len(final) > 1 else 0.0,
