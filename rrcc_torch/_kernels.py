@@ -1,11 +1,20 @@
-"""Compiled (numba) hot loops: the coding's feature indices and the Gibbs sampler's scan.
+"""Compiled (numba) hot loops of the coding, the Gibbs sampler and the two losses.
 
-``grid_indices`` is :meth:`RectangularCoarseCoding.forward` for a flat batch (same float32
-arithmetic as the torch path). ``scan`` is the sampler's torch scan written as loops (Eq. 9
-conditionals from the rectangles touching the axis, incremental outside counts, Gumbel-max draws
-from pre-drawn noise): each conditional is built with a difference array over the axis's cells,
-so it costs O(rectangles touching the axis + cells on the axis). ``AVAILABLE`` is False where
-numba cannot be imported; the modules then use their torch paths.
+Each kernel does what a torch path next to its caller does, as plain loops over a flat batch,
+so one action or one update costs a handful of calls instead of dozens of small tensor ops:
+
+* ``grid_indices`` / ``cell_indices`` / ``active_cells``: the coding's features (Eq. 6/7), with
+  the same float32 arithmetic as the torch path;
+* ``scan``: the sampler's Gibbs scans (Eq. 9 conditionals from the rectangles touching the axis,
+  incremental outside counts, Gumbel-max draws from pre-drawn noise). Each conditional is built
+  with a difference array over the axis's cells, so it costs O(rectangles touching the axis +
+  cells on the axis); ``ascend`` runs it greedily from several starts;
+* ``energy_weights`` (Eq. 8 folded into per-action-feature weights), ``spread`` (Eq. 10's offset
+  and width), ``pair_sum`` / ``pair_add`` (``F(s)ᵀ W G(a)`` and its rank-one update, via a dense
+  ``G(a)`` so the inner loop vectorises) and ``ngac_step`` (Fig. 3 steps 2-5 in one call).
+
+``views`` caches the NumPy views of a module's buffers. ``AVAILABLE`` is False where numba
+cannot be imported; the modules then use their torch paths.
 """
 
 from __future__ import annotations
@@ -16,16 +25,36 @@ try:
     import numba
 
     AVAILABLE = True
+    _jit = numba.njit(cache=True, nogil=True)
 except ImportError:  # pragma: no cover - exercised only without numba
-    numba = None
     AVAILABLE = False
 
+    def _jit(fn):
+        return fn
 
-def _grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover - compiled
+
+
+def views(module, *names: str) -> tuple[np.ndarray, ...]:
+    """NumPy views of ``module``'s buffers or parameters ``names`` (CPU tensors), cached on the
+    module until one of them is replaced or its storage moves (e.g. by ``.double()``)."""
+    own = module.__dict__
+    tensors = [own["_buffers"][n] if n in own["_buffers"] else own["_parameters"][n]
+               for n in names]
+    ptrs = [t.data_ptr() for t in tensors]
+    cache = own.setdefault("_numpy_views", {})
+    hit = cache.get(names)
+    if hit is not None and hit[0] == ptrs and all(
+            a is b for a, b in zip(hit[1], tensors, strict=True)):
+        return hit[2]
+    arrays = tuple(t.detach().numpy() for t in tensors)
+    cache[names] = (ptrs, tensors, arrays)
+    return arrays
+
+@_jit
+def grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover - compiled
     """Active feature indices (Eq. 6/7) of ``x [B, d]`` into ``out [B, T]``; False on NaN/inf."""
     batch, dim = x.shape
-    n_feat = lower.shape[0]
-    cell = np.empty(dim, dtype=np.int64)
+    cell = np.empty((batch, dim), dtype=np.int64)
     for b in range(batch):
         for i in range(dim):
             value = x[b, i]
@@ -36,18 +65,13 @@ def _grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover 
                 k = 0
             elif k >= cells[i]:
                 k = cells[i] - 1
-            cell[i] = k
-        for j in range(n_feat):
-            inside = True
-            for i in range(dim):
-                if cell[i] < lower[j, i] or cell[i] >= upper[j, i]:
-                    inside = False
-                    break
-            out[b, j] = j if inside else j + n_feat
+            cell[b, i] = k
+    cell_indices(cell, lower, upper, out)
     return True
 
 
-def _active_cells(cells, lower, upper, out):  # pragma: no cover - compiled
+@_jit
+def active_cells(cells, lower, upper, out):  # pragma: no cover - compiled
     """``out[b, j]`` = rectangle ``j`` contains the input given as grid cells ``cells[b]``."""
     batch, dim = cells.shape
     n_feat = lower.shape[0]
@@ -61,7 +85,20 @@ def _active_cells(cells, lower, upper, out):  # pragma: no cover - compiled
             out[b, j] = inside
 
 
-def _outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
+@_jit
+def cell_indices(cells, lower, upper, out):  # pragma: no cover - compiled
+    """Active feature indices (Eq. 6/7) of inputs given as cells ``[B, d]``: ``j`` where
+    rectangle ``j`` contains the input, else ``T + j``."""
+    n_feat = lower.shape[0]
+    active = np.empty((cells.shape[0], n_feat), dtype=np.bool_)
+    active_cells(cells, lower, upper, active)
+    for b in range(cells.shape[0]):
+        for j in range(n_feat):
+            out[b, j] = j if active[b, j] else j + n_feat
+
+
+@_jit
+def outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
     """``out[b, j]``: on how many axes ``cells[b]`` lies outside rectangle ``j``; the last
     column (the sampler's dummy rectangle) is 0."""
     batch, dim = cells.shape
@@ -76,14 +113,33 @@ def _outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
         out[b, n_feat] = 0
 
 
-def _scan(cells, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise, sweeps,
-          greedy):  # pragma: no cover - compiled
+@_jit
+def scan(cells, v, scale, lower, upper, axis_features, axis_lo, axis_hi, n_cells, noise,
+          sweeps, greedy):  # pragma: no cover - compiled
+    """Gibbs scans (Eq. 9) of ``cells [B, D]`` in place, for energy weights ``v [B, T]`` times
+    ``scale [B]``; Gumbel-max draws from ``noise [sweeps, D, B, cells]``, or coordinate ascent
+    (``greedy``: the conditional maximiser, stopping after a sweep that changes nothing)."""
     batch, dim = cells.shape
+    n_feat = lower.shape[0]
     width = axis_features.shape[1]
     n_max = noise.shape[3] if noise.shape[0] > 0 else int(n_cells.max())
     logits = np.empty(n_max + 1, dtype=np.float64)
     others = np.empty(width, dtype=np.int64)
+    counts = np.empty(n_feat + 1, dtype=np.int64)
+    v_axis = np.empty((dim, width), dtype=v.dtype)
     for b in range(batch):
+        # outside counts of the start and this chain's weights per axis (dummy: 0 and 0)
+        for j in range(n_feat):
+            count = 0
+            for i in range(dim):
+                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
+                    count += 1
+            counts[j] = count
+        counts[n_feat] = 0
+        for n in range(dim):
+            for m in range(width):
+                f = axis_features[n, m]
+                v_axis[n, m] = v[b, f] * scale[b] if f < n_feat else 0.0
         for sweep in range(sweeps):
             changed = False
             for n in range(dim):
@@ -94,11 +150,10 @@ def _scan(cells, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise
                 for m in range(width):
                     lo = axis_lo[n, m]
                     hi = axis_hi[n, m]
-                    outside_now = 1 if (cur < lo or cur >= hi) else 0
-                    other = counts[b, axis_features[n, m]] - outside_now
+                    other = counts[axis_features[n, m]] - ((cur < lo) | (cur >= hi))
                     others[m] = other
                     if other == 0:  # active on every other axis: contributes on [lo, hi)
-                        w = v_axis[b, n, m]
+                        w = v_axis[n, m]
                         logits[lo] += w
                         logits[hi] -= w
                 best = -np.inf
@@ -114,19 +169,192 @@ def _scan(cells, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise
                         arg = d
                 if arg != cur:
                     changed = True
-                for m in range(width):
-                    lo = axis_lo[n, m]
-                    hi = axis_hi[n, m]
-                    counts[b, axis_features[n, m]] = others[m] + (1 if (arg < lo or arg >= hi)
-                                                                  else 0)
-                cells[b, n] = arg
+                    for m in range(width):
+                        counts[axis_features[n, m]] = others[m] + (
+                            (arg < axis_lo[n, m]) | (arg >= axis_hi[n, m]))
+                    cells[b, n] = arg
             if greedy and not changed:
                 break
 
 
-if AVAILABLE:
-    _jit = numba.njit(cache=True, nogil=True)
-    grid_indices, active_cells = _jit(_grid_indices), _jit(_active_cells)
-    outside_counts, scan = _jit(_outside_counts), _jit(_scan)
-else:  # pragma: no cover
-    grid_indices = active_cells = outside_counts = scan = None
+@_jit
+def ascend(v, starts, lower, upper, axis_features, axis_lo, axis_hi, n_cells, max_sweeps,
+           best_cells, best_energy):  # pragma: no cover - compiled
+    """Coordinate ascent of ``Σ_k g_k v_k`` from each of ``starts [B, S, D]``; the best end per
+    row goes to ``best_cells [B, D]`` and its energy to ``best_energy [B]``."""
+    batch, n_starts, dim = starts.shape
+    ones = np.ones(1, dtype=v.dtype)
+    no_noise = np.zeros((0, 1, 1, 1), dtype=np.float32)
+    energy = np.empty((1, n_starts), dtype=np.float64)
+    for b in range(batch):
+        ends = starts[b].copy()  # [S, D]
+        v_row = v[b:b + 1]
+        for s in range(n_starts):
+            scan(ends[s:s + 1], v_row, ones, lower, upper, axis_features, axis_lo, axis_hi,
+                 n_cells, no_noise, max_sweeps, True)
+        energies(v_row, ends.reshape(1, n_starts, dim), lower, upper, energy)
+        k = np.argmax(energy[0])
+        best_cells[b] = ends[k]
+        best_energy[b] = energy[0, k]
+
+
+@_jit
+def energies(v, cells, lower, upper, out):  # pragma: no cover - compiled
+    """``out[b, s] = Σ_k g_k(cells[b, s]) v[b, k]`` for cells ``[B, S, D]``."""
+    batch, n_starts, dim = cells.shape
+    n_feat = lower.shape[0]
+    for b in range(batch):
+        for s in range(n_starts):
+            acc = 0.0
+            for j in range(n_feat):
+                inside = True
+                for i in range(dim):
+                    if cells[b, s, i] < lower[j, i] or cells[b, s, i] >= upper[j, i]:
+                        inside = False
+                        break
+                if inside:
+                    acc += v[b, j]
+            out[b, s] = acc
+
+
+@_jit
+def _indicator(idx, size):  # pragma: no cover - compiled
+    """Dense 0/1 float32 vector of length ``size`` with ones at ``idx``."""
+    g = np.zeros(size, dtype=np.float32)
+    for k in range(idx.shape[0]):
+        g[idx[k]] = 1.0
+    return g
+
+
+@_jit
+def pair_sum(state_idx, action_idx, table, out):  # pragma: no cover - compiled
+    """``out[b] = Σ_jk table[state_idx[b, j], action_idx[b, k]]``: ``F(s)ᵀ table G(a)``."""
+    batch, n_s = state_idx.shape
+    width = table.shape[1]
+    acc = np.empty(width, dtype=np.float64)
+    for b in range(batch):
+        g = _indicator(action_idx[b], width)
+        acc[:] = 0.0
+        for j in range(n_s):
+            row = table[state_idx[b, j]]
+            for c in range(width):  # dense row times G(a): vectorises, unlike a gather
+                acc[c] += row[c] * g[c]
+        out[b] = acc.sum()
+
+
+@_jit
+def pair_add(state_idx, action_idx, coef, table):  # pragma: no cover - compiled
+    """``table += Σ_b coef[b] F(s_b) G(a_b)ᵀ`` on the active pairs, in place."""
+    batch, n_s = state_idx.shape
+    width = table.shape[1]
+    for b in range(batch):
+        g = _indicator(action_idx[b], width) * table.dtype.type(coef[b])
+        for j in range(n_s):
+            row = table[state_idx[b, j]]
+            for c in range(width):
+                row[c] += g[c]
+
+
+@_jit
+def add_scaled(target, source, alpha):  # pragma: no cover - compiled
+    """``target += alpha * source`` (both 2-D, same shape), in place."""
+    rows, cols = target.shape
+    for r in range(rows):
+        for c in range(cols):
+            target[r, c] += alpha * source[r, c]
+
+
+@_jit
+def energy_weights(state_idx, theta, n_a, norm, v, c0):  # pragma: no cover - compiled
+    """Eq. 8 folded: ``u = F(s)ᵀθ``, ``v = (u[:n_a] - u[n_a:]) / norm``, ``c0 = Σ u[n_a:] /
+    norm`` for state features ``[B, T_s]``; ``u`` summed in the order of ``state_idx``.
+    False (nothing written for that row on) when an index is outside ``theta``."""
+    batch, n_s = state_idx.shape
+    u = np.empty(theta.shape[1], dtype=theta.dtype)
+    for b in range(batch):
+        u[:] = 0.0
+        for j in range(n_s):
+            row = state_idx[b, j]
+            if row < 0 or row >= theta.shape[0]:
+                return False
+            for c in range(u.shape[0]):
+                u[c] += theta[row, c]
+        acc = 0.0
+        for k in range(n_a):
+            v[b, k] = (u[k] - u[n_a + k]) / norm  # rounded once: as torch's float32 divide
+            acc += u[n_a + k]
+        c0[b] = acc / norm
+    return True
+
+
+@_jit
+def uniform_cells(u, n_cells, out):  # pragma: no cover - compiled
+    """Cells ``out [B, D]`` from uniforms ``u [B, D]`` in [0, 1) (float32 arithmetic)."""
+    batch, dim = u.shape
+    for b in range(batch):
+        for i in range(dim):
+            k = int(u[b, i] * np.float32(n_cells[i]))
+            out[b, i] = min(k, n_cells[i] - 1)
+
+
+@_jit
+def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
+    """Centres ``out [B, D]`` (float32) of grid cells ``cells [B, D]``."""
+    batch, dim = cells.shape
+    for i in range(dim):
+        width = (high[i] - low[i]) / np.float32(n_cells[i])
+        for b in range(batch):
+            out[b, i] = low[i] + (np.float32(cells[b, i]) + np.float32(0.5)) * width
+
+
+@_jit
+def spread(v, c0, cells, lower, upper, out):  # pragma: no cover - compiled
+    """Mean and standard deviation over ``cells [B, S, D]`` of ``c0 + Σ_k g_k v_k``:
+    ``out [B, 2]`` (Eq. 10's offset and width)."""
+    batch, n_starts, _ = cells.shape
+    q = np.empty((batch, n_starts), dtype=np.float64)
+    energies(v, cells, lower, upper, q)
+    for b in range(batch):
+        mean = 0.0
+        for s in range(n_starts):
+            q[b, s] += c0[b]
+            mean += q[b, s]
+        mean /= n_starts
+        var = 0.0
+        for s in range(n_starts):
+            var += (q[b, s] - mean) ** 2
+        out[b, 0] = mean
+        out[b, 1] = np.sqrt(var / n_starts)
+
+
+@_jit
+def ngac_step(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, theta, gamma,
+              critic_rate, advantage_rate, alpha_p, diag):  # pragma: no cover - compiled
+    """Fig. 3 steps 2-5 for a batch of ``B`` transitions, in place, mean-reduced.
+
+    Every term is computed from the weights before the update. ``critic_rate`` is the step of
+    an active critic weight per unit TD error, ``advantage_rate`` that of an active pair of
+    ``w`` per unit ``δ - Â``. ``diag [B, 3]`` receives ``δ``, ``Â`` and ``V(s)``."""
+    batch, n_s = state_idx.shape
+    n_a = action_idx.shape[1]
+    adv = np.empty(batch, dtype=np.float64)
+    pair_sum(state_idx, action_idx, w, adv)
+    for b in range(batch):
+        value = 0.0
+        next_value = 0.0
+        for j in range(n_s):
+            value += critic[state_idx[b, j]]
+            next_value += critic[next_idx[b, j]]
+        value /= n_s
+        next_value /= n_s
+        diag[b, 0] = reward[b] + gamma * bootstrap[b] * next_value - value  # step 3: δ
+        diag[b, 1] = adv[b] / (n_s * n_a)  # step 2: Â = ψᵀw
+        diag[b, 2] = value
+    pair_step = np.empty(batch, dtype=np.float64)
+    for b in range(batch):
+        critic_step = critic_rate * diag[b, 0] / batch
+        for j in range(n_s):
+            critic[state_idx[b, j]] += critic_step  # step 3: V(s) moves by α δ
+        pair_step[b] = advantage_rate * (diag[b, 0] - diag[b, 1]) / batch
+    pair_add(state_idx, action_idx, pair_step, w)  # step 4
+    add_scaled(theta, w, alpha_p)  # step 5: θ ← θ + α_p w, with the updated w

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -10,6 +11,7 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
+from rrcc_torch import _kernels
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
 STEP_SIZES = ("value", "literal")
@@ -28,7 +30,14 @@ class Transition(NamedTuple):
     def outer_update(self, target: torch.Tensor, coef: torch.Tensor, inplace: bool = False
                      ) -> torch.Tensor:
         """``target + Σ_b coef_b F(s_b) G(a_b)ᵀ`` (each active pair of transition ``b`` moves by
-        ``coef_b``), as one dense rank-B update; ``target`` is ``[2T_s, 2T_a]``."""
+        ``coef_b``), as one dense rank-B update (in place: a compiled loop over the active
+        pairs, where numba is there); ``target`` is ``[2T_s, 2T_a]``."""
+        if inplace and _kernels.AVAILABLE and target.device.type == "cpu" \
+                and target.is_contiguous():
+            _kernels.pair_add(self.state_idx.contiguous().numpy(),
+                              self.action_idx.contiguous().numpy(),
+                              coef.to(target.dtype).contiguous().numpy(), target.detach().numpy())
+            return target
         f = _indicator(self.state_idx, target.shape[0])
         g = _indicator(self.action_idx, target.shape[1])
         if inplace:
@@ -120,17 +129,20 @@ class LinearTDLoss(LossModule):
                            "which the policy writes")
         cells = cells.reshape(-1, actor.action_dim)
         reward = nxt.get(keys.reward).reshape(-1).to(torch.float32)
-        if not torch.isfinite(reward).all():
+        if not math.isfinite(reward.sum().item()):
             raise ValueError("reward contains NaN or inf")
         ended = nxt.get(keys.terminated, None)
         if ended is None:
             ended = nxt.get(keys.done)
-        d_s = actor.state_coding.in_dim
+        state_coding = actor.state_coding
+        d_s = state_coding.in_dim
+        obs = actor.observation(tensordict).reshape(-1, d_s)
+        both = state_coding(torch.cat([obs, actor.observation(nxt).reshape(-1, d_s)]))
         return Transition(
-            state_idx=actor.state_coding(actor.observation(tensordict).reshape(-1, d_s)),
+            state_idx=both[: obs.shape[0]],
             action_idx=actor.action_indices(cells),
             action_cells=cells,
-            next_state_idx=actor.state_coding(actor.observation(nxt).reshape(-1, d_s)),
+            next_state_idx=both[obs.shape[0]:],
             reward=reward,
             bootstrap=1.0 - ended.reshape(-1).to(torch.float32),
         )

@@ -46,10 +46,11 @@ class _GridCoding(nn.Module):
         self.register_buffer("high", high_t)
         self.register_buffer("cells", cells_t)
         self.register_buffer("scale", cells_t / (high_t - low_t))  # cells per input unit
+        self._in_dim = dim  # a plain int: read on every call
 
     @property
     def in_dim(self) -> int:
-        return self.low.numel()
+        return self._in_dim
 
     def cell_index(self, x: torch.Tensor) -> torch.Tensor:
         """Grid cell of each input component, ``[*B, d]`` long.
@@ -64,6 +65,12 @@ class _GridCoding(nn.Module):
         """Centre of grid cells ``[*B, d]`` (long) in input units, float32."""
         if check:
             cells = as_cell_input(cells, self.cells)
+        if _kernels.AVAILABLE and cells.device.type == "cpu" and cells.ndim > 0:
+            flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
+            out = torch.empty(flat.shape, dtype=torch.float32)
+            _kernels.cell_centres(flat.numpy(), *_kernels.views(self, "low", "high", "cells"),
+                                  out.numpy())
+            return out.reshape(cells.shape)
         width = (self.high - self.low) / self.cells
         return self.low + (cells.float() + 0.5) * width
 
@@ -190,7 +197,7 @@ class RectangularCoarseCoding(_GridCoding):
         if _kernels.AVAILABLE and cells.device.type == "cpu":
             flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
             out = torch.empty(flat.shape[0], self.n_features, dtype=torch.bool)
-            _kernels.active_cells(flat.numpy(), self.lower.numpy(), self.upper.numpy(),
+            _kernels.active_cells(flat.numpy(), *_kernels.views(self, "lower", "upper"),
                                   out.numpy())
             return out.reshape(*cells.shape[:-1], self.n_features)
         return self._active_from_cells_torch(cells)
@@ -220,15 +227,21 @@ class RectangularCoarseCoding(_GridCoding):
         x = as_float_input(x, self.in_dim, finite=False)
         flat = x.reshape(-1, self.in_dim).to(torch.float32).contiguous()
         out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
-        ok = _kernels.grid_indices(flat.numpy(), self.low.numpy(), self.scale.numpy(),
-                                   self.cells.numpy(), self.lower.numpy(), self.upper.numpy(),
-                                   out.numpy())
+        ok = _kernels.grid_indices(
+            flat.numpy(), *_kernels.views(self, "low", "scale", "cells", "lower", "upper"),
+            out.numpy())
         if not ok:
             as_float_input(x, self.in_dim)  # raises, naming NaN or inf
         return out.reshape(*x.shape[:-1], self.n_features)
 
     def indices_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
         """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``."""
+        if _kernels.AVAILABLE and cells.device.type == "cpu":
+            flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
+            out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
+            _kernels.cell_indices(flat.numpy(), *_kernels.views(self, "lower", "upper"),
+                                  out.numpy())
+            return out.reshape(*cells.shape[:-1], self.n_features)
         return self.indices_from_active(self.active_from_cells(cells))
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:

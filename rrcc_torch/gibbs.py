@@ -21,6 +21,7 @@ from rrcc_torch.coding import RectangularCoarseCoding
 __all__ = ["GibbsSampler"]
 
 BACKENDS = ("auto", "numba", "torch")
+_NO_NOISE = torch.zeros(0, 1, 1, 1)  # the compiled scan's noise argument when greedy
 
 
 class GibbsSampler(nn.Module):
@@ -112,6 +113,10 @@ class GibbsSampler(nn.Module):
     def uniform_cells(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """Uniformly random cells ``[batch, D]``."""
         u = torch.rand(batch, self.action_dim, generator=generator)
+        if self.backend == "numba":
+            out = torch.empty(batch, self.action_dim, dtype=torch.long)
+            _kernels.uniform_cells(u.numpy(), *_kernels.views(self.coding, "cells"), out.numpy())
+            return out
         return torch.minimum((u * self.coding.cells).long(), self.coding.cells - 1)
 
     def active(self, cells: torch.Tensor) -> torch.Tensor:
@@ -138,6 +143,12 @@ class GibbsSampler(nn.Module):
         return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)  # + dummy
 
     # ------------------------------------------------------------------ the scan
+    def _tables(self) -> tuple:
+        """The compiled scan's tables: rectangles, per-axis lists, cells per axis."""
+        lower, upper, cells = _kernels.views(self.coding, "lower", "upper", "cells")
+        return (lower, upper, *_kernels.views(self, "axis_features", "axis_lo", "axis_hi"),
+                cells)
+
     def _scan(
         self,
         v: torch.Tensor,
@@ -149,24 +160,20 @@ class GibbsSampler(nn.Module):
     ) -> torch.Tensor:
         batch, dim = cells.shape
         cells = cells.contiguous().clone()
-        counts = self._outside_counts(cells)
-        v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
-        v_axis = v_ext[:, self.axis_features] * scale[:, None, None]  # [B, D, M]
         n_max = self.outside_table.shape[1]
         noise = None
         if not greedy:  # Gumbel-max sampling; all noise drawn at once
             u = torch.rand(sweeps, dim, batch, n_max, generator=generator)
-            noise = -torch.log(-torch.log(u.clamp_(1e-20, 1.0 - 1e-7)))
+            noise = u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
         if self.backend == "numba":
-            cells_np = cells.numpy()
-            empty = torch.zeros(0, 1, 1, 1)
             _kernels.scan(
-                cells_np, counts.numpy(), v_axis.contiguous().numpy(),
-                self.axis_features.numpy(), self.axis_lo.numpy(), self.axis_hi.numpy(),
-                self.coding.cells.numpy(), (empty if noise is None else noise).numpy(),
-                sweeps, greedy,
+                cells.numpy(), v.contiguous().numpy(), scale.to(v.dtype).contiguous().numpy(),
+                *self._tables(), (_NO_NOISE if noise is None else noise).numpy(), sweeps, greedy,
             )
             return cells
+        counts = self._outside_counts(cells)
+        v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
+        v_axis = v_ext[:, self.axis_features] * scale[:, None, None]  # [B, D, M]
         for sweep in range(sweeps):
             changed = False
             for n in range(dim):  # Eq. 9: resample axis n given the others
@@ -213,6 +220,12 @@ class GibbsSampler(nn.Module):
         energy ``[B]``.
         """
         batch, n_starts, dim = starts.shape
+        if self.backend == "numba":
+            cells = torch.empty(batch, dim, dtype=torch.long)
+            best = torch.empty(batch, dtype=torch.float64)
+            _kernels.ascend(v.contiguous().numpy(), starts.to(torch.long).contiguous().numpy(),
+                            *self._tables(), max_sweeps, cells.numpy(), best.numpy())
+            return cells, best.to(v.dtype)
         flat_v = v.repeat_interleave(n_starts, dim=0)
         ones = torch.ones(batch * n_starts, dtype=v.dtype)
         ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True)

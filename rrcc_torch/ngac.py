@@ -6,6 +6,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
+from rrcc_torch import _kernels
 from rrcc_torch._td_loss import LinearTDLoss, Transition
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
@@ -135,9 +136,24 @@ class NGACLoss(LinearTDLoss):
     def step(self, tensordict: TensorDictBase, alpha_p: float = 0.001) -> TensorDictBase:
         """Fig. 3 steps 2-5 in place, without autograd; returns the diagnostics."""
         tr = self.transition(tensordict)
+        batch, n_s = tr.state_idx.shape
+        n_a = tr.action_idx.shape[-1]
+        params = (self.critic_weights, self.advantage_weights, self.actor_network.theta)
+        if self.actor_network._compiled() and all(p.is_contiguous() for p in params):
+            diag = torch.empty(batch, 3, dtype=torch.float64)  # δ, Â, V(s) per transition
+            _kernels.ngac_step(
+                tr.state_idx.numpy(), tr.action_idx.numpy(), tr.next_state_idx.numpy(),
+                tr.reward.numpy(), tr.bootstrap.numpy(),
+                *_kernels.views(self, "critic_weights", "advantage_weights"),
+                *_kernels.views(self.actor_network, "theta"),
+                self.gamma, self.alpha * self._critic_scale / n_s,
+                self.alpha * self._advantage_scale / (n_s * n_a), float(alpha_p), diag.numpy(),
+            )
+            td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
+            return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
+                              batch_size=[])
         value, target, adv = self._terms(tr)
         td_error = target - value
-        batch, n_s = tr.state_idx.shape
         critic_step = self.alpha * self._critic_scale / n_s * td_error / batch
         self.critic_weights.index_put_(
             (tr.state_idx.flatten(),), critic_step.repeat_interleave(n_s), accumulate=True

@@ -16,6 +16,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
 
+from rrcc_torch import _kernels
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 
@@ -248,16 +249,36 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
 
     def theta_value(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
         """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
-        u = self.state_action_weights(state_idx)
         norm = self.n_state_features * self.n_action_features
+        if self._compiled():
+            out = torch.empty(state_idx.shape[:-1], dtype=torch.float64)
+            _kernels.pair_sum(state_idx.reshape(-1, state_idx.shape[-1]).contiguous().numpy(),
+                              action_idx.reshape(-1, action_idx.shape[-1]).contiguous().numpy(),
+                              *_kernels.views(self, "theta"), out.reshape(-1).numpy())
+            return (out / norm).to(self.theta.dtype)
+        u = self.state_action_weights(state_idx)
         return u.gather(-1, action_idx).sum(-1) / norm
+
+    def _compiled(self) -> bool:
+        """Whether the compiled kernels serve this call (numba, CPU, no gradient to track)."""
+        return (self.gibbs.backend == "numba" and self.theta.device.type == "cpu"
+                and not (torch.is_grad_enabled() and self.theta.requires_grad))
 
     def energy_weights(self, state_idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(v, c0)`` with ``Θ(s, a) = c0 + Σ_k g_k(a) v_k`` (Eq. 8 with the complements of
         Eq. 7 folded in): ``v [*B, T_a]``, ``c0 [*B]``."""
-        u = self.state_action_weights(state_idx)
         n_a = self.n_action_features
         norm = self.n_state_features * n_a
+        if self._compiled():
+            flat = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
+            (theta,) = _kernels.views(self, "theta")
+            v = torch.empty(flat.shape[0], n_a, dtype=self.theta.dtype)
+            c0 = torch.empty(flat.shape[0], dtype=self.theta.dtype)
+            if not _kernels.energy_weights(flat.numpy(), theta, n_a, float(norm),
+                                           v.numpy(), c0.numpy()):
+                raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
+            return v.reshape(*state_idx.shape[:-1], n_a), c0.reshape(state_idx.shape[:-1])
+        u = self.state_action_weights(state_idx)
         return (u[..., :n_a] - u[..., n_a:]) / norm, u[..., n_a:].sum(-1) / norm
 
     def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
@@ -343,7 +364,14 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         """Mean and standard deviation of Q over uniformly drawn actions, ``[B]`` each."""
         batch = v.shape[0]
         cells = self.gibbs.uniform_cells(batch * self.n_width_actions, self.generator)
-        q = c0[:, None] + self.gibbs.energy(v, cells.reshape(batch, self.n_width_actions, -1))
+        cells = cells.reshape(batch, self.n_width_actions, -1)
+        if self._compiled():
+            out = torch.empty(batch, 2, dtype=torch.float64)
+            _kernels.spread(v.contiguous().numpy(), c0.contiguous().numpy(), cells.numpy(),
+                            *_kernels.views(self.action_coding, "lower", "upper"), out.numpy())
+            out = out.to(v.dtype)
+            return out[:, 0], out[:, 1]
+        q = c0[:, None] + self.gibbs.energy(v, cells)
         return q.mean(-1), q.std(-1, correction=0)
 
     def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:

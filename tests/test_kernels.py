@@ -1,0 +1,131 @@
+"""The compiled (numba) hot path against the torch code it replaces."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded
+
+from rrcc_torch import (
+    GibbsBoltzmannPolicy,
+    NGACLoss,
+    QBoltzmannPolicy,
+    QLearningLoss,
+    RectangularCoarseCoding,
+    _kernels,
+)
+from rrcc_torch.gibbs import GibbsSampler
+
+pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
+
+
+def _policy(cls=GibbsBoltzmannPolicy, seed: int = 0) -> GibbsBoltzmannPolicy:
+    policy = cls.from_specs(Bounded(0.0, 1.0, shape=(5,)), Bounded(-1.0, 1.0, shape=(4,)),
+                            cells=10, seed=seed)
+    with torch.no_grad():  # a non-trivial theta
+        policy.theta.normal_(generator=torch.Generator().manual_seed(seed))
+    return policy
+
+
+def _batch(policy: GibbsBoltzmannPolicy, n: int, seed: int = 0) -> TensorDict:
+    gen = torch.Generator().manual_seed(seed)
+    td = policy(TensorDict({"observation": torch.rand(n, 5, generator=gen)}, [n]))
+    td["next"] = TensorDict({
+        "observation": torch.rand(n, 5, generator=gen),
+        "reward": torch.randn(n, 1, generator=gen),
+        "done": torch.zeros(n, 1, dtype=torch.bool),
+        "terminated": torch.rand(n, 1, generator=gen) < 0.3,
+    }, [n])
+    return td
+
+
+def _torch_only(policy: GibbsBoltzmannPolicy, monkeypatch) -> None:
+    """From here on, ``policy`` and the losses run their torch code only."""
+    policy.gibbs.backend = "torch"
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+
+
+def test_compiled_energy_weights_and_theta_value_match_the_autograd_path():
+    policy = _policy()
+    state_idx = policy.state_indices(_batch(policy, 16))
+    action_idx = policy.action_indices(policy.gibbs.uniform_cells(16))
+    ref_v, ref_c0 = policy.energy_weights(state_idx)  # grad enabled: the torch path
+    ref_q = policy.theta_value(state_idx, action_idx)
+    assert ref_q.requires_grad
+    with torch.no_grad():
+        v, c0 = policy.energy_weights(state_idx)
+        q = policy.theta_value(state_idx, action_idx)
+    assert torch.equal(v, ref_v)  # same float32 sums in the same order
+    torch.testing.assert_close(c0, ref_c0, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(q, ref_q.detach(), rtol=1e-5, atol=1e-6)
+
+
+def test_compiled_uniform_cells_and_centres_equal_the_torch_formulas():
+    coding = RectangularCoarseCoding([-1.0, 0.0, 2.0], [1.0, 0.3, 7.0], 50, cells=[10, 7, 100],
+                                     seed=0)
+    sampler = GibbsSampler(coding)
+    cells = sampler.uniform_cells(5000, torch.Generator().manual_seed(0))
+    u = torch.rand(5000, 3, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(cells, torch.minimum((u * coding.cells).long(), coding.cells - 1))
+    width = (coding.high - coding.low) / coding.cells
+    assert torch.equal(coding.cell_centres(cells), coding.low + (cells.float() + 0.5) * width)
+
+
+def test_compiled_ascent_matches_the_torch_ascent():
+    coding = RectangularCoarseCoding([-1.0] * 4, [1.0] * 4, 200, cells=10, seed=1)
+    fast, ref = GibbsSampler(coding, backend="numba"), GibbsSampler(coding, backend="torch")
+    v = torch.randn(50, 200, generator=torch.Generator().manual_seed(0))
+    starts = ref.uniform_cells(50 * 21).reshape(50, 21, 4)
+    cells, energy = fast.ascend(v, starts)
+    ref_cells, ref_energy = ref.ascend(v, starts)
+    assert torch.equal(cells, ref_cells)
+    torch.testing.assert_close(energy, ref_energy, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("batch", [1, 7])
+def test_compiled_ngac_step_equals_the_torch_step(batch, monkeypatch):
+    policy, ref_policy = _policy(), _policy()
+    loss, ref = NGACLoss(policy), NGACLoss(ref_policy)
+    td = _batch(policy, batch)
+    out = loss.step(td.clone(), alpha_p=0.01)
+    _torch_only(ref_policy, monkeypatch)
+    ref_out = ref.step(td.clone(), alpha_p=0.01)
+    for name in ("critic_weights", "advantage_weights"):
+        torch.testing.assert_close(getattr(loss, name), getattr(ref, name), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(policy.theta, ref_policy.theta, rtol=1e-5, atol=1e-6)
+    for key in ("td_error", "advantage", "state_value"):
+        torch.testing.assert_close(out[key], ref_out[key], rtol=1e-5, atol=1e-6)
+
+
+def test_compiled_q_learning_step_equals_the_torch_step(monkeypatch):
+    policy, ref_policy = _policy(QBoltzmannPolicy), _policy(QBoltzmannPolicy)
+    loss, ref = QLearningLoss(policy), QLearningLoss(ref_policy)
+    td = _batch(policy, 5)
+    ref_policy(td.clone())  # the same draws from both generators so far
+    loss.step(td.clone())
+    _torch_only(ref_policy, monkeypatch)
+    ref.step(td.clone())
+    torch.testing.assert_close(policy.theta, ref_policy.theta, rtol=1e-5, atol=1e-5)
+
+
+def test_cached_numpy_views_follow_replaced_and_reloaded_parameters():
+    policy = _policy()
+    state_idx = policy.state_indices(_batch(policy, 3))
+    with torch.no_grad():
+        before = policy.energy_weights(state_idx)[0]
+        policy.load_state_dict(_policy(seed=1).state_dict())  # copied in place
+        after_load = policy.energy_weights(state_idx)[0]
+        policy.double()  # new storage for theta
+        policy.theta.mul_(2.0)
+        after_double = policy.energy_weights(state_idx)[0]
+    assert not torch.equal(before, after_load)
+    assert after_double.dtype == torch.float64
+    torch.testing.assert_close(after_double, 2.0 * after_load.double(), rtol=1e-6, atol=1e-7)
+
+
+def test_out_of_range_state_indices_raise_instead_of_reading_past_theta():
+    policy = _policy()
+    bad = torch.full((1, policy.n_state_features), 10 ** 6)
+    with torch.no_grad(), pytest.raises(IndexError, match="state feature indices"):
+        policy.energy_weights(bad)
