@@ -114,67 +114,83 @@ def outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
 
 
 @_jit
+def _start(cell, v_row, scale, lower, upper, axis_features, counts, v_axis,
+           weights):  # pragma: no cover - compiled
+    """A chain's outside counts ``counts [T + 1]`` at ``cell [D]`` and (if ``weights``) its
+    per-axis weights ``v_axis [D, M]`` = ``scale * v_row`` (the dummy: count 0, weight 0)."""
+    n_feat, dim = lower.shape
+    for j in range(n_feat):
+        count = 0
+        for i in range(dim):
+            if cell[i] < lower[j, i] or cell[i] >= upper[j, i]:
+                count += 1
+        counts[j] = count
+    counts[n_feat] = 0
+    if weights:
+        for n in range(dim):
+            for m in range(axis_features.shape[1]):
+                f = axis_features[n, m]
+                v_axis[n, m] = v_row[f] * scale if f < n_feat else 0.0
+
+
+@_jit
+def _chain(cell, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise, b, sweeps,
+           greedy, logits, others):  # pragma: no cover - compiled
+    """``sweeps`` systematic scans of one chain, ``cell`` and ``counts`` updated in place."""
+    dim, width = axis_features.shape
+    for sweep in range(sweeps):
+        changed = False
+        for n in range(dim):
+            n_c = n_cells[n]
+            cur = cell[n]
+            for d in range(n_c + 1):
+                logits[d] = 0.0
+            for m in range(width):
+                lo = axis_lo[n, m]
+                hi = axis_hi[n, m]
+                other = counts[axis_features[n, m]] - ((cur < lo) | (cur >= hi))
+                others[m] = other
+                if other == 0:  # active on every other axis: contributes on [lo, hi)
+                    w = v_axis[n, m]
+                    logits[lo] += w
+                    logits[hi] -= w
+            best = -np.inf
+            arg = 0
+            acc = 0.0
+            for d in range(n_c):  # prefix sum of the difference array
+                acc += logits[d]
+                val = acc
+                if not greedy:
+                    val += noise[sweep, n, b, d]
+                if val > best:
+                    best = val
+                    arg = d
+            if arg != cur:
+                changed = True
+                for m in range(width):
+                    counts[axis_features[n, m]] = others[m] + (
+                        (arg < axis_lo[n, m]) | (arg >= axis_hi[n, m]))
+                cell[n] = arg
+        if greedy and not changed:
+            break
+
+
+@_jit
 def scan(cells, v, scale, lower, upper, axis_features, axis_lo, axis_hi, n_cells, noise,
-          sweeps, greedy):  # pragma: no cover - compiled
+         sweeps, greedy):  # pragma: no cover - compiled
     """Gibbs scans (Eq. 9) of ``cells [B, D]`` in place, for energy weights ``v [B, T]`` times
     ``scale [B]``; Gumbel-max draws from ``noise [sweeps, D, B, cells]``, or coordinate ascent
     (``greedy``: the conditional maximiser, stopping after a sweep that changes nothing)."""
-    batch, dim = cells.shape
-    n_feat = lower.shape[0]
-    width = axis_features.shape[1]
+    dim, width = axis_features.shape
     n_max = noise.shape[3] if noise.shape[0] > 0 else int(n_cells.max())
     logits = np.empty(n_max + 1, dtype=np.float64)
     others = np.empty(width, dtype=np.int64)
-    counts = np.empty(n_feat + 1, dtype=np.int64)
+    counts = np.empty(lower.shape[0] + 1, dtype=np.int64)
     v_axis = np.empty((dim, width), dtype=v.dtype)
-    for b in range(batch):
-        # outside counts of the start and this chain's weights per axis (dummy: 0 and 0)
-        for j in range(n_feat):
-            count = 0
-            for i in range(dim):
-                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
-                    count += 1
-            counts[j] = count
-        counts[n_feat] = 0
-        for n in range(dim):
-            for m in range(width):
-                f = axis_features[n, m]
-                v_axis[n, m] = v[b, f] * scale[b] if f < n_feat else 0.0
-        for sweep in range(sweeps):
-            changed = False
-            for n in range(dim):
-                n_c = n_cells[n]
-                cur = cells[b, n]
-                for d in range(n_c + 1):
-                    logits[d] = 0.0
-                for m in range(width):
-                    lo = axis_lo[n, m]
-                    hi = axis_hi[n, m]
-                    other = counts[axis_features[n, m]] - ((cur < lo) | (cur >= hi))
-                    others[m] = other
-                    if other == 0:  # active on every other axis: contributes on [lo, hi)
-                        w = v_axis[n, m]
-                        logits[lo] += w
-                        logits[hi] -= w
-                best = -np.inf
-                arg = 0
-                acc = 0.0
-                for d in range(n_c):  # prefix sum of the difference array
-                    acc += logits[d]
-                    val = acc
-                    if not greedy:
-                        val += noise[sweep, n, b, d]
-                    if val > best:
-                        best = val
-                        arg = d
-                if arg != cur:
-                    changed = True
-                    for m in range(width):
-                        counts[axis_features[n, m]] = others[m] + (
-                            (arg < axis_lo[n, m]) | (arg >= axis_hi[n, m]))
-                    cells[b, n] = arg
-            if greedy and not changed:
-                break
+    for b in range(cells.shape[0]):
+        _start(cells[b], v[b], scale[b], lower, upper, axis_features, counts, v_axis, True)
+        _chain(cells[b], counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise, b,
+               sweeps, greedy, logits, others)
 
 
 @_jit
@@ -183,19 +199,29 @@ def ascend(v, starts, lower, upper, axis_features, axis_lo, axis_hi, n_cells, ma
     """Coordinate ascent of ``Σ_k g_k v_k`` from each of ``starts [B, S, D]``; the best end per
     row goes to ``best_cells [B, D]`` and its energy to ``best_energy [B]``."""
     batch, n_starts, dim = starts.shape
-    ones = np.ones(1, dtype=v.dtype)
+    n_feat = lower.shape[0]
+    width = axis_features.shape[1]
+    logits = np.empty(int(n_cells.max()) + 1, dtype=np.float64)
+    others = np.empty(width, dtype=np.int64)
+    counts = np.empty(n_feat + 1, dtype=np.int64)
+    v_axis = np.empty((dim, width), dtype=v.dtype)
     no_noise = np.zeros((0, 1, 1, 1), dtype=np.float32)
-    energy = np.empty((1, n_starts), dtype=np.float64)
+    cell = np.empty(dim, dtype=starts.dtype)
     for b in range(batch):
-        ends = starts[b].copy()  # [S, D]
-        v_row = v[b:b + 1]
+        best_energy[b] = -np.inf
         for s in range(n_starts):
-            scan(ends[s:s + 1], v_row, ones, lower, upper, axis_features, axis_lo, axis_hi,
-                 n_cells, no_noise, max_sweeps, True)
-        energies(v_row, ends.reshape(1, n_starts, dim), lower, upper, energy)
-        k = np.argmax(energy[0])
-        best_cells[b] = ends[k]
-        best_energy[b] = energy[0, k]
+            cell[:] = starts[b, s]
+            # the chain's weights are the same for every start: filled once
+            _start(cell, v[b], 1.0, lower, upper, axis_features, counts, v_axis, s == 0)
+            _chain(cell, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, no_noise,
+                   0, max_sweeps, True, logits, others)
+            energy = 0.0
+            for j in range(n_feat):  # the active rectangles are those with count 0
+                if counts[j] == 0:
+                    energy += v[b, j]
+            if energy > best_energy[b]:
+                best_energy[b] = energy
+                best_cells[b] = cell
 
 
 @_jit
