@@ -5,7 +5,7 @@ import torch
 
 from rrcc_torch import GibbsBoltzmannPolicy
 from rrcc_torch.trainers import load_pretrained, pretrained_manifest, pretrained_names
-from rrcc_torch.trainers.evaluate import average_reward
+from rrcc_torch.trainers.evaluate import average_reward, task_of
 from rrcc_torch.trainers.pretrain import EVAL_SEED, beats_random
 from rrcc_torch.trainers.tasks import get_task
 
@@ -29,7 +29,7 @@ def test_manifest_accounts_for_every_paper_task_and_every_shipped_file():
 def test_shipped_policy_beats_uniform_random_by_the_stated_margin(name):
     policy = load_pretrained(name)
     assert isinstance(policy, GibbsBoltzmannPolicy)
-    task = get_task(name.rsplit("-", 1)[0])
+    task = get_task(task_of(name))
     policy.generator.manual_seed(FRESH_SEED)
     torch.manual_seed(FRESH_SEED)
     env = task.env(FRESH_SEED)

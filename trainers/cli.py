@@ -62,13 +62,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _policy_and_task(name: str):
-    from rrcc_torch.trainers.evaluate import load_policy, load_pretrained, pretrained_names
+    from rrcc_torch.trainers.evaluate import (
+        load_policy,
+        load_pretrained,
+        pretrained_names,
+        task_of,
+    )
     from rrcc_torch.trainers.tasks import get_task
 
     if Path(name).is_file():
         return load_policy(name)
     names = pretrained_names()
-    task = name if name in TASKS else name.rsplit("-", 1)[0]
+    task = task_of(name)
     if task not in TASKS:
         raise SystemExit(f"rrcc: error: {name!r} is neither a checkpoint file nor a pretrained "
                          f"name (shipped: {names})")

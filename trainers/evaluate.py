@@ -12,10 +12,10 @@ from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_ty
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
 from rrcc_torch.trainers.online import make_agent
-from rrcc_torch.trainers.tasks import Task, get_task
+from rrcc_torch.trainers.tasks import TASKS, Task, get_task
 
 __all__ = ["PRETRAINED_DIR", "average_reward", "load_policy", "load_pretrained",
-           "pretrained_manifest", "pretrained_names"]
+           "pretrained_manifest", "pretrained_names", "task_of"]
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
@@ -42,6 +42,12 @@ def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
     return policy, task
 
 
+def task_of(name: str) -> str:
+    """The task a pretrained name is for: ``"crawler-4-ngac"`` and ``"crawler-4"`` give
+    ``"crawler-4"`` (a name that is not ``<task>`` or ``<task>-<algo>`` is returned as is)."""
+    return name if name in TASKS else name.rsplit("-", 1)[0]
+
+
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
     """A shipped policy by task (``"crawler-4"``: the algorithm that trained best) or by
     ``"<task>-<algo>"``.
@@ -53,7 +59,7 @@ def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
     """
     names = pretrained_names()
     if name not in names:
-        matches = [n for n in names if n.rsplit("-", 1)[0] == name]
+        matches = [n for n in names if task_of(n) == name]
         if not matches:
             raise ValueError(f"no pretrained policy {name!r}; shipped: {names}")
         manifest = pretrained_manifest()

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from rrcc_torch.trainers.evaluate import load_pretrained
+from rrcc_torch.trainers.evaluate import load_pretrained, task_of
 from rrcc_torch.trainers.tasks import get_task
 
 __all__ = ["reach_picture"]
@@ -29,7 +29,7 @@ def reach_picture(name: str, out: str | Path, max_steps: int = 12, seed: int = 0
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    task = get_task(name.rsplit("-", 1)[0] if name.count("-") > 1 else name)
+    task = get_task(task_of(name))
     policy = load_pretrained(name)
     policy.generator.manual_seed(seed)
     best: list | None = None
