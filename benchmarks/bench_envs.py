@@ -1,9 +1,14 @@
 """Decision steps per second of the PyBullet envs under a uniform random policy (issue 3).
 
-Usage: ``python benchmarks/bench_envs.py [--steps N]``.  Runs on one core (torch threads = 1).
-For each variant it prints: decision steps/s through the TorchRL env (``step_and_maybe_reset``
-with ``action_spec.rand()``), decision steps/s of the bare PyBullet core (numpy actions, no
-TensorDicts), mean substeps per decision step, and the mean reward.
+Usage: ``python benchmarks/bench_envs.py [--steps N] [--arm-costs]``.  Runs on one core (torch
+threads = 1). For each variant it prints: decision steps/s through the TorchRL env
+(``step_and_maybe_reset`` with ``action_spec.rand()``), decision steps/s of the bare PyBullet core
+(numpy actions, no TensorDicts), mean substeps per decision step, and the mean reward.
+
+``--arm-costs`` adds what one collision-checked substep of the 8-link arm costs in PyBullet
+(setting the pose; ``performCollisionDetection`` + ``getContactPoints``; ``getClosestPoints``
+against the obstacle ring, what conservative advancement would need) and the decision steps/s
+that the substep count alone allows.
 """
 
 from __future__ import annotations
@@ -54,9 +59,51 @@ def bench_core(kind: str, n: int, steps: int) -> float:
     return steps / dt
 
 
+def per_call_us(fn, n: int = 2000) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def arm_costs(links: int = 8, steps: int = 1000) -> None:
+    import pybullet as p
+
+    env = ArmEnv(links=links, seed=0)
+    sim, cid = env.sim, env.sim.client.id
+    rng = np.random.default_rng(0)
+    substeps = 0
+    for _ in range(steps):
+        _, info = sim.step(rng.uniform(sim.low, sim.high))
+        substeps += info.substeps
+        if info.terminated:
+            sim.reset()
+    per_decision = substeps / steps
+    pose = sim.q.copy()
+    set_us = per_call_us(lambda: sim._set(pose))
+    contact_us = per_call_us(sim._contacts)
+    closest_us = per_call_us(
+        lambda: p.getClosestPoints(sim.arm, sim.obstacles, 2.0, physicsClientId=cid), n=200)
+    sizing_us = per_call_us(lambda: sim.substeps_for(rng.uniform(sim.low, sim.high)))
+    env.close()
+    floor = per_decision * (set_us + contact_us) + sizing_us
+    print()
+    print(f"| {links}-link arm, per call | µs |")
+    print("| --- | ---: |")
+    print(f"| set the pose (resetJointStatesMultiDof) | {set_us:.1f} |")
+    print(f"| performCollisionDetection + getContactPoints | {contact_us:.1f} |")
+    print(f"| getClosestPoints(arm, obstacle ring) | {closest_us:.1f} |")
+    print(f"| substep sizing (numpy, once per decision) | {sizing_us:.1f} |")
+    print(f"| substeps per decision (random policy) | {per_decision:.1f} |")
+    print(f"| physics floor per decision | {floor:.0f} (= {1e6 / floor:,.0f} decision steps/s)"
+          " |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--arm-costs", action="store_true", help="the 8-link arm's substep costs")
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -69,6 +116,8 @@ def main() -> None:
         core = bench_core(kind, n, args.steps)
         name = f"crawler, {n} leg{'s' if n > 1 else ''}" if kind == "crawler" else f"arm, {n} links"
         print(f"| {name} | {rate:,.0f} | {core:,.0f} | {sub:.1f} | {rew:+.4f} |")
+    if args.arm_costs:
+        arm_costs()
 
 
 if __name__ == "__main__":
