@@ -28,6 +28,8 @@ import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
+from rrcc_torch._kernels import _jit
+
 from ._base import BulletEnvBase, StepInfo
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import ARM
@@ -36,6 +38,33 @@ LINKS_MIN = 2
 LINKS_PAPER = (4, 8)
 _MAX_LINKS = 32
 _SAMPLES = 17  # poses sampled to size the substeps
+
+
+@_jit
+def _largest_chord(q, targets, s, link):  # pragma: no cover - compiled
+    """Largest distance a joint or the tip moves between neighbouring samples ``s`` of the
+    joint-space line from ``q`` to ``targets`` (planar forward kinematics, links of ``link``)."""
+    n_links = q.shape[0]
+    prev = np.zeros((n_links, 2))
+    cur = np.zeros((n_links, 2))
+    best = 0.0
+    for i in range(s.shape[0]):
+        ang = 0.0
+        x = 0.0
+        y = 0.0
+        for j in range(n_links):
+            ang += q[j] + s[i] * (targets[j] - q[j])
+            x += link * np.cos(ang)
+            y += link * np.sin(ang)
+            cur[j, 0] = x
+            cur[j, 1] = y
+        if i > 0:
+            for j in range(n_links):
+                d2 = (cur[j, 0] - prev[j, 0]) ** 2 + (cur[j, 1] - prev[j, 1]) ** 2
+                if d2 > best:
+                    best = d2
+        prev[:, :] = cur
+    return np.sqrt(best)
 
 
 @dataclass(frozen=True)
@@ -182,12 +211,9 @@ class ArmSim:
         affinely between their end joints, so the largest speed is at a joint or the tip.  The
         path is cut so that the fastest point moves at most ``max_travel`` per substep.
         """
-        s = self._s
-        q = self.q[None, :] + s[:, None] * (targets - self.q)[None, :]
-        ang = np.cumsum(q, axis=1)
-        xy = np.cumsum(self._link * np.stack([np.cos(ang), np.sin(ang)], axis=-1), axis=1)
-        chord = np.sqrt(np.max(np.sum(np.diff(xy, axis=0) ** 2, axis=-1)))
-        travel = chord * (len(s) - 1) * 1.1  # 10 % for the chord-vs-arc gap
+        chord = _largest_chord(self.q, np.asarray(targets, dtype=np.float64), self._s,
+                               self._link)
+        travel = chord * (len(self._s) - 1) * 1.1  # 10 % for the chord-vs-arc gap
         return max(1, math.ceil(travel / self.lay.max_travel))
 
     def step(self, targets: np.ndarray) -> tuple[float, StepInfo]:
@@ -195,16 +221,20 @@ class ArmSim:
         q0 = self.q
         n = self.substeps_for(targets)
         delta = (targets - q0) / n
-        for k in range(1, n + 1):
-            q = targets if k == n else q0 + k * delta
-            self._set(q)
+        # every substep's pose at once (q0 + k delta, the last one the targets), as the nested
+        # lists resetJointStatesMultiDof takes
+        poses = q0[None, :] + np.arange(1, n + 1, dtype=np.float64)[:, None] * delta[None, :]
+        poses[-1] = targets
+        cid, arm, joints = self.client.id, self.arm, self.joints
+        for k, pose in enumerate(poses[:, :, None].tolist(), start=1):
+            p.resetJointStatesMultiDof(arm, joints, pose, physicsClientId=cid)
             hit, goal = self._contacts()
             if hit:  # back to the last contact-free pose
                 self.q = q0 + (k - 1) * delta
                 self._set(self.q)
                 return 0.0, StepInfo(substeps=k, event=True)
             if goal:
-                self.q = q
+                self.q = poses[k - 1].copy()
                 return 1.0, StepInfo(substeps=k, event=False, terminated=True)
         self.q = targets.copy()
         return 0.0, StepInfo(substeps=n, event=False)

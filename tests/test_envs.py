@@ -253,9 +253,14 @@ def test_committed_urdf_assets_match_the_generator() -> None:
                          ids=["crawler", "arm"])
 def test_hold_next_reset_keeps_the_current_state_for_one_reset(make) -> None:
     env = make()
-    td = env.reset()
-    td["action"] = env.action_spec.rand()
-    after = env.step(td)["next"]["joint_angles"]
+    start = env.reset()["joint_angles"]
+    torch.manual_seed(0)
+    for _ in range(20):  # a move away from the start (a random arm move may collide at once)
+        td = env.reset()
+        td["action"] = env.action_spec.rand()
+        after = env.step(td)["next"]["joint_angles"]
+        if not torch.equal(after, start):
+            break
     env.hold_next_reset()
     assert torch.equal(env.reset()["joint_angles"], after)  # held: the state is kept
     assert not torch.equal(env.reset()["joint_angles"], after)  # the hold lasts one reset
