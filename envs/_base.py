@@ -29,8 +29,8 @@ class Sim(Protocol):
     def close(self) -> None: ...
 
 
-def check_action(action: Any, dim: int) -> np.ndarray:
-    """Validate one action (shape ``[dim]``, floating dtype, finite); raise ``ValueError``."""
+def check_action(action: Any, dim: int, batch: tuple[int, ...] = ()) -> np.ndarray:
+    """Validate actions (shape ``[*batch, dim]``, floating dtype, finite); raise ``ValueError``."""
     if isinstance(action, torch.Tensor):
         if action.is_floating_point():
             arr = action.detach().to("cpu", torch.float64).numpy()
@@ -45,10 +45,12 @@ def check_action(action: Any, dim: int) -> np.ndarray:
                 f"action must be a floating-point array of target angles, got dtype {arr0.dtype}"
             )
         arr = arr0.astype(np.float64)
-    if arr.shape != (dim,):
-        raise ValueError(f"action must have shape ({dim},), got {tuple(arr.shape)}")
+    if arr.shape != (*batch, dim):
+        raise ValueError(f"action must have shape {(*batch, dim)}, got {tuple(arr.shape)}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"action contains NaN or inf: {arr.tolist()}")
+        bad = np.flatnonzero(~np.isfinite(arr).all(-1)).tolist() if batch else None
+        where = f" (rows {bad})" if batch else ""
+        raise ValueError(f"action contains NaN or inf{where}: {arr.tolist()}")
     return arr
 
 

@@ -1,0 +1,146 @@
+"""Many redundant arms in one TorchRL env (``batch_size [N]``), for throughput.
+
+Each arm is an :class:`~rrcc_torch.envs.arm.ArmSim` with its own PyBullet client, stepped by the
+same code as :class:`~rrcc_torch.envs.ArmEnv`, so arm ``i`` of the batch follows exactly the
+trajectory a lone ``ArmEnv`` would under the same actions. What the batch buys is TorchRL's
+per-step machinery (``EnvBase.step``, the spec'd output TensorDict) paid once for ``N`` decisions.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from ._base import check_action
+from .arm import LINKS_MIN, ArmLayout, ArmSim
+
+__all__ = ["ArmBatchEnv"]
+
+
+class ArmBatchEnv(EnvBase):
+    """``num_envs`` independent K-link arm tasks (Sec. 5.2) stepped together.
+
+    Same observation, action, reward and ``info`` entries as :class:`~rrcc_torch.envs.ArmEnv`,
+    with a leading batch dimension ``[N]``. Arms whose episode ends (goal reached, or
+    ``max_steps``) are reset by TorchRL's partial reset (the ``"_reset"`` mask that
+    ``step_and_maybe_reset`` and the collectors pass); the others keep their state.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch.envs import ArmBatchEnv
+        >>> env = ArmBatchEnv(links=8, num_envs=4)
+        >>> td = env.reset()
+        >>> td["action"] = env.action_spec.rand()
+        >>> out, td = env.step_and_maybe_reset(td)
+        >>> out["next", "joint_angles"].shape, out["next", "info", "substeps"].shape
+        (torch.Size([4, 8]), torch.Size([4, 1]))
+        >>> env.close()
+    """
+
+    def __init__(
+        self,
+        links: int = 4,
+        num_envs: int = 8,
+        seed: int | None = None,
+        max_steps: int | None = None,
+        device: str | torch.device = "cpu",
+        layout: ArmLayout | None = None,
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if not isinstance(links, int) or links < LINKS_MIN:
+            raise ValueError(f"links must be an int >= {LINKS_MIN}, got {links!r}")
+        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+            raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.links, self.num_envs, self.max_steps = links, num_envs, max_steps
+        self.sims = [ArmSim(links, layout) for _ in range(num_envs)]
+        self._count = np.zeros(num_envs, dtype=np.int64)
+        self.is_closed = False
+        sim = self.sims[0]
+        self._sim_low, self._sim_high = sim.low, sim.high
+        low = torch.as_tensor(sim.low, dtype=torch.float32).expand(num_envs, links).clone()
+        high = torch.as_tensor(sim.high, dtype=torch.float32).expand(num_envs, links).clone()
+        self._low, self._high = low, high
+        d, n = self.device, (num_envs,)
+        bool1 = {"n": 1, "shape": (*n, 1), "dtype": torch.bool, "device": d}
+        self.observation_spec = Composite(
+            joint_angles=Bounded(low, high, shape=(*n, links), dtype=torch.float32, device=d),
+            info=Composite(
+                substeps=Unbounded(shape=(*n, 1), dtype=torch.int64, device=d),
+                collision=Binary(**bool1), shape=n, device=d,
+            ),
+            shape=n, device=d,
+        )
+        self.action_spec = Bounded(low, high, shape=(*n, links), dtype=torch.float32, device=d)
+        self.reward_spec = Unbounded(shape=(*n, 1), dtype=torch.float32, device=d)
+        self.done_spec = Composite(
+            done=Binary(**bool1), terminated=Binary(**bool1), truncated=Binary(**bool1),
+            shape=n, device=d,
+        )
+        if seed is not None:
+            self.set_seed(seed)
+
+    def _pack(self, substeps: np.ndarray, collision: np.ndarray, terminated: np.ndarray,
+              truncated: np.ndarray) -> dict[str, Any]:
+        q = torch.from_numpy(np.stack([sim.q for sim in self.sims])).to(torch.float32)
+        col = torch.from_numpy
+        return {
+            "joint_angles": torch.minimum(torch.maximum(q, self._low), self._high),
+            "info": {"substeps": col(substeps)[:, None], "collision": col(collision)[:, None]},
+            "terminated": col(terminated)[:, None],
+            "truncated": col(truncated)[:, None],
+            "done": col(terminated | truncated)[:, None],
+        }
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        which = (range(self.num_envs) if mask is None
+                 else np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
+        for i in which:
+            self.sims[i].reset()
+            self._count[i] = 0
+        zeros = np.zeros(self.num_envs, dtype=bool)
+        out = self._pack(np.zeros(self.num_envs, dtype=np.int64), zeros, zeros, zeros)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        targets = check_action(tensordict.get("action"), self.links, (self.num_envs,))
+        targets = np.clip(targets, self._sim_low, self._sim_high)  # documented: clip to limits
+        n = self.num_envs
+        reward = np.zeros(n, dtype=np.float32)
+        substeps = np.zeros(n, dtype=np.int64)
+        collision, terminated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        for i, sim in enumerate(self.sims):
+            reward[i], info = sim.step(targets[i])
+            substeps[i], collision[i], terminated[i] = info.substeps, info.event, info.terminated
+        self._count += 1
+        truncated = (self._count >= self.max_steps if self.max_steps is not None
+                     else np.zeros(n, dtype=bool))
+        out = self._pack(substeps, collision, terminated, truncated)
+        out["reward"] = torch.from_numpy(reward)[:, None]
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = seed  # the arm task has no randomness of its own
+
+    def render(self, index: int = 0, width: int = 320, height: int = 320) -> np.ndarray:
+        """An ``rgb_array`` image of arm ``index`` (PyBullet TinyRenderer)."""
+        return self.sims[index].render(width, height)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        for sim in self.__dict__.get("sims", []):
+            sim.close()
+        self.is_closed = True
+
+    def __del__(self) -> None:
+        try:
+            if not self.__dict__.get("is_closed", True):
+                self.close()
+        except Exception:
+            pass
