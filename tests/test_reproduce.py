@@ -57,5 +57,15 @@ def test_claims_are_answered_from_the_numbers(tmp_path):
     assert "gap larger than the std" in text
     assert "| NGAC improves with dimension while Q-learning does not (Fig. 7-10) | **yes** |" \
         in text
-    assert "| NGAC's spread is larger | **yes** |" in text
+    assert "| NGAC's spread is larger | **yes (tentative)** |" in text  # 2 runs, 5 figures
     assert "Not run yet." in text  # fig13 has no runs
+
+
+def test_spread_claim_is_settled_only_with_five_runs_in_every_figure(tmp_path):
+    for figure in ("fig7", "fig8", "fig9", "fig10", "fig13", "fig14"):
+        runs = tmp_path / figure / "runs"
+        for seed, jitter in enumerate([-0.5, 0.5, -0.2, 0.2, 0.0]):
+            _write_run(runs, "ngac-0.001", seed, [3.0 + jitter] * 5)
+            _write_run(runs, "qlearning", seed, [2.0 + jitter / 10] * 5)
+    text = write_report(tmp_path, tmp_path / "results.md").read_text()
+    assert "| NGAC's spread is larger | **yes** |" in text

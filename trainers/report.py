@@ -121,23 +121,32 @@ def _dimension_claim(results: Path) -> tuple[str, str]:
     return answer, detail
 
 
+SPREAD_RUNS = 5  # runs per learner before a comparison of spreads counts as settled
+
+
 def _spread_claim(results: Path) -> tuple[str, str]:
     figures = [f for f in FIGURES if _load(results, f) is not None]
     if not figures:
         return "not run yet", ""
-    larger = []
+    larger, fewest = [], None
     for f in figures:
         labels = _load(results, f)["labels"]
         best = _best_ngac(labels)
-        if best and "qlearning" in labels and min(best[1]["runs"],
-                                                   labels["qlearning"]["runs"]) >= 2:
+        runs = min(best[1]["runs"], labels["qlearning"]["runs"]) if (
+            best and "qlearning" in labels) else 0
+        if runs >= 2:
             larger.append((f, best[1]["final_std"] > labels["qlearning"]["final_std"]))
+            fewest = runs if fewest is None else min(fewest, runs)
     if not larger:
         return "not run yet", "needs at least 2 runs per learner"
     count = sum(flag for _, flag in larger)
     detail = (f"NGAC's std over runs larger in {count} of {len(larger)} figures "
-              f"({', '.join(f for f, flag in larger if flag) or 'none'})")
-    return ("yes" if larger and count == len(larger) else "no"), detail
+              f"({', '.join(f for f, flag in larger if flag) or 'none'}; at least {fewest} runs "
+              f"per learner)")
+    answer = "yes" if count == len(larger) else "no"
+    if len(larger) < len(FIGURES) or fewest < SPREAD_RUNS:  # a std from few runs is noise
+        answer += " (tentative)"
+    return answer, detail
 
 
 def _selection_claim(results: Path) -> tuple[str, str]:
