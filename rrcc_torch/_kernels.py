@@ -33,7 +33,6 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return fn
 
 
-
 def views(module, *names: str) -> tuple[np.ndarray, ...]:
     """NumPy views of ``module``'s buffers or parameters ``names`` (CPU tensors), cached on the
     module until one of them is replaced or its storage moves (e.g. by ``.double()``)."""
@@ -49,6 +48,7 @@ def views(module, *names: str) -> tuple[np.ndarray, ...]:
     arrays = tuple(t.detach().numpy() for t in tensors)
     cache[names] = (ptrs, tensors, arrays)
     return arrays
+
 
 @_jit
 def grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover - compiled
