@@ -129,3 +129,15 @@ def test_out_of_range_state_indices_raise_instead_of_reading_past_theta():
     bad = torch.full((1, policy.n_state_features), 10 ** 6)
     with torch.no_grad(), pytest.raises(IndexError, match="state feature indices"):
         policy.energy_weights(bad)
+
+
+@pytest.mark.parametrize("algo, steps", [("ngac", 150), ("qlearning", 30)])  # torch Q is slow
+def test_training_with_and_without_the_kernels_takes_the_same_actions(algo, steps, monkeypatch):
+    from rrcc_torch.trainers import train
+
+    fast = train(task="target-2", algo=algo, steps=steps, seed=3, window=10)
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)  # every module takes its torch path
+    slow = train(task="target-2", algo=algo, steps=steps, seed=3, window=10)
+    assert slow.policy.gibbs.backend == "torch"
+    assert [r["avg_reward"] for r in fast.curve] == [r["avg_reward"] for r in slow.curve]
+    torch.testing.assert_close(fast.policy.theta, slow.policy.theta, rtol=1e-4, atol=1e-4)
