@@ -8,6 +8,7 @@ per-step machinery (``EnvBase.step``, the spec'd output TensorDict) paid once fo
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from ._base import check_action
-from .arm import LINKS_MIN, ArmLayout, ArmSim
+from .arm import _MAX_LINKS, LINKS_MIN, ArmLayout, ArmSim
 
 __all__ = ["ArmBatchEnv"]
 
@@ -51,10 +52,13 @@ class ArmBatchEnv(EnvBase):
         device: str | torch.device = "cpu",
         layout: ArmLayout | None = None,
     ) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) \
+                or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        if not isinstance(links, int) or links < LINKS_MIN:
-            raise ValueError(f"links must be an int >= {LINKS_MIN}, got {links!r}")
+        if not isinstance(links, int) or not LINKS_MIN <= links <= _MAX_LINKS:
+            raise ValueError(f"links must be an int in [{LINKS_MIN}, {_MAX_LINKS}], got "
+                             f"{links!r}")
+        num_envs = int(num_envs)
         if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
             raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
         super().__init__(device=device, batch_size=torch.Size([num_envs]))

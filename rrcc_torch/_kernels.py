@@ -35,18 +35,19 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 def views(module, *names: str) -> tuple[np.ndarray, ...]:
     """NumPy views of ``module``'s buffers or parameters ``names`` (CPU tensors), cached on the
-    module until one of them is replaced or its storage moves (e.g. by ``.double()``)."""
+    module until one of them is replaced or its storage, shape, strides or dtype change (e.g. by
+    ``.double()``)."""
     own = module.__dict__
     tensors = [own["_buffers"][n] if n in own["_buffers"] else own["_parameters"][n]
                for n in names]
-    ptrs = [t.data_ptr() for t in tensors]
+    layout = [(t.data_ptr(), t.shape, t.stride(), t.dtype) for t in tensors]
     cache = own.setdefault("_numpy_views", {})
     hit = cache.get(names)
-    if hit is not None and hit[0] == ptrs and all(
+    if hit is not None and hit[0] == layout and all(
             a is b for a, b in zip(hit[1], tensors, strict=True)):
         return hit[2]
     arrays = tuple(t.detach().numpy() for t in tensors)
-    cache[names] = (ptrs, tensors, arrays)
+    cache[names] = (layout, tensors, arrays)
     return arrays
 
 
@@ -60,12 +61,13 @@ def grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover -
             value = x[b, i]
             if not np.isfinite(value):
                 return False
-            k = int(np.floor((value - low[i]) * scale[i]))
-            if k < 0:
-                k = 0
-            elif k >= cells[i]:
-                k = cells[i] - 1
-            cell[b, i] = k
+            f = (value - low[i]) * scale[i]  # clamped before the int: no overflow
+            if f < 0:
+                cell[b, i] = 0
+            elif f >= cells[i] - 1:
+                cell[b, i] = cells[i] - 1
+            else:
+                cell[b, i] = int(np.floor(f))
     cell_indices(cell, lower, upper, out)
     return True
 
@@ -208,7 +210,6 @@ def ascend(v, starts, lower, upper, axis_features, axis_lo, axis_hi, n_cells, ma
     no_noise = np.zeros((0, 1, 1, 1), dtype=np.float32)
     cell = np.empty(dim, dtype=starts.dtype)
     for b in range(batch):
-        best_energy[b] = -np.inf
         for s in range(n_starts):
             cell[:] = starts[b, s]
             # the chain's weights are the same for every start: filled once
@@ -219,7 +220,7 @@ def ascend(v, starts, lower, upper, axis_features, axis_lo, axis_hi, n_cells, ma
             for j in range(n_feat):  # the active rectangles are those with count 0
                 if counts[j] == 0:
                     energy += v[b, j]
-            if energy > best_energy[b]:
+            if s == 0 or energy > best_energy[b]:  # the first start stands, even if NaN
                 best_energy[b] = energy
                 best_cells[b] = cell
 
@@ -245,11 +246,23 @@ def energies(v, cells, lower, upper, out):  # pragma: no cover - compiled
 
 @_jit
 def _indicator(idx, size):  # pragma: no cover - compiled
-    """Dense 0/1 float32 vector of length ``size`` with ones at ``idx``."""
+    """Dense 0/1 float32 vector of length ``size`` with ones at ``idx`` (indices outside
+    ``[0, size)`` are left out; callers check the range first)."""
     g = np.zeros(size, dtype=np.float32)
     for k in range(idx.shape[0]):
-        g[idx[k]] = 1.0
+        if 0 <= idx[k] < size:
+            g[idx[k]] = 1.0
     return g
+
+
+@_jit
+def in_range(idx, size):  # pragma: no cover - compiled
+    """Whether every entry of the 2-D index array ``idx`` lies in ``[0, size)``."""
+    for b in range(idx.shape[0]):
+        for k in range(idx.shape[1]):
+            if idx[b, k] < 0 or idx[b, k] >= size:
+                return False
+    return True
 
 
 @_jit

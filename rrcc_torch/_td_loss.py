@@ -129,7 +129,7 @@ class LinearTDLoss(LossModule):
                            "which the policy writes")
         cells = cells.reshape(-1, actor.action_dim)
         reward = nxt.get(keys.reward).reshape(-1).to(torch.float32)
-        if not math.isfinite(reward.sum().item()):
+        if not math.isfinite(reward.sum(dtype=torch.float64).item()):
             raise ValueError("reward contains NaN or inf")
         ended = nxt.get(keys.terminated, None)
         if ended is None:

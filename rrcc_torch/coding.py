@@ -58,8 +58,8 @@ class _GridCoding(nn.Module):
         Values outside ``[low, high]`` are clamped to the boundary cell.
         """
         x = as_float_input(x, self.in_dim).to(torch.float32)
-        idx = torch.floor((x - self.low) * self.scale).long()
-        return torch.minimum(idx.clamp_min(0), self.cells - 1)
+        f = ((x - self.low) * self.scale).clamp_min(0)  # clamped before the long: no overflow
+        return torch.floor(torch.minimum(f, (self.cells - 1).to(f.dtype))).long()
 
     def cell_centres(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
         """Centre of grid cells ``[*B, d]`` (long) in input units, float32."""
@@ -67,7 +67,8 @@ class _GridCoding(nn.Module):
             cells = as_cell_input(cells, self.cells)
         if _kernels.AVAILABLE and cells.device.type == "cpu" and cells.ndim > 0:
             flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
-            out = torch.empty(flat.shape, dtype=torch.float32)
+            out = torch.empty(flat.shape, dtype=torch.promote_types(self.low.dtype,
+                                                                    torch.float32))
             _kernels.cell_centres(flat.numpy(), *_kernels.views(self, "low", "high", "cells"),
                                   out.numpy())
             return out.reshape(cells.shape)

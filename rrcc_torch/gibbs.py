@@ -143,6 +143,12 @@ class GibbsSampler(nn.Module):
         return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)  # + dummy
 
     # ------------------------------------------------------------------ the scan
+    def _check_weights(self, v: torch.Tensor, batch: int) -> torch.Tensor:
+        if v.shape != (batch, self.n_features):
+            raise ValueError(f"v must have shape [batch, T_a] = [{batch}, {self.n_features}], "
+                             f"got {tuple(v.shape)}")
+        return v
+
     def _tables(self) -> tuple:
         """The compiled scan's tables: rectangles, per-axis lists, cells per axis."""
         lower, upper, cells = _kernels.views(self.coding, "lower", "upper", "cells")
@@ -159,6 +165,8 @@ class GibbsSampler(nn.Module):
         greedy: bool,
     ) -> torch.Tensor:
         batch, dim = cells.shape
+        v = self._check_weights(v, batch)
+        scale = scale.to(v.dtype).expand(batch).contiguous()  # a scalar [1] broadcasts
         cells = cells.contiguous().clone()
         n_max = self.outside_table.shape[1]
         noise = None
@@ -167,7 +175,7 @@ class GibbsSampler(nn.Module):
             noise = u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
         if self.backend == "numba":
             _kernels.scan(
-                cells.numpy(), v.contiguous().numpy(), scale.to(v.dtype).contiguous().numpy(),
+                cells.numpy(), v.contiguous().numpy(), scale.numpy(),
                 *self._tables(), (_NO_NOISE if noise is None else noise).numpy(), sweeps, greedy,
             )
             return cells
@@ -220,6 +228,7 @@ class GibbsSampler(nn.Module):
         energy ``[B]``.
         """
         batch, n_starts, dim = starts.shape
+        v = self._check_weights(v, batch)
         if self.backend == "numba":
             cells = torch.empty(batch, dim, dtype=torch.long)
             best = torch.empty(batch, dtype=torch.float64)

@@ -251,10 +251,18 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
         norm = self.n_state_features * self.n_action_features
         if self._compiled():
+            if state_idx.shape[:-1] != action_idx.shape[:-1]:
+                raise ValueError(f"state and action features need the same batch shape, got "
+                                 f"{tuple(state_idx.shape)} and {tuple(action_idx.shape)}")
+            (theta,) = _kernels.views(self, "theta")
+            s_idx = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
+            a_idx = action_idx.reshape(-1, action_idx.shape[-1]).to(torch.long).contiguous()
+            if not (_kernels.in_range(s_idx.numpy(), theta.shape[0])
+                    and _kernels.in_range(a_idx.numpy(), theta.shape[1])):
+                raise IndexError(f"feature indices must lie in [0, {theta.shape[0]}) (state) "
+                                 f"and [0, {theta.shape[1]}) (action)")
             out = torch.empty(state_idx.shape[:-1], dtype=torch.float64)
-            _kernels.pair_sum(state_idx.reshape(-1, state_idx.shape[-1]).contiguous().numpy(),
-                              action_idx.reshape(-1, action_idx.shape[-1]).contiguous().numpy(),
-                              *_kernels.views(self, "theta"), out.reshape(-1).numpy())
+            _kernels.pair_sum(s_idx.numpy(), a_idx.numpy(), theta, out.reshape(-1).numpy())
             return (out / norm).to(self.theta.dtype)
         u = self.state_action_weights(state_idx)
         return u.gather(-1, action_idx).sum(-1) / norm

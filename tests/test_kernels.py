@@ -141,3 +141,58 @@ def test_training_with_and_without_the_kernels_takes_the_same_actions(algo, step
     assert slow.policy.gibbs.backend == "torch"
     assert [r["avg_reward"] for r in fast.curve] == [r["avg_reward"] for r in slow.curve]
     torch.testing.assert_close(fast.policy.theta, slow.policy.theta, rtol=1e-4, atol=1e-4)
+
+
+def test_huge_inputs_land_in_the_boundary_cells_on_both_paths(monkeypatch):
+    coding = RectangularCoarseCoding([0.0, 0.0], [1.0, 1.0], 50, cells=10, seed=0)
+    x = torch.tensor([[1e30, -1e30], [3e38, 0.55]])
+    assert coding.cell_index(x).tolist() == [[9, 0], [9, 5]]
+    compiled = coding(x)
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    assert torch.equal(compiled, coding(x))
+
+
+def test_bad_sampler_arguments_raise_instead_of_reading_past_the_arrays():
+    coding = RectangularCoarseCoding([-1.0] * 3, [1.0] * 3, 50, cells=6, seed=0)
+    fast, ref = GibbsSampler(coding, backend="numba"), GibbsSampler(coding, backend="torch")
+    with pytest.raises(ValueError, match=r"v must have shape \[batch, T_a\] = \[4, 50\]"):
+        fast.sample(torch.randn(4, 10), torch.ones(4), 3)
+    v = torch.randn(4, 50, generator=torch.Generator().manual_seed(0))
+    a = fast.sample(v, torch.ones(1), 3, generator=torch.Generator().manual_seed(1))
+    b = ref.sample(v, torch.ones(1), 3, generator=torch.Generator().manual_seed(1))
+    assert torch.equal(a, b)  # a scalar scale broadcasts on both backends
+    starts = ref.uniform_cells(8).reshape(2, 4, 3)
+    nan = torch.full((2, 50), float("nan"))
+    cells, energy = fast.ascend(nan, starts)
+    ref_cells, _ = ref.ascend(nan, starts)
+    assert torch.equal(cells, ref_cells)  # written, not left as uninitialised memory
+    assert torch.isnan(energy).all()
+    policy = _policy()
+    s_idx = policy.state_indices(_batch(policy, 2))
+    with torch.no_grad(), pytest.raises(IndexError, match="feature indices"):
+        policy.theta_value(s_idx, torch.full((2, 200), 400))
+    with torch.no_grad(), pytest.raises(ValueError, match="same batch shape"):
+        policy.theta_value(s_idx, torch.zeros(1, 200, dtype=torch.long))
+
+
+def test_large_finite_rewards_pass_and_centres_follow_the_coding_dtype():
+    policy = _policy()
+    loss = NGACLoss(policy)
+    td = _batch(policy, 2)
+    td["next", "reward"] = torch.full((2, 1), 3e38)
+    loss.transition(td)  # finite: accepted (a float32 sum would overflow)
+    coding = RectangularCoarseCoding([0.0], [1.0], 10, cells=4, seed=0).double()
+    assert coding.cell_centres(torch.tensor([[1]])).dtype == torch.float64
+
+
+def test_cached_views_follow_a_transposed_theta(monkeypatch):
+    policy = _policy()
+    state_idx = policy.state_indices(_batch(policy, 3))
+    with torch.no_grad():
+        policy.energy_weights(state_idx)  # fills the cache
+        policy.theta.data = policy.theta.data.t()  # same storage, other strides
+        compiled = policy.energy_weights(state_idx)[0]
+        monkeypatch.setattr(_kernels, "AVAILABLE", False)
+        policy.gibbs.backend = "torch"
+        reference = policy.energy_weights(state_idx)[0]
+    assert torch.equal(compiled, reference)
