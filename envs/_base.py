@@ -54,7 +54,18 @@ def check_action(action: Any, dim: int, batch: tuple[int, ...] = ()) -> np.ndarr
     return arr
 
 
-class BulletEnvBase(EnvBase):
+class ClosesOnCollection:
+    """Mixin: an env that is garbage-collected unclosed closes itself (its PyBullet clients)."""
+
+    def __del__(self) -> None:
+        try:  # guarded: the interpreter may be half torn down
+            if not self.__dict__.get("is_closed", True):
+                self.close()
+        except Exception:
+            pass
+
+
+class BulletEnvBase(ClosesOnCollection, EnvBase):
     """Unbatched TorchRL env around a PyBullet ``Sim``; subclasses set the observation spec.
 
     Subclasses define ``_observation()`` (dict of observation tensors), ``_reset_sim()`` and
@@ -158,10 +169,3 @@ class BulletEnvBase(EnvBase):
         if sim is not None:
             sim.close()
         self.is_closed = True
-
-    def __del__(self) -> None:
-        try:
-            if not self.__dict__.get("is_closed", True):
-                self.close()
-        except Exception:
-            pass

@@ -17,13 +17,13 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from ._base import check_action
+from ._base import ClosesOnCollection, check_action
 from .arm import _MAX_LINKS, LINKS_MIN, ArmLayout, ArmSim
 
 __all__ = ["ArmBatchEnv"]
 
 
-class ArmBatchEnv(EnvBase):
+class ArmBatchEnv(ClosesOnCollection, EnvBase):
     """``num_envs`` independent K-link arm tasks (Sec. 5.2) stepped together.
 
     Same observation, action, reward and ``info`` entries as :class:`~rrcc_torch.envs.ArmEnv`,
@@ -141,10 +141,3 @@ class ArmBatchEnv(EnvBase):
         for sim in self.__dict__.get("sims", []):
             sim.close()
         self.is_closed = True
-
-    def __del__(self) -> None:
-        try:
-            if not self.__dict__.get("is_closed", True):
-                self.close()
-        except Exception:
-            pass

@@ -77,3 +77,13 @@ def test_close_disconnects_every_arms_client() -> None:
     assert all(p.isConnected(i) for i in ids)
     env.close()
     assert not any(p.isConnected(i) for i in ids)
+
+
+def test_garbage_collection_disconnects_every_arms_client() -> None:
+    import gc
+
+    env = ArmBatchEnv(links=4, num_envs=3)
+    ids = [sim.client.id for sim in env.sims]
+    del env
+    gc.collect()
+    assert not any(p.isConnected(i) for i in ids)
