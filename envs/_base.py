@@ -54,6 +54,24 @@ def check_action(action: Any, dim: int, batch: tuple[int, ...] = ()) -> np.ndarr
     return arr
 
 
+def check_max_steps(max_steps: int | None) -> None:
+    """``max_steps`` must be a positive int or None; ``ValueError`` otherwise."""
+    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+        raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+
+
+def control_specs(low: torch.Tensor, high: torch.Tensor, batch: tuple[int, ...],
+                  device: torch.device) -> tuple[Bounded, Unbounded, Composite]:
+    """Action (target angles in ``[low, high]``), reward and done specs for a batch shape."""
+    dim = low.shape[-1]
+    action = Bounded(low, high, shape=(*batch, dim), dtype=torch.float32, device=device)
+    reward = Unbounded(shape=(*batch, 1), dtype=torch.float32, device=device)
+    bool1 = {"n": 1, "shape": (*batch, 1), "dtype": torch.bool, "device": device}
+    done = Composite(done=Binary(**bool1), terminated=Binary(**bool1),
+                     truncated=Binary(**bool1), shape=batch, device=device)
+    return action, reward, done
+
+
 class ClosesOnCollection:
     """Mixin: an env that is garbage-collected unclosed closes itself (its PyBullet clients)."""
 
@@ -77,8 +95,7 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
     def __init__(
         self, sim: Sim, seed: int | None, max_steps: int | None, device: str | torch.device
     ) -> None:
-        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
-            raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+        check_max_steps(max_steps)
         super().__init__(device=device, batch_size=torch.Size([]))
         self.sim = sim
         self.max_steps = max_steps
@@ -93,13 +110,7 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
         d = self.device
         self._low, self._high = low.to(d), high.to(d)
         self._dim = int(low.numel())
-        self.action_spec = Bounded(low, high, shape=(self._dim,), dtype=torch.float32, device=d)
-        self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32, device=d)
-        bool1 = {"n": 1, "shape": (1,), "dtype": torch.bool, "device": d}
-        self.done_spec = Composite(
-            done=Binary(**bool1), terminated=Binary(**bool1), truncated=Binary(**bool1),
-            shape=(), device=d,
-        )
+        self.action_spec, self.reward_spec, self.done_spec = control_specs(low, high, (), d)
 
     # -- TorchRL hooks --------------------------------------------------------------------------
     def _observation(self) -> dict[str, torch.Tensor]:

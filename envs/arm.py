@@ -265,6 +265,31 @@ class ArmSim:
         self.client.close()
 
 
+def check_links(links: int) -> None:
+    """``links`` must be an int in ``[LINKS_MIN, 32]``; ``ValueError`` naming them otherwise."""
+    if not isinstance(links, int) or not LINKS_MIN <= links <= _MAX_LINKS:
+        raise ValueError(
+            f"links must be an int in [{LINKS_MIN}, {_MAX_LINKS}] (the paper uses "
+            f"{LINKS_PAPER}), got {links!r}"
+        )
+
+
+def arm_observation_spec(low: torch.Tensor, high: torch.Tensor, batch: tuple[int, ...],
+                         device: torch.device) -> Composite:
+    """Joint angles in ``[low, high]`` and the ``info`` entries, for a batch shape."""
+    links = low.shape[-1]
+    return Composite(
+        joint_angles=Bounded(low, high, shape=(*batch, links), dtype=torch.float32,
+                             device=device),
+        info=Composite(
+            substeps=Unbounded(shape=(*batch, 1), dtype=torch.int64, device=device),
+            collision=Binary(n=1, shape=(*batch, 1), dtype=torch.bool, device=device),
+            shape=batch, device=device,
+        ),
+        shape=batch, device=device,
+    )
+
+
 class ArmEnv(BulletEnvBase):
     """Planar K-link redundant arm reaching a goal behind obstacles (Sec. 5.2, Fig. 11-12).
 
@@ -303,28 +328,14 @@ class ArmEnv(BulletEnvBase):
         init_noise: float = 0.0,
         layout: ArmLayout | None = None,
     ) -> None:
-        if not isinstance(links, int) or not LINKS_MIN <= links <= _MAX_LINKS:
-            raise ValueError(
-                f"links must be an int in [{LINKS_MIN}, {_MAX_LINKS}] (the paper uses "
-                f"{LINKS_PAPER}), got {links!r}"
-            )
+        check_links(links)
         self.links = links
         self.init_noise = float(init_noise)
         sim = ArmSim(links, layout)
         super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
         low = torch.as_tensor(sim.low, dtype=torch.float32)
         high = torch.as_tensor(sim.high, dtype=torch.float32)
-        d = self.device
-        self.observation_spec = Composite(
-            joint_angles=Bounded(low, high, shape=(links,), dtype=torch.float32, device=d),
-            info=Composite(
-                substeps=Unbounded(shape=(1,), dtype=torch.int64, device=d),
-                collision=Binary(n=1, shape=(1,), dtype=torch.bool, device=d),
-                shape=(), device=d,
-            ),
-            shape=(),
-            device=d,
-        )
+        self.observation_spec = arm_observation_spec(low, high, (), self.device)
         self._finish_specs(low, high)
 
     def _observation(self) -> dict[str, torch.Tensor]:

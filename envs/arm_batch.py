@@ -14,11 +14,10 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from ._base import ClosesOnCollection, check_action
-from .arm import _MAX_LINKS, LINKS_MIN, ArmLayout, ArmSim
+from ._base import ClosesOnCollection, check_action, check_max_steps, control_specs
+from .arm import ArmLayout, ArmSim, arm_observation_spec, check_links
 
 __all__ = ["ArmBatchEnv"]
 
@@ -55,12 +54,9 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        if not isinstance(links, int) or not LINKS_MIN <= links <= _MAX_LINKS:
-            raise ValueError(f"links must be an int in [{LINKS_MIN}, {_MAX_LINKS}], got "
-                             f"{links!r}")
+        check_links(links)
+        check_max_steps(max_steps)
         num_envs = int(num_envs)
-        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
-            raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.links, self.num_envs, self.max_steps = links, num_envs, max_steps
         self.sims = [ArmSim(links, layout) for _ in range(num_envs)]
@@ -71,22 +67,10 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         low = torch.as_tensor(sim.low, dtype=torch.float32).expand(num_envs, links).clone()
         high = torch.as_tensor(sim.high, dtype=torch.float32).expand(num_envs, links).clone()
         self._low, self._high = low, high
-        d, n = self.device, (num_envs,)
-        bool1 = {"n": 1, "shape": (*n, 1), "dtype": torch.bool, "device": d}
-        self.observation_spec = Composite(
-            joint_angles=Bounded(low, high, shape=(*n, links), dtype=torch.float32, device=d),
-            info=Composite(
-                substeps=Unbounded(shape=(*n, 1), dtype=torch.int64, device=d),
-                collision=Binary(**bool1), shape=n, device=d,
-            ),
-            shape=n, device=d,
-        )
-        self.action_spec = Bounded(low, high, shape=(*n, links), dtype=torch.float32, device=d)
-        self.reward_spec = Unbounded(shape=(*n, 1), dtype=torch.float32, device=d)
-        self.done_spec = Composite(
-            done=Binary(**bool1), terminated=Binary(**bool1), truncated=Binary(**bool1),
-            shape=n, device=d,
-        )
+        n = (num_envs,)
+        self.observation_spec = arm_observation_spec(low, high, n, self.device)
+        self.action_spec, self.reward_spec, self.done_spec = control_specs(
+            low, high, n, self.device)
         if seed is not None:
             self.set_seed(seed)
 
