@@ -100,26 +100,9 @@ def cell_indices(cells, lower, upper, out):  # pragma: no cover - compiled
 
 
 @_jit
-def outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
-    """``out[b, j]``: on how many axes ``cells[b]`` lies outside rectangle ``j``; the last
-    column (the sampler's dummy rectangle) is 0."""
-    batch, dim = cells.shape
-    n_feat = lower.shape[0]
-    for b in range(batch):
-        for j in range(n_feat):
-            count = 0
-            for i in range(dim):
-                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
-                    count += 1
-            out[b, j] = count
-        out[b, n_feat] = 0
-
-
-@_jit
-def _start(cell, v_row, scale, lower, upper, axis_features, counts, v_axis,
-           weights):  # pragma: no cover - compiled
-    """A chain's outside counts ``counts [T + 1]`` at ``cell [D]`` and (if ``weights``) its
-    per-axis weights ``v_axis [D, M]`` = ``scale * v_row`` (the dummy: count 0, weight 0)."""
+def _row_counts(cell, lower, upper, counts):  # pragma: no cover - compiled
+    """``counts[j]``: on how many axes ``cell [D]`` lies outside rectangle ``j``; the last
+    entry (the sampler's dummy rectangle) is 0."""
     n_feat, dim = lower.shape
     for j in range(n_feat):
         count = 0
@@ -128,6 +111,22 @@ def _start(cell, v_row, scale, lower, upper, axis_features, counts, v_axis,
                 count += 1
         counts[j] = count
     counts[n_feat] = 0
+
+
+@_jit
+def outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
+    """``out [B, T + 1]``: the outside counts of each row of ``cells [B, D]``."""
+    for b in range(cells.shape[0]):
+        _row_counts(cells[b], lower, upper, out[b])
+
+
+@_jit
+def _start(cell, v_row, scale, lower, upper, axis_features, counts, v_axis,
+           weights):  # pragma: no cover - compiled
+    """A chain's outside counts ``counts [T + 1]`` at ``cell [D]`` and (if ``weights``) its
+    per-axis weights ``v_axis [D, M]`` = ``scale * v_row`` (the dummy: count 0, weight 0)."""
+    n_feat, dim = lower.shape
+    _row_counts(cell, lower, upper, counts)
     if weights:
         for n in range(dim):
             for m in range(axis_features.shape[1]):
@@ -228,18 +227,15 @@ def ascend(v, starts, lower, upper, axis_features, axis_lo, axis_hi, n_cells, ma
 @_jit
 def energies(v, cells, lower, upper, out):  # pragma: no cover - compiled
     """``out[b, s] = Σ_k g_k(cells[b, s]) v[b, k]`` for cells ``[B, S, D]``."""
-    batch, n_starts, dim = cells.shape
+    batch, n_starts, _ = cells.shape
     n_feat = lower.shape[0]
+    active = np.empty((n_starts, n_feat), dtype=np.bool_)
     for b in range(batch):
+        active_cells(cells[b], lower, upper, active)
         for s in range(n_starts):
             acc = 0.0
             for j in range(n_feat):
-                inside = True
-                for i in range(dim):
-                    if cells[b, s, i] < lower[j, i] or cells[b, s, i] >= upper[j, i]:
-                        inside = False
-                        break
-                if inside:
+                if active[s, j]:
                     acc += v[b, j]
             out[b, s] = acc
 

@@ -196,12 +196,15 @@ class RectangularCoarseCoding(_GridCoding):
     def active_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
         """``f_j`` for inputs given as grid cells ``[*B, d]`` (long): ``[*B, T]`` bool."""
         if _kernels.AVAILABLE and cells.device.type == "cpu":
-            flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
-            out = torch.empty(flat.shape[0], self.n_features, dtype=torch.bool)
-            _kernels.active_cells(flat.numpy(), *_kernels.views(self, "lower", "upper"),
-                                  out.numpy())
-            return out.reshape(*cells.shape[:-1], self.n_features)
+            return self._per_rectangle(_kernels.active_cells, cells, torch.bool)
         return self._active_from_cells_torch(cells)
+
+    def _per_rectangle(self, kernel, cells: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+        """``kernel(cells, lower, upper, out)`` over a flat batch: ``[*B, T]`` of ``dtype``."""
+        flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
+        out = torch.empty(flat.shape[0], self.n_features, dtype=dtype)
+        kernel(flat.numpy(), *_kernels.views(self, "lower", "upper"), out.numpy())
+        return out.reshape(*cells.shape[:-1], self.n_features)
 
     def _active_from_cells_torch(self, cells: torch.Tensor) -> torch.Tensor:
         c = cells.unsqueeze(-2)  # [*B, 1, d]
@@ -238,11 +241,7 @@ class RectangularCoarseCoding(_GridCoding):
     def indices_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
         """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``."""
         if _kernels.AVAILABLE and cells.device.type == "cpu":
-            flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
-            out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
-            _kernels.cell_indices(flat.numpy(), *_kernels.views(self, "lower", "upper"),
-                                  out.numpy())
-            return out.reshape(*cells.shape[:-1], self.n_features)
+            return self._per_rectangle(_kernels.cell_indices, cells, torch.long)
         return self.indices_from_active(self.active_from_cells(cells))
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:

@@ -44,7 +44,7 @@ def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
 
 def task_of(name: str) -> str:
     """The task a pretrained name is for: ``"crawler-4-ngac"`` and ``"crawler-4"`` give
-    ``"crawler-4"`` (a name that is not ``<task>`` or ``<task>-<algo>`` is returned as is)."""
+    ``"crawler-4"`` (any other name: the part before its last ``-``)."""
     return name if name in TASKS else name.rsplit("-", 1)[0]
 
 
