@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from rrcc_torch import _kernels
+from rrcc_torch._threads import single_thread
 from rrcc_torch.coding import RectangularCoarseCoding
 
 __all__ = ["GibbsSampler"]
@@ -155,6 +156,7 @@ class GibbsSampler(nn.Module):
         return (lower, upper, *_kernels.views(self, "axis_features", "axis_lo", "axis_hi"),
                 cells)
 
+    @single_thread()
     def _scan(
         self,
         v: torch.Tensor,

@@ -9,6 +9,7 @@ import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
+from rrcc_torch._threads import single_thread
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
 from rrcc_torch.trainers.online import make_agent
@@ -73,6 +74,7 @@ def pretrained_manifest() -> dict:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
+@single_thread()
 def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False) -> float:
     """Average reward per decision step over ``steps`` steps (``policy=None``: uniform random)."""
     policy = policy if policy is not None else RandomPolicy(env.action_spec)

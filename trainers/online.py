@@ -25,6 +25,7 @@ from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
+from rrcc_torch._threads import single_thread
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
@@ -126,6 +127,7 @@ def _write_curve(path: Path, rows: list[dict[str, float]]) -> None:
     tmp.replace(path)
 
 
+@single_thread()  # small tensors; a thread pool only loses, badly so on busy cores
 def train(
     config: TrainConfig | None = None,
     out: str | Path | None = None,
@@ -141,7 +143,8 @@ def train(
 
     ``out`` (optional) receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at the
     end) and ``curve.csv``; ``resume=True`` continues the run found there. ``stop_after``
-    ends this call after that many steps of this call, as an interruption would (tests).
+    ends this call after that many steps of this call, as an interruption would (tests). The
+    run uses one intra-op thread (its tensors are small) and restores the caller's setting.
 
     Example:
         >>> from rrcc_torch.trainers import train
