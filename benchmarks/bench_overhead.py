@@ -1,9 +1,10 @@
 """Agent overhead: training decision steps/s against the env's own steps/s (issue 4, item 1b).
 
 For each task (default crawler-4 and arm-8) this builds, in one process, a TorchRL
-``Collector(env, policy, frames_per_batch=1, auto_register_policy_transforms=False)`` for
+one-frame ``Collector`` (``rrcc_torch.trainers.online.online_collector``, the trainer's) for
 
-* the env under TorchRL's ``RandomPolicy`` (the env's own speed through the collector), and
+* the env under TorchRL's ``RandomPolicy`` (the env's own speed through the collector; once
+  more through a default ``Collector``, to show what the trainer's collector options save), and
 * the env under the paper's agent (NGAC and Q-learning), with one in-place update per decision
   step (``loss.step``) and the trainer's per-step bookkeeping, exactly as
   :func:`rrcc_torch.trainers.train` does,
@@ -37,7 +38,7 @@ from tensordict import TensorDictBase
 from torchrl.collectors import Collector, RandomPolicy
 
 from rrcc_torch.trainers import train
-from rrcc_torch.trainers.online import make_agent
+from rrcc_torch.trainers.online import make_agent, online_collector
 from rrcc_torch.trainers.tasks import get_task
 
 ALGOS = ("ngac", "qlearning")
@@ -73,10 +74,12 @@ def _substeps(batch: TensorDictBase) -> int:
     return int(batch["next", "info", "substeps"].sum())
 
 
-def random_variant(task_name: str, seed: int) -> Variant:
+def random_variant(task_name: str, seed: int, plain: bool = False) -> Variant:
+    """Random actions through the trainer's collector, or (``plain``) a default ``Collector``."""
     env = get_task(task_name).env(seed)
-    collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=1,
-                          total_frames=-1, auto_register_policy_transforms=False)
+    collector = (Collector(env, RandomPolicy(env.action_spec), frames_per_batch=1,
+                           total_frames=-1, auto_register_policy_transforms=False)
+                 if plain else online_collector(env, RandomPolicy(env.action_spec)))
     it: Iterator[TensorDictBase] = iter(collector)
 
     def step() -> int:
@@ -86,7 +89,7 @@ def random_variant(task_name: str, seed: int) -> Variant:
         collector.shutdown()
         env.close()
 
-    return Variant("random", step, close)
+    return Variant("random, default Collector" if plain else "random", step, close)
 
 
 def train_variant(task_name: str, algo: str, seed: int) -> Variant:
@@ -95,8 +98,7 @@ def train_variant(task_name: str, algo: str, seed: int) -> Variant:
     torch.manual_seed(seed)
     env = task.env(seed)
     policy, loss = make_agent(task, algo, env, seed)
-    collector = Collector(env, policy, frames_per_batch=1, total_frames=-1,
-                          auto_register_policy_transforms=False)
+    collector = online_collector(env, policy)
     it: Iterator[TensorDictBase] = iter(collector)
     ngac = algo == "ngac"
     totals = {"reward": 0.0, "td": 0.0}
@@ -252,6 +254,7 @@ def main() -> None:
     for task_name in args.tasks:
         variants = [random_variant(task_name, args.seed)]
         variants += [train_variant(task_name, a, args.seed) for a in args.algos]
+        variants.append(random_variant(task_name, args.seed, plain=True))
         for v in variants:
             v.run(20)
             v.seconds = 0.0
@@ -262,8 +265,8 @@ def main() -> None:
         base = variants[0].rate
         for v in variants:
             v.close()
-            rates[task_name, v.name] = v.rate
-            cross = "" if v.name == "random" or args.no_trainer else \
+            rates[task_name, v.name] = v.rate  # the ratio's base: "random", first
+            cross = "" if v.name not in ALGOS or args.no_trainer else \
                 f"{trainer_rate(task_name, v.name, block, args.seed):,.0f}"
             ratio = v.rate / base
             print(f"| {task_name} | {v.name} | {v.rate:,.0f} | {ratio:.2f} | "

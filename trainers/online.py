@@ -29,7 +29,7 @@ from rrcc_torch._threads import single_thread
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
-__all__ = ["ALGOS", "TrainConfig", "TrainResult", "make_agent", "train"]
+__all__ = ["ALGOS", "TrainConfig", "TrainResult", "make_agent", "online_collector", "train"]
 
 ALGOS = ("ngac", "qlearning")
 UPDATES = ("step", "sgd")
@@ -97,6 +97,18 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
                                              cells=task.cells, seed=seed)
         return policy, QLearningLoss(policy)
     raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
+
+
+def online_collector(env: EnvBase, policy: Any, total_frames: int = -1) -> Collector:
+    """TorchRL's ``Collector`` yielding one transition per iteration, as online training needs.
+
+    It skips what one-frame batches do not use: trajectory ids (``track_traj_ids=False``) and a
+    fresh copy of every batch (``return_same_td=True``: read a batch before the next one comes).
+    Together about 15 % of a random crawler-4 step through the collector (docs/benchmarks.md).
+    """
+    return Collector(env, policy, frames_per_batch=1, total_frames=total_frames,
+                     auto_register_policy_transforms=False, track_traj_ids=False,
+                     return_same_td=True)
 
 
 def _replay(env: EnvBase, policy: GibbsBoltzmannPolicy, cells: torch.Tensor) -> None:
@@ -209,8 +221,7 @@ def train(
                    unit="step")
     start = time.perf_counter() - elapsed
     if remaining > 0:
-        collector = Collector(env, policy, frames_per_batch=1, total_frames=remaining,
-                              auto_register_policy_transforms=False)
+        collector = online_collector(env, policy, remaining)
         if rng_states is not None:  # after the collector's set-up, which runs the policy once
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
