@@ -5,10 +5,12 @@ so one action or one update costs a handful of calls instead of dozens of small 
 
 * ``grid_indices`` / ``cell_indices`` / ``active_cells``: the coding's features (Eq. 6/7), with
   the same float32 arithmetic as the torch path;
-* ``scan``: the sampler's Gibbs scans (Eq. 9 conditionals from the rectangles touching the axis,
-  incremental outside counts, Gumbel-max draws from pre-drawn noise). Each conditional is built
-  with a difference array over the axis's cells, so it costs O(rectangles touching the axis +
-  cells on the axis); ``ascend`` runs it greedily from several starts;
+* ``scan``: the sampler's Gibbs scans (Eq. 9 conditionals, Gumbel-max draws from pre-drawn
+  noise). The rectangles that shape axis ``n``'s conditional (touching ``n``, containing the
+  chain's cell on every other axis) are one AND of per-axis bit sets (``inside_bits``: which
+  rectangles contain cell ``c`` of axis ``i``), and their weights go onto the axis's cells
+  through a difference array, so a conditional costs O(D · T / 64 + those rectangles + cells on
+  the axis); ``ascend`` runs it greedily from several starts;
 * ``energy_weights`` (Eq. 8 folded into per-action-feature weights), ``spread`` (Eq. 10's offset
   and width), ``pair_sum`` / ``pair_add`` (``F(s)ᵀ W G(a)`` and its rank-one update, via a dense
   ``G(a)`` so the inner loop vectorises) and ``ngac_step`` (Fig. 3 steps 2-5 in one call).
@@ -23,6 +25,7 @@ import numpy as np
 
 try:
     import numba
+    from numba.cpython.unsafe.numbers import trailing_zeros
 
     AVAILABLE = True
     _jit = numba.njit(cache=True, nogil=True)
@@ -100,61 +103,53 @@ def cell_indices(cells, lower, upper, out):  # pragma: no cover - compiled
 
 
 @_jit
-def _row_counts(cell, lower, upper, counts):  # pragma: no cover - compiled
-    """``counts[j]``: on how many axes ``cell [D]`` lies outside rectangle ``j``; the last
-    entry (the sampler's dummy rectangle) is 0."""
-    n_feat, dim = lower.shape
-    for j in range(n_feat):
-        count = 0
-        for i in range(dim):
-            if cell[i] < lower[j, i] or cell[i] >= upper[j, i]:
-                count += 1
-        counts[j] = count
-    counts[n_feat] = 0
-
-
-@_jit
 def outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
-    """``out [B, T + 1]``: the outside counts of each row of ``cells [B, D]``."""
-    for b in range(cells.shape[0]):
-        _row_counts(cells[b], lower, upper, out[b])
-
-
-@_jit
-def _start(cell, v_row, scale, lower, upper, axis_features, counts, v_axis,
-           weights):  # pragma: no cover - compiled
-    """A chain's outside counts ``counts [T + 1]`` at ``cell [D]`` and (if ``weights``) its
-    per-axis weights ``v_axis [D, M]`` = ``scale * v_row`` (the dummy: count 0, weight 0)."""
+    """``out [B, T + 1]``: on how many axes each row of ``cells [B, D]`` lies outside each
+    rectangle; the last column (the torch scan's dummy rectangle) is 0."""
     n_feat, dim = lower.shape
-    _row_counts(cell, lower, upper, counts)
-    if weights:
-        for n in range(dim):
-            for m in range(axis_features.shape[1]):
-                f = axis_features[n, m]
-                v_axis[n, m] = v_row[f] * scale if f < n_feat else 0.0
+    for b in range(cells.shape[0]):
+        for j in range(n_feat):
+            count = 0
+            for i in range(dim):
+                if cells[b, i] < lower[j, i] or cells[b, i] >= upper[j, i]:
+                    count += 1
+            out[b, j] = count
+        out[b, n_feat] = 0
 
 
 @_jit
-def _chain(cell, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise, b, sweeps,
-           greedy, logits, others):  # pragma: no cover - compiled
-    """``sweeps`` systematic scans of one chain, ``cell`` and ``counts`` updated in place."""
-    dim, width = axis_features.shape
+def _free_bits(cell, n, q, inside_bits, sensitive_bits):  # pragma: no cover - compiled
+    """Word ``q`` of the rectangles that touch axis ``n`` and contain ``cell`` on every other
+    axis: those that shape axis ``n``'s conditional (Eq. 9)."""
+    x = sensitive_bits[n, q]
+    for i in range(cell.shape[0]):
+        if i != n:
+            x &= inside_bits[i, cell[i], q]
+    return x
+
+
+@_jit
+def _chain(cell, v_scaled, lower, upper, inside_bits, sensitive_bits, n_cells, noise, b,
+           sweeps, greedy, logits):  # pragma: no cover - compiled
+    """``sweeps`` systematic scans of one chain, ``cell`` updated in place. A conditional adds
+    the weight of each rectangle in its ``_free_bits`` (ascending index) on the rectangle's
+    interval of the axis, through a difference array over the axis's cells."""
+    dim = cell.shape[0]
+    words = sensitive_bits.shape[1]
     for sweep in range(sweeps):
         changed = False
         for n in range(dim):
             n_c = n_cells[n]
-            cur = cell[n]
             for d in range(n_c + 1):
                 logits[d] = 0.0
-            for m in range(width):
-                lo = axis_lo[n, m]
-                hi = axis_hi[n, m]
-                other = counts[axis_features[n, m]] - ((cur < lo) | (cur >= hi))
-                others[m] = other
-                if other == 0:  # active on every other axis: contributes on [lo, hi)
-                    w = v_axis[n, m]
-                    logits[lo] += w
-                    logits[hi] -= w
+            for q in range(words):
+                x = _free_bits(cell, n, q, inside_bits, sensitive_bits)
+                while x != 0:
+                    k = q * 64 + trailing_zeros(x)
+                    w = v_scaled[k]
+                    logits[lower[k, n]] += w
+                    logits[upper[k, n]] -= w
+                    x &= x - 1
             best = -np.inf
             arg = 0
             acc = 0.0
@@ -166,62 +161,65 @@ def _chain(cell, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise
                 if val > best:
                     best = val
                     arg = d
-            if arg != cur:
+            if arg != cell[n]:
                 changed = True
-                for m in range(width):
-                    counts[axis_features[n, m]] = others[m] + (
-                        (arg < axis_lo[n, m]) | (arg >= axis_hi[n, m]))
                 cell[n] = arg
         if greedy and not changed:
             break
 
 
 @_jit
-def scan(cells, v, scale, lower, upper, axis_features, axis_lo, axis_hi, n_cells, noise,
-         sweeps, greedy):  # pragma: no cover - compiled
+def scan(cells, v, scale, lower, upper, inside_bits, sensitive_bits, n_cells, noise, sweeps,
+         greedy):  # pragma: no cover - compiled
     """Gibbs scans (Eq. 9) of ``cells [B, D]`` in place, for energy weights ``v [B, T]`` times
     ``scale [B]``; Gumbel-max draws from ``noise [sweeps, D, B, cells]``, or coordinate ascent
     (``greedy``: the conditional maximiser, stopping after a sweep that changes nothing)."""
-    dim, width = axis_features.shape
     n_max = noise.shape[3] if noise.shape[0] > 0 else int(n_cells.max())
     logits = np.empty(n_max + 1, dtype=np.float64)
-    others = np.empty(width, dtype=np.int64)
-    counts = np.empty(lower.shape[0] + 1, dtype=np.int64)
-    v_axis = np.empty((dim, width), dtype=v.dtype)
+    v_scaled = np.empty(v.shape[1], dtype=v.dtype)
     for b in range(cells.shape[0]):
-        _start(cells[b], v[b], scale[b], lower, upper, axis_features, counts, v_axis, True)
-        _chain(cells[b], counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, noise, b,
-               sweeps, greedy, logits, others)
+        for k in range(v.shape[1]):
+            v_scaled[k] = v[b, k] * scale[b]
+        _chain(cells[b], v_scaled, lower, upper, inside_bits, sensitive_bits, n_cells, noise, b,
+               sweeps, greedy, logits)
 
 
 @_jit
-def ascend(v, starts, lower, upper, axis_features, axis_lo, axis_hi, n_cells, max_sweeps,
+def ascend(v, starts, lower, upper, inside_bits, sensitive_bits, n_cells, max_sweeps,
            best_cells, best_energy):  # pragma: no cover - compiled
     """Coordinate ascent of ``Σ_k g_k v_k`` from each of ``starts [B, S, D]``; the best end per
     row goes to ``best_cells [B, D]`` and its energy to ``best_energy [B]``."""
     batch, n_starts, dim = starts.shape
-    n_feat = lower.shape[0]
-    width = axis_features.shape[1]
+    words = inside_bits.shape[2]
     logits = np.empty(int(n_cells.max()) + 1, dtype=np.float64)
-    others = np.empty(width, dtype=np.int64)
-    counts = np.empty(n_feat + 1, dtype=np.int64)
-    v_axis = np.empty((dim, width), dtype=v.dtype)
     no_noise = np.zeros((0, 1, 1, 1), dtype=np.float32)
     cell = np.empty(dim, dtype=starts.dtype)
     for b in range(batch):
         for s in range(n_starts):
             cell[:] = starts[b, s]
-            # the chain's weights are the same for every start: filled once
-            _start(cell, v[b], 1.0, lower, upper, axis_features, counts, v_axis, s == 0)
-            _chain(cell, counts, v_axis, axis_features, axis_lo, axis_hi, n_cells, no_noise,
-                   0, max_sweeps, True, logits, others)
+            _chain(cell, v[b], lower, upper, inside_bits, sensitive_bits, n_cells, no_noise, 0,
+                   max_sweeps, True, logits)
             energy = 0.0
-            for j in range(n_feat):  # the active rectangles are those with count 0
-                if counts[j] == 0:
-                    energy += v[b, j]
+            for q in range(words):  # the rectangles that contain the end cell, ascending
+                x = inside_bits[0, cell[0], q]
+                for i in range(1, dim):
+                    x &= inside_bits[i, cell[i], q]
+                while x != 0:
+                    energy += v[b, q * 64 + trailing_zeros(x)]
+                    x &= x - 1
             if s == 0 or energy > best_energy[b]:  # the first start stands, even if NaN
                 best_energy[b] = energy
                 best_cells[b] = cell
+
+
+@_jit
+def cells_in_grid(cells, n_cells):  # pragma: no cover - compiled
+    """Whether every row of ``cells [B, D]`` lies on the grid: ``0 <= cells[b, i] < n_cells[i]``."""
+    for b in range(cells.shape[0]):
+        for i in range(cells.shape[1]):
+            if cells[b, i] < 0 or cells[b, i] >= n_cells[i]:
+                return False
+    return True
 
 
 @_jit

@@ -92,20 +92,28 @@ class GibbsSampler(nn.Module):
         # feature index n_feat is a dummy: never outside, weight 0 (pads the per-axis lists)
         axis_features = torch.full((dim, width), n_feat, dtype=torch.long)
         outside = torch.zeros(dim, n_max, width, dtype=torch.long)
-        axis_lo = torch.zeros(dim, width, dtype=torch.long)  # the dummy spans the whole axis
-        axis_hi = cells[:, None].expand(dim, width).clone()
         cell = torch.arange(n_max)
         for n, feats in enumerate(per_axis):
             axis_features[n, : len(feats)] = feats
             lo, hi = lower[feats, n], upper[feats, n]
-            axis_lo[n, : len(feats)], axis_hi[n, : len(feats)] = lo, hi
             out = (cell[:, None] < lo[None, :]) | (cell[:, None] >= hi[None, :])
             outside[n, :, : len(feats)] = out.long()
         self.register_buffer("axis_features", axis_features, persistent=False)
-        self.register_buffer("axis_lo", axis_lo, persistent=False)
-        self.register_buffer("axis_hi", axis_hi, persistent=False)
         self.register_buffer("outside_table", outside, persistent=False)
         self.register_buffer("inside_table", (1 - outside).float(), persistent=False)
+        # the compiled scan's bit sets: bit j of word j // 64 is rectangle j (int64 words)
+        words = (n_feat + 63) // 64
+        bit = torch.ones(64, dtype=torch.long) << torch.arange(64)
+        inside = (cell[None, :, None] >= lower.T[:, None, :]) & \
+            (cell[None, :, None] < upper.T[:, None, :])  # [D, n_max, T]
+
+        def pack(flags: torch.Tensor) -> torch.Tensor:  # [..., T] bool -> [..., words] int64
+            padded = torch.zeros(*flags.shape[:-1], words * 64, dtype=torch.long)
+            padded[..., :n_feat] = flags.long()
+            return (padded.reshape(*flags.shape[:-1], words, 64) * bit).sum(-1)
+
+        self.register_buffer("inside_bits", pack(inside).contiguous(), persistent=False)
+        self.register_buffer("sensitive_bits", pack(sensitive.T).contiguous(), persistent=False)
         mask = torch.where(cell[None, :] < cells[:, None], 0.0, float("-inf"))
         self.register_buffer("cell_mask", mask, persistent=False)
         self._grid_features: torch.Tensor | None = None  # exact methods: built on first use
@@ -151,10 +159,27 @@ class GibbsSampler(nn.Module):
         return v
 
     def _tables(self) -> tuple:
-        """The compiled scan's tables: rectangles, per-axis lists, cells per axis."""
+        """The compiled scan's tables: rectangles, per-axis bit sets, cells per axis."""
         lower, upper, cells = _kernels.views(self.coding, "lower", "upper", "cells")
-        return (lower, upper, *_kernels.views(self, "axis_features", "axis_lo", "axis_hi"),
-                cells)
+        return (lower, upper, *_kernels.views(self, "inside_bits", "sensitive_bits"), cells)
+
+    def _check_cells(self, cells: torch.Tensor, name: str) -> torch.Tensor:
+        """Start cells as a contiguous int64 copy; they must lie on the grid (the compiled scan
+        reads its tables at them)."""
+        n_cells = self.coding.cells
+        if cells.is_floating_point() or cells.shape[-1] != self.action_dim:
+            raise ValueError(f"{name} must be integer cells [..., {self.action_dim}], got "
+                             f"{cells.dtype} {tuple(cells.shape)}")
+        cells = cells.to(torch.long).contiguous().clone()
+        flat = cells.reshape(-1, self.action_dim)
+        if self.backend == "numba":
+            ok = _kernels.cells_in_grid(flat.numpy(), _kernels.views(self.coding, "cells")[0])
+        else:
+            ok = bool(((flat >= 0) & (flat < n_cells)).all())
+        if not ok:
+            raise ValueError(f"{name} must lie on the grid: 0 <= cell < {n_cells.tolist()} per "
+                             "axis")
+        return cells
 
     @single_thread()
     def _scan(
@@ -169,7 +194,7 @@ class GibbsSampler(nn.Module):
         batch, dim = cells.shape
         v = self._check_weights(v, batch)
         scale = scale.to(v.dtype).expand(batch).contiguous()  # a scalar [1] broadcasts
-        cells = cells.contiguous().clone()
+        cells = self._check_cells(cells, "start")
         n_max = self.outside_table.shape[1]
         noise = None
         if not greedy:  # Gumbel-max sampling; all noise drawn at once
@@ -231,10 +256,11 @@ class GibbsSampler(nn.Module):
         """
         batch, n_starts, dim = starts.shape
         v = self._check_weights(v, batch)
+        starts = self._check_cells(starts, "starts")
         if self.backend == "numba":
             cells = torch.empty(batch, dim, dtype=torch.long)
             best = torch.empty(batch, dtype=torch.float64)
-            _kernels.ascend(v.contiguous().numpy(), starts.to(torch.long).contiguous().numpy(),
+            _kernels.ascend(v.contiguous().numpy(), starts.numpy(),
                             *self._tables(), max_sweeps, cells.numpy(), best.numpy())
             return cells, best.to(v.dtype)
         flat_v = v.repeat_interleave(n_starts, dim=0)

@@ -128,3 +128,29 @@ def test_compiled_outside_counts_match_the_torch_ones():
     fast, ref = GibbsSampler(coding, backend="numba"), GibbsSampler(coding, backend="torch")
     cells = ref.uniform_cells(300)
     assert torch.equal(fast._outside_counts(cells), ref._outside_counts(cells))
+
+
+def test_scan_bit_sets_mark_exactly_the_rectangles_holding_each_cell():
+    sampler = _sampler(3, 7)
+    coding = sampler.coding
+    bits = sampler.inside_bits  # [D, n_max, words] int64
+    for axis in range(3):
+        for cell in range(7):
+            words = bits[axis, cell]
+            flags = torch.tensor([bool((int(words[j // 64]) >> (j % 64)) & 1)
+                                  for j in range(coding.n_features)])
+            expected = (coding.lower[:, axis] <= cell) & (cell < coding.upper[:, axis])
+            assert torch.equal(flags, expected)
+
+
+@pytest.mark.parametrize("backend", ["numba", "torch"])
+def test_start_cells_off_the_grid_are_rejected_by_name(backend):
+    sampler = _sampler(2, 5)
+    sampler.backend = backend
+    v = torch.zeros(1, sampler.n_features)
+    with pytest.raises(ValueError, match="start must lie on the grid"):
+        sampler.sample(v, torch.ones(1), 2, start=torch.tensor([[0, 5]]))
+    with pytest.raises(ValueError, match="starts must lie on the grid"):
+        sampler.ascend(v, torch.tensor([[[-1, 0]]]))
+    with pytest.raises(ValueError, match="integer cells"):
+        sampler.sample(v, torch.ones(1), 2, start=torch.zeros(1, 2))
