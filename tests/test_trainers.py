@@ -78,6 +78,10 @@ def test_checkpoints_load_with_weights_only(tmp_path):
         (["train", "--algo", "ppo"], "invalid choice: 'ppo' (choose from"),
         (["reproduce", "fig99"], "invalid choice: 'fig99' (choose from"),
         (["train", "--steps", "many"], "invalid int value"),
+        (["train", "--steps", "0"], "must be >= 1, got 0"),
+        (["reproduce", "fig7", "--workers", "-1"], "must be >= 1, got -1"),
+        (["eval", "no-such-policy"], "neither a checkpoint file nor a pretrained name"),
+        (["eval", "crawler-3"], "no pretrained policy 'crawler-3'; shipped:"),
     ],
 )
 def test_cli_bad_arguments_get_argparse_messages_naming_allowed_values(argv, message, capsys):
@@ -148,6 +152,32 @@ def test_cli_render_writes_a_gif_of_a_trained_policy(tmp_path):
         assert image.n_frames == 4 and image.size[0] > 0
 
 
-def test_cli_eval_rejects_an_unknown_policy_name():
-    with pytest.raises(SystemExit, match="neither a checkpoint file nor a pretrained name"):
-        cli_main(["eval", "no-such-policy"])
+def test_cli_reports_a_corrupt_checkpoint_as_a_usage_error(tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(["eval", str(bad)])
+    assert exit_info.value.code == 2
+    assert "rrcc eval: error:" in capsys.readouterr().err
+
+
+def test_resume_refuses_changed_settings_and_a_shorter_run_but_extends_a_longer_one(tmp_path):
+    out = tmp_path / "run"
+    train(task="target-2", steps=200, seed=0, window=100, out=out)
+    with pytest.raises(ValueError, match=r"alpha_p 0.001 -> 0.5"):
+        train(task="target-2", steps=200, seed=0, window=100, alpha_p=0.5, out=out, resume=True)
+    with pytest.raises(ValueError, match="already at step 200, past steps=100"):
+        train(task="target-2", steps=100, seed=0, window=100, out=out, resume=True)
+    longer = train(task="target-2", steps=300, seed=0, window=100, out=out, resume=True)
+    assert [r["step"] for r in longer.curve] == [100.0, 200.0, 300.0]
+    straight = train(task="target-2", steps=300, seed=0, window=100)
+    assert torch.equal(longer.policy.theta, straight.policy.theta)
+
+
+def test_cli_resume_without_steps_keeps_the_runs_length(tmp_path):
+    out = tmp_path / "cli"
+    base = ["train", "--task", "target-2", "--window", "100", "--out", str(out), "--no-progress",
+            "--logger", "none"]
+    cli_main(base + ["--steps", "200"])
+    cli_main(base + ["--resume"])  # the default 15,000 would be a different run; it keeps 200
+    assert load_checkpoint(out / "checkpoint.pt")["step"] == 200

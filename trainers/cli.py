@@ -1,6 +1,6 @@
 """The ``rrcc`` command: train, evaluate, render, reproduce.
 
-    rrcc train [--task crawler-2] [--algo ngac] [--steps N] [--seed S] [--out DIR] [--resume]
+    rrcc train [--task crawler-1] [--algo ngac] [--steps N] [--seed S] [--out DIR] [--resume]
     rrcc eval CHECKPOINT_OR_NAME [--steps 1000] [--seed S] [--greedy]
     rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40]
     rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2]
@@ -18,6 +18,17 @@ from rrcc_torch.trainers.tasks import TASKS
 __all__ = ["main"]
 
 DEFAULT_TASK, DEFAULT_STEPS = "crawler-1", 15_000  # bare `rrcc train`: about a minute
+
+
+def _positive(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
 FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig13", "fig14", "curves"]
 
 
@@ -28,11 +39,12 @@ def _parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train online and write a curve, a plot and a checkpoint")
     tr.add_argument("--task", choices=sorted(TASKS), default=DEFAULT_TASK)
     tr.add_argument("--algo", choices=ALGOS, default="ngac")
-    tr.add_argument("--steps", type=int, default=DEFAULT_STEPS)
+    tr.add_argument("--steps", type=_positive, default=None,
+                    help=f"decision steps (default {DEFAULT_STEPS}; with --resume, the run's own)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--alpha-p", type=float, default=0.001, help="the actor's step (NGAC)")
-    tr.add_argument("--window", type=int, default=1000)
-    tr.add_argument("--checkpoint-every", type=int, default=10_000)
+    tr.add_argument("--window", type=_positive, default=1000)
+    tr.add_argument("--checkpoint-every", type=_positive, default=10_000)
     tr.add_argument("--update", choices=UPDATES, default="step")
     tr.add_argument("--out", type=Path, default=None, help="default: runs/<task>-<algo>-s<seed>")
     tr.add_argument("--resume", action="store_true", help="continue the run found in --out")
@@ -41,22 +53,22 @@ def _parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("eval", help="average reward of a trained policy against random")
     ev.add_argument("policy", help="a checkpoint file or a pretrained name")
-    ev.add_argument("--steps", type=int, default=1000)
+    ev.add_argument("--steps", type=_positive, default=1000)
     ev.add_argument("--seed", type=int, default=12345)
     ev.add_argument("--greedy", action="store_true", help="coordinate-ascent maximiser of Θ")
 
     rd = sub.add_parser("render", help="render a rollout of a trained policy to a GIF")
     rd.add_argument("policy", help="a checkpoint file or a pretrained name")
     rd.add_argument("--gif", type=Path, required=True)
-    rd.add_argument("--steps", type=int, default=40)
+    rd.add_argument("--steps", type=_positive, default=40)
     rd.add_argument("--seed", type=int, default=0)
 
     rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments "
                         "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed)")
     rp.add_argument("figure", choices=FIGURE_CHOICES)
-    rp.add_argument("--seeds", type=int, default=10)
-    rp.add_argument("--steps", type=int, default=None, help="decision steps per run")
-    rp.add_argument("--workers", type=int, default=2)
+    rp.add_argument("--seeds", type=_positive, default=10)
+    rp.add_argument("--steps", type=_positive, default=None, help="decision steps per run")
+    rp.add_argument("--workers", type=_positive, default=2)
     rp.add_argument("--results", type=Path, default=Path("results"))
     return parser
 
@@ -75,8 +87,8 @@ def _policy_and_task(name: str):
     names = pretrained_names()
     task = task_of(name)
     if task not in TASKS:
-        raise SystemExit(f"rrcc: error: {name!r} is neither a checkpoint file nor a pretrained "
-                         f"name (shipped: {names})")
+        raise ValueError(f"{name!r} is neither a checkpoint file nor a pretrained name "
+                         f"(shipped: {names})")
     return load_pretrained(name), get_task(task)
 
 
@@ -88,6 +100,12 @@ def _train(args: argparse.Namespace) -> None:
 
     torch.set_num_threads(1)  # small tensors: one thread is fastest
     out = args.out or Path("runs") / f"{args.task}-{args.algo}-s{args.seed}"
+    if args.steps is None:  # a resumed run keeps its length unless --steps says otherwise
+        args.steps = DEFAULT_STEPS
+        if args.resume and (out / "checkpoint.pt").is_file():
+            from rrcc_torch.trainers.checkpoint import load_checkpoint
+
+            args.steps = int(load_checkpoint(out / "checkpoint.pt")["config"]["steps"])
     logger = None
     if args.logger != "none":
         from torchrl.record.loggers import get_logger
@@ -151,8 +169,13 @@ def _reproduce(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = _parser().parse_args(argv)
-    {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce}[args.command](args)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce}
+    try:
+        run[args.command](args)
+    except ValueError as err:  # bad input found past argparse (CheckpointError is one): usage
+        parser.exit(2, f"rrcc {args.command}: error: {err}\n")
 
 
 if __name__ == "__main__":

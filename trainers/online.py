@@ -34,6 +34,8 @@ __all__ = ["ALGOS", "TrainConfig", "TrainResult", "make_agent", "online_collecto
 ALGOS = ("ngac", "qlearning")
 UPDATES = ("step", "sgd")
 CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
+RUN_FIELDS = ("seed", "alpha_p", "window", "update")  # a resumed run must keep these (and steps
+# may only grow: a longer run continues where the checkpoint stopped)
 
 
 @dataclass
@@ -154,7 +156,9 @@ def train(
     """Train online for ``config.steps`` decision steps; keyword overrides patch the config.
 
     ``out`` (optional) receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at the
-    end) and ``curve.csv``; ``resume=True`` continues the run found there. ``stop_after``
+    end) and ``curve.csv``; ``resume=True`` continues the run found there (same
+    seed, ``alpha_p``, ``window`` and ``update``; ``steps`` at least the checkpoint's step, so a
+    finished run can be extended). ``stop_after``
     ends this call after that many steps of this call, as an interruption would (tests). The
     run uses one intra-op thread (its tensors are small) and restores the caller's setting.
 
@@ -186,8 +190,14 @@ def train(
     if resume and ckpt_path is not None and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
         saved = state["config"]
-        if saved["seed"] != config.seed:
-            raise ValueError(f"{ckpt_path} is seed {saved['seed']}, not {config.seed}")
+        changed = [f"{key} {saved.get(key)!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
+                   if saved.get(key) != getattr(config, key)]
+        if changed:
+            raise ValueError(f"{ckpt_path} was trained with other settings ({', '.join(changed)});"
+                             " resume with the same ones or train into another --out")
+        if int(state["step"]) > config.steps:
+            raise ValueError(f"{ckpt_path} is already at step {int(state['step'])}, past "
+                             f"steps={config.steps}; resume with steps >= {int(state['step'])}")
         loss.load_state_dict(state["loss"])
         if optimizer is not None and state.get("optimizer") is not None:
             optimizer.load_state_dict(state["optimizer"])
