@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -52,6 +53,13 @@ def check_action(action: Any, dim: int, batch: tuple[int, ...] = ()) -> np.ndarr
         where = f" (rows {bad})" if batch else ""
         raise ValueError(f"action contains NaN or inf{where}: {arr.tolist()}")
     return arr
+
+
+def whole(value: Any) -> int | None:
+    """``value`` as an ``int`` if it is an integer (Python or NumPy, not a bool), else None."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        return None
+    return int(value)
 
 
 def check_max_steps(max_steps: int | None) -> None:

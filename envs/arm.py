@@ -30,7 +30,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 
 from rrcc_torch._kernels import _jit
 
-from ._base import BulletEnvBase, StepInfo
+from ._base import BulletEnvBase, StepInfo, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import ARM
 
@@ -265,13 +265,15 @@ class ArmSim:
         self.client.close()
 
 
-def check_links(links: int) -> None:
-    """``links`` must be an int in ``[LINKS_MIN, 32]``; ``ValueError`` naming them otherwise."""
-    if not isinstance(links, int) or not LINKS_MIN <= links <= _MAX_LINKS:
+def check_links(links: int) -> int:
+    """``links`` as an int in ``[LINKS_MIN, 32]``; ``ValueError`` naming them otherwise."""
+    count = whole(links)
+    if count is None or not LINKS_MIN <= count <= _MAX_LINKS:
         raise ValueError(
             f"links must be an int in [{LINKS_MIN}, {_MAX_LINKS}] (the paper uses "
             f"{LINKS_PAPER}), got {links!r}"
         )
+    return count
 
 
 def arm_observation_spec(low: torch.Tensor, high: torch.Tensor, batch: tuple[int, ...],
@@ -328,7 +330,7 @@ class ArmEnv(BulletEnvBase):
         init_noise: float = 0.0,
         layout: ArmLayout | None = None,
     ) -> None:
-        check_links(links)
+        links = check_links(links)
         self.links = links
         self.init_noise = float(init_noise)
         sim = ArmSim(links, layout)

@@ -8,7 +8,6 @@ per-step machinery (``EnvBase.step``, the spec'd output TensorDict) paid once fo
 
 from __future__ import annotations
 
-import numbers
 from typing import Any
 
 import numpy as np
@@ -16,7 +15,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from ._base import ClosesOnCollection, check_action, check_max_steps, control_specs
+from ._base import ClosesOnCollection, check_action, check_max_steps, control_specs, whole
 from .arm import ArmLayout, ArmSim, arm_observation_spec, check_links
 
 __all__ = ["ArmBatchEnv"]
@@ -51,12 +50,12 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         device: str | torch.device = "cpu",
         layout: ArmLayout | None = None,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) \
-                or num_envs < 1:
+        count = whole(num_envs)
+        if count is None or count < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        check_links(links)
+        links = check_links(links)
         check_max_steps(max_steps)
-        num_envs = int(num_envs)
+        num_envs = count
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.links, self.num_envs, self.max_steps = links, num_envs, max_steps
         self.sims = [ArmSim(links, layout) for _ in range(num_envs)]

@@ -13,11 +13,19 @@ import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
-from ._base import BulletEnvBase, StepInfo
+from ._base import BulletEnvBase, StepInfo, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import CRAWLER
 
 LEGS_ALLOWED = (1, 2, 3, 4)
+
+
+def check_legs(legs: int) -> int:
+    """``legs`` as an int in ``LEGS_ALLOWED``; ``ValueError`` naming them otherwise."""
+    count = whole(legs)
+    if count not in LEGS_ALLOWED:
+        raise ValueError(f"legs must be one of {LEGS_ALLOWED}, got {legs!r}")
+    return count
 
 
 @dataclass(frozen=True)
@@ -210,8 +218,7 @@ class CrawlerEnv(BulletEnvBase):
         init_noise: float = 0.0,
         physics: CrawlerPhysics | None = None,
     ) -> None:
-        if legs not in LEGS_ALLOWED:
-            raise ValueError(f"legs must be one of {LEGS_ALLOWED}, got {legs!r}")
+        legs = check_legs(legs)
         self.legs = legs
         self.init_noise = float(init_noise)
         sim = CrawlerSim(legs, physics)

@@ -17,8 +17,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ._base import check_action
-from .arm import LINKS_MIN, ArmLayout, ArmSim
-from .crawler import LEGS_ALLOWED, CrawlerPhysics, CrawlerSim
+from .arm import ArmLayout, ArmSim, check_links
+from .crawler import CrawlerPhysics, CrawlerSim, check_legs
 
 CRAWLER_ID = "rrcc/Crawler-v0"
 ARM_ID = "rrcc/Arm-v0"
@@ -87,8 +87,7 @@ class CrawlerGym(_BulletGym):
         self, legs: int = 2, render_mode: str | None = None,
         physics: CrawlerPhysics | None = None,
     ) -> None:
-        if legs not in LEGS_ALLOWED:
-            raise ValueError(f"legs must be one of {LEGS_ALLOWED}, got {legs!r}")
+        legs = check_legs(legs)
         super().__init__(CrawlerSim(legs, physics), render_mode)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
@@ -117,8 +116,7 @@ class ArmGym(_BulletGym):
     def __init__(
         self, links: int = 4, render_mode: str | None = None, layout: ArmLayout | None = None
     ) -> None:
-        if not isinstance(links, int) or links < LINKS_MIN or links > 32:
-            raise ValueError(f"links must be an int in [{LINKS_MIN}, 32], got {links!r}")
+        links = check_links(links)
         super().__init__(ArmSim(links, layout), render_mode)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),

@@ -68,11 +68,16 @@ def test_arm_specs_follow_the_interface_contract() -> None:
     env.close()
 
 
-@pytest.mark.parametrize("kind,n", [("crawler", 1), ("crawler", 4), ("arm", 4), ("arm", 8)])
+@pytest.mark.parametrize("kind,n", [("crawler", 1), ("crawler", 2), ("crawler", 3),
+                                    ("crawler", 4), ("arm", 4), ("arm", 8)])
 def test_gymnasium_env_checker_accepts_registered_ids(kind: str, n: int) -> None:
-    env = (gym.make("rrcc/Crawler-v0", legs=n) if kind == "crawler"
-           else gym.make("rrcc/Arm-v0", links=n))
-    check_env(env.unwrapped, skip_render_check=True)
+    env = (gym.make("rrcc/Crawler-v0", legs=n, render_mode="rgb_array") if kind == "crawler"
+           else gym.make("rrcc/Arm-v0", links=n, render_mode="rgb_array"))
+    check_env(env.unwrapped)  # with its render check: rgb_array frames
+    env.reset()
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0  # a picture, not a blank frame
     env.close()
 
 
@@ -159,35 +164,43 @@ def test_gym_bad_action_raises_value_error() -> None:
     env.close()
 
 
-def test_out_of_range_targets_are_clipped_to_the_joint_limits() -> None:
-    env = ArmEnv(links=4)
+@pytest.mark.parametrize("make", [lambda: ArmEnv(links=4), lambda: CrawlerEnv(legs=1)],
+                         ids=["arm-4", "crawler-1"])
+def test_out_of_range_targets_are_clipped_to_the_joint_limits(make, monkeypatch) -> None:
+    env = make()
+    commanded = []
+    step = env.sim.step
+    monkeypatch.setattr(env.sim, "step", lambda t: (commanded.append(np.array(t)), step(t))[1])
     td = env.reset()
-    high = env.action_spec.space.high
-    # a huge curl on the last joint only: clipped to its limit, which the arm reaches
-    target = torch.zeros(4)
-    target[3] = 100.0
-    td["action"] = target
+    action = torch.zeros(env.action_spec.shape)
+    action[0], action[-1] = -50.0, 100.0  # far below and far above the limits
+    td["action"] = action
     out = env.step(td)["next"]
-    if not bool(out["info", "collision"]):
-        assert out["joint_angles"][3] == pytest.approx(float(high[3]), abs=1e-5)
-    crawler = CrawlerEnv(legs=1)
-    td = crawler.reset()
-    td["action"] = torch.tensor([-50.0, 0.0])
-    out = crawler.step(td)["next"]
-    assert float(out["joint_angles"][0]) >= float(crawler.action_spec.space.low[0]) - 1e-6
-    assert float(out["joint_angles"][0]) < -0.5  # it went toward the (clipped) target
+    low, high = env.sim.low, env.sim.high
+    assert np.array_equal(commanded[0], np.clip(action.numpy(), low, high))
+    assert commanded[0][0] == pytest.approx(low[0]) and commanded[0][-1] == pytest.approx(high[-1])
+    assert float(out["joint_angles"][0]) < float(td["joint_angles"][0])  # moved toward it
     env.close()
-    crawler.close()
 
 
 @pytest.mark.parametrize(
     "factory,match",
     [(lambda: CrawlerEnv(legs=0), r"\(1, 2, 3, 4\)"), (lambda: CrawlerEnv(legs=5), "legs"),
-     (lambda: ArmEnv(links=1), r"\[2, 32\]"), (lambda: ArmEnv(links=40), "links")],
+     (lambda: ArmEnv(links=1), r"\[2, 32\]"), (lambda: ArmEnv(links=40), "links"),
+     (lambda: CrawlerEnv(legs=True), "got True"), (lambda: CrawlerEnv(legs=2.0), "got 2.0"),
+     (lambda: ArmEnv(links=4.0), "got 4.0"), (lambda: ArmEnv(links=False), "got False")],
 )
 def test_leg_and_link_counts_out_of_range_are_rejected_with_allowed_values(factory, match) -> None:
     with pytest.raises(ValueError, match=match):
         factory()
+
+
+def test_numpy_integer_counts_are_accepted_as_ints() -> None:
+    crawler, arm = CrawlerEnv(legs=np.int64(2)), ArmEnv(links=np.int32(4))
+    assert type(crawler.legs) is int and crawler.action_spec.shape == (4,)
+    assert type(arm.links) is int and arm.action_spec.shape == (4,)
+    crawler.close()
+    arm.close()
 
 
 def test_crawler_is_continuing_and_truncates_only_with_max_steps() -> None:

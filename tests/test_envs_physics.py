@@ -41,7 +41,7 @@ def test_scripted_gait_crawls_forward_while_uniform_random_policy_does_not_drift
     gait = _gait_mean(legs, 200)
     rand = _random_mean(legs, 1000, seed=0)
     assert gait > 0.25, f"gait {gait:.3f} cm/step"
-    assert gait < 2.0  # V = 20 with gamma = 0.9 means 2 cm/step: optimistic for good gaits
+    assert gait < 2.0  # V = 20 with gamma = 0.9 means 2 cm/step: optimistic for these gaits
     assert abs(rand) < 0.1, f"random {rand:.3f} cm/step"
     assert abs(rand) < 0.3 * gait
 
@@ -109,21 +109,25 @@ def test_rotating_the_stretched_arm_collides(links: int) -> None:
 
 
 @pytest.mark.parametrize("links", [4, 8])
-def test_no_two_step_shortcut_among_curl_rotate_blends(links: int) -> None:
-    """Curl and rotate merged into one step, or rotate and extend merged, must collide."""
+def test_no_two_step_shortcut_merging_curl_and_rotate_or_rotate_and_extend(links: int) -> None:
+    """From the start, curling while rotating collides. From the curl, no rotating step reaches
+    the goal: rotating while extending more than half way collides (directly to the extended
+    goal pose too), and the smaller extensions that pass still need a third step."""
     curl, rotated, extended = arm_keyposes(links)
     sim = ArmSim(links)
-    reached = 0
-    for frac in np.linspace(0.1, 1.0, 10):  # how much of the rotation the first step does
-        mid = curl + frac * (rotated - curl)
+    for frac in np.linspace(0.2, 1.0, 9):  # how much of the rotation the curl step also does
         sim.reset()
-        r1, i1 = sim.step(mid.copy())
-        if i1.event:
-            continue
-        r2, i2 = sim.step(extended.copy())
-        reached += int(i2.terminated)
+        _, info = sim.step(curl + frac * (rotated - curl))
+        assert info.event and not info.terminated, f"curl+rotate {frac:.1f} did not collide"
+    for frac in np.linspace(0.0, 1.0, 11):  # how much of the extension the rotate step also does
+        sim.reset()
+        _, first = sim.step(curl.copy())
+        assert not first.event  # the curl itself is free
+        _, info = sim.step(rotated + frac * (extended - rotated))
+        assert not info.terminated, f"curl, then rotate+extend {frac:.1f}, reached the goal"
+        if frac >= 0.5:
+            assert info.event, f"rotate+extend {frac:.1f} did not collide"
     sim.close()
-    assert reached <= 1  # frac ~ 0 is the three-step solution's own curl (within the slot)
 
 
 def test_collision_leaves_the_arm_at_a_contact_free_pose() -> None:
