@@ -105,25 +105,39 @@ def test_cli_train_writes_curve_plot_and_checkpoint(tmp_path):
     assert "uniform random" in evaluated.stdout
 
 
-def test_policy_and_loss_run_inside_torchrl_trainer(tmp_path):
+def test_torchrl_trainer_updates_our_policy_exactly_like_the_plain_online_loop(tmp_path):
     from torchrl.collectors import Collector
     from torchrl.trainers import Trainer
 
     from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss
     from rrcc_torch.toy import TargetEnv
 
-    env = TargetEnv(seed=0)
-    policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec, cells=10,
-                                             seed=0)
-    loss = NGACLoss(policy)
-    collector = Collector(env, policy, frames_per_batch=1, total_frames=50,
-                          auto_register_policy_transforms=False)
+    def parts():
+        env = TargetEnv(seed=0)
+        policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec,
+                                                 cells=10, seed=0)
+        loss = NGACLoss(policy)
+        collector = Collector(env, policy, frames_per_batch=1, total_frames=50,
+                              auto_register_policy_transforms=False)
+        return policy, loss, collector
+
+    policy, loss, collector = parts()
     trainer = Trainer(collector=collector, total_frames=50, frame_skip=1, loss_module=loss,
                       optimizer=loss.make_optimizer(alpha_p=0.01), optim_steps_per_batch=1,
                       clip_grad_norm=False, progress_bar=False,
                       save_trainer_file=tmp_path / "trainer.pt")
     trainer.train()
+    plain_policy, plain_loss, plain_collector = parts()
+    optimizer = plain_loss.make_optimizer(alpha_p=0.01)
+    for batch in plain_collector:  # one SGD step of the summed loss_* terms per transition
+        out = plain_loss(batch)
+        optimizer.zero_grad()
+        sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+        optimizer.step()
     assert policy.theta.abs().sum() > 0
+    for (name, a), (_, b) in zip(loss.state_dict().items(), plain_loss.state_dict().items(),
+                                 strict=True):
+        assert torch.equal(a, b), name
 
 
 @pytest.mark.timeout(1200)  # about a minute on a quiet 2-core machine
