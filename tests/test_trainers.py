@@ -195,3 +195,9 @@ def test_cli_resume_without_steps_keeps_the_runs_length(tmp_path):
     cli_main(base + ["--steps", "200"])
     cli_main(base + ["--resume"])  # the default 15,000 would be a different run; it keeps 200
     assert load_checkpoint(out / "checkpoint.pt")["step"] == 200
+
+
+def test_cli_reproduce_fig11_draws_a_reach_of_the_shipped_arm_policy(tmp_path, capsys):
+    cli_main(["reproduce", "fig11", "--results", str(tmp_path)])
+    assert (tmp_path / "fig11.png").stat().st_size > 0
+    assert "fig11.png" in capsys.readouterr().out

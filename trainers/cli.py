@@ -29,7 +29,9 @@ def _positive(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
-FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig13", "fig14", "curves"]
+FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14",
+                  "curves"]
+REACH_FIGURES = {"fig11": "arm-4", "fig12": "arm-8"}  # a learned reach of the shipped policy
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -64,7 +66,8 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("--seed", type=int, default=0)
 
     rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments "
-                        "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed)")
+                        "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed; fig11/12:"
+                        " a reach of the shipped arm-4/arm-8 policy)")
     rp.add_argument("figure", choices=FIGURE_CHOICES)
     rp.add_argument("--seeds", type=_positive, default=10)
     rp.add_argument("--steps", type=_positive, default=None, help="decision steps per run")
@@ -160,6 +163,14 @@ def _reproduce(args: argparse.Namespace) -> None:
         from rrcc_torch.trainers.fig2 import run_fig2
 
         run_fig2(out_dir=str(args.results))
+        return
+    if args.figure in REACH_FIGURES:
+        from rrcc_torch.trainers.reach_picture import reach_picture
+
+        path, steps = reach_picture(REACH_FIGURES[args.figure],
+                                    args.results / f"{args.figure}.png")
+        outcome = f"goal reached in {steps} decisions" if steps >= 0 else "no reach"
+        print(f"wrote {path} ({outcome})")
         return
     from rrcc_torch.trainers.reproduce import FIGURES, run_sweep
 

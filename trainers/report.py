@@ -216,9 +216,10 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         if (results / f"{fig}.png").is_file():
             lines += [f"## {fig}: a learned reach of the {name} arm", "",
                       "Paper: the best solutions take three decisions: curl, rotate, extend. "
-                      f"Ours: `python -m rrcc_torch.trainers.reach_picture {name} --out "
-                      f"results/{fig}.png` (the shipped policy; the title says how many "
-                      "decisions it took).", "", f"![{fig}]({link}/{fig}.png)", ""]
+                      f"Ours: `rrcc reproduce {fig}` (`python -m "
+                      f"rrcc_torch.trainers.reach_picture {name} --out results/{fig}.png`; the "
+                      "shipped policy; the title says how many decisions it took).", "",
+                      f"![{fig}]({link}/{fig}.png)", ""]
     for figure, task in FIGURES.items():
         data = _load(results, figure)
         lines += [f"## {figure}: {task}", "", f"Paper: {PAPER[figure]}", ""]
