@@ -69,3 +69,20 @@ def test_spread_claim_is_settled_only_with_five_runs_in_every_figure(tmp_path):
             _write_run(runs, "qlearning", seed, [2.0 + jitter / 10] * 5)
     text = write_report(tmp_path, tmp_path / "results.md").read_text()
     assert "| NGAC's spread is larger | **yes** |" in text
+
+
+def test_a_win_needs_a_learner_that_beats_random_and_still_rising_curves_are_named(tmp_path):
+    flat, rising = [0.001] * 40, [0.0] * 20 + [1.0] * 20
+    runs = tmp_path / "fig9" / "runs"
+    for seed in range(2):
+        _write_run(runs, "ngac-0.001", seed, flat)  # far below the pretrained margin
+        _write_run(runs, "qlearning", seed, flat)
+    runs = tmp_path / "fig8" / "runs"
+    for seed in range(2):
+        _write_run(runs, "ngac-0.001", seed, rising)
+        _write_run(runs, "qlearning", seed, flat)
+    text = write_report(tmp_path, tmp_path / "results.md").read_text()
+    assert "| NGAC wins with 3 legs (Fig. 9) | **no** | neither learner learned" in text
+    assert "8 of 240 runs finished" in text
+    assert "still moving when training stopped: fig8 ngac-0.001 (+1.000)." in text
+    assert "| ngac-0.001 | 2 | 40000 | 1.000 ± 0.000 | 0.500 | 0.000 (1000) | +1.000 |" in text

@@ -32,6 +32,8 @@ NGAC = [label for label in LABELS if label.startswith("ngac")]
 # reaches the goal on 0.9 % / 0.5 % of random steps)
 RANDOM_REWARD = {"arm-4": 0.009, "arm-8": 0.005}
 TIE = 0.002  # distinction rates this close count as a tie (the sampling error of 10^4 pairs)
+LATE = 20  # windows: "late change" = mean of the last LATE windows minus the LATE before
+SEEDS = 10  # runs per learner the sweeps aim at (Sec. 5: 10 trials)
 
 
 def _load(results: Path, figure: str) -> dict | None:
@@ -67,9 +69,9 @@ def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
     q = labels["qlearning"]
     random = RANDOM_REWARD.get(data["task"], 0.0)
     if not any(beats_random(data["task"], e["final_mean"], random) for e in (ngac, q)):
-        return "undecided", (f"neither learner beats the random policy ({random:.3f}) by the "
-                             f"pretrained margin: best NGAC ({name}) {_fmt(ngac)}, Q-learning "
-                             f"{_fmt(q)} ({_runs_note(data)})")
+        return "no", (f"neither learner learned: none beats the random policy ({random:.3f}) "
+                      f"by the pretrained margin, so no win is reproduced; best NGAC ({name}) "
+                      f"{_fmt(ngac)}, Q-learning {_fmt(q)} ({_runs_note(data)})")
     ngac_wins = ngac["final_mean"] > q["final_mean"]
     answer = "yes" if ngac_wins == ngac_should_win else "no"
     gap = abs(ngac["final_mean"] - q["final_mean"])
@@ -168,6 +170,49 @@ def _mean_curves(results: Path, figure: str) -> dict[str, list[tuple[float, floa
     return curves
 
 
+def _late_change(curve: list[tuple[float, float]]) -> float:
+    """Mean of the last ``LATE`` windows of a mean curve minus the ``LATE`` before (NaN if the
+    curve is shorter): how much it still moved at the end of training."""
+    if len(curve) < 2 * LATE:
+        return float("nan")
+    values = [m for _, m in curve]
+    return (sum(values[-LATE:]) - sum(values[-2 * LATE:-LATE])) / LATE
+
+
+def _status(results: Path) -> list[str]:
+    """The sweep's progress, its run time, and which mean curves still moved at the end."""
+    done, seconds, moving = 0, 0.0, []
+    for figure in FIGURES:
+        data = _load(results, figure)
+        if data is None:
+            continue
+        curves = _mean_curves(results, figure)
+        for label, entry in data["labels"].items():
+            done += entry["runs"]
+            seconds += entry["run_seconds"]
+            change = _late_change(curves.get(label, []))
+            if change == change and entry["runs"] >= 2 and abs(change) > entry["final_std"]:
+                moving.append(f"{figure} {label} ({change:+.3f})")
+    total = SEEDS * len(LABELS) * len(FIGURES)
+    per_run = seconds / done / 60 if done else float("nan")
+    return [
+        "## Sweep status and run time", "",
+        f"{done} of {total} runs finished ({SEEDS} seeds × {len(LABELS)} learners × "
+        f"{len(FIGURES)} figures). Their run times sum to {seconds / 3600:.1f} h of one worker "
+        f"({per_run:.1f} min per run, with two workers sharing the 2-core machine and other "
+        f"work); with both cores that is about {seconds / 7200:.1f} h of wall time, and the "
+        f"whole sweep about {seconds / done * total / 7200:.1f} h at the same pace."
+        if done else f"0 of {total} runs finished.",
+        "",
+        f"Why 100,000 decision steps per run: docs/training.md (*Run length*). *Late change* in "
+        f"the tables below is the mean curve's average over its last {LATE} windows minus its "
+        f"average over the {LATE} before; curves whose late change exceeds their spread over "
+        f"runs (std at the end, 2+ runs) were still moving when training stopped: "
+        f"{', '.join(moving) if moving else 'none'}.",
+        "",
+    ]
+
+
 def write_report(results: str | Path = "results", out: str | Path = "docs/results.md",
                  refresh: bool = True, readme: str | Path | None = None) -> Path:
     """Aggregate the finished runs (``refresh``) and write the results page."""
@@ -210,7 +255,8 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     for claim, (answer, detail) in claims:
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
-    lines += ["", "## Fig. 2: distinction rate", "",
+    lines += ["", *_status(results)]
+    lines += ["## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
     for fig, name in (("fig11", "arm-4"), ("fig12", "arm-8")):
         if (results / f"{fig}.png").is_file():
@@ -228,8 +274,8 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
             continue
         lines += [f"![{figure}]({link}/{figure}.png)", "",
                   "| learner | runs | steps | end of training | whole-run mean "
-                  "| lowest window mean (at step) | run time (s, summed) |",
-                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+                  "| lowest window mean (at step) | late change | run time (s, summed) |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         curves = _mean_curves(results, figure)
         for label, entry in data["labels"].items():
             curve = curves.get(label, [(0.0, float("nan"))])
@@ -237,7 +283,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
             whole = sum(m for _, m in curve) / len(curve)  # area under the mean curve
             lines.append(f"| {label} | {entry['runs']} | {int(entry['steps'])} | {_fmt(entry)} "
                          f"| {whole:.3f} | {low:.3f} ({int(low_step)}) "
-                         f"| {entry['run_seconds']:.0f} |")
+                         f"| {_late_change(curve):+.3f} | {entry['run_seconds']:.0f} |")
         total = sum(e["run_seconds"] for e in data["labels"].values())
         lines += ["", f"Summed run time of the finished runs: {total / 3600:.2f} h of one core.",
                   ""]
