@@ -86,3 +86,18 @@ def test_a_win_needs_a_learner_that_beats_random_and_still_rising_curves_are_nam
     assert "8 of 240 runs finished" in text
     assert "still moving when training stopped: fig8 ngac-0.001 (+1.000)." in text
     assert "| ngac-0.001 | 2 | 40000 | 1.000 ± 0.000 | 0.500 | 0.000 (1000) | +1.000 |" in text
+
+
+def test_committed_results_page_matches_the_committed_results(tmp_path):
+    """docs/results.md is regenerated whenever results/ changes (`python -m
+    rrcc_torch.trainers.report --readme README.md`): its tables and status equal a fresh run."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    fresh = write_report(root / "results", tmp_path / "results.md", refresh=False).read_text()
+    committed = (root / "docs" / "results.md").read_text()
+
+    def numbers(text):
+        return [ln for ln in text.splitlines() if ln.startswith("|") or " runs finished" in ln]
+
+    assert numbers(fresh) == numbers(committed)
