@@ -1,4 +1,5 @@
-"""The notebooks run top to bottom (each well under two minutes on a quiet 2-core machine)."""
+"""The notebooks run top to bottom (each under two minutes on a quiet 2-core machine; the
+suite's ``--durations`` report shows each notebook's time in every run)."""
 
 from pathlib import Path
 
