@@ -2,6 +2,10 @@
 
 import csv
 import json
+import subprocess
+from pathlib import Path
+
+import pytest
 
 from rrcc_torch.trainers.report import write_report
 from rrcc_torch.trainers.reproduce import aggregate, run_sweep
@@ -90,10 +94,16 @@ def test_a_win_needs_a_learner_that_beats_random_and_still_rising_curves_are_nam
 
 def test_committed_results_page_matches_the_committed_results(tmp_path):
     """docs/results.md is regenerated whenever results/ changes (`python -m
-    rrcc_torch.trainers.report --readme README.md`): its tables and status equal a fresh run."""
-    from pathlib import Path
-
+    rrcc_torch.trainers.report --readme README.md`): in a clean checkout its tables and status
+    equal a fresh report of the committed results."""
     root = Path(__file__).resolve().parent.parent
+    try:
+        dirty = subprocess.run(["git", "status", "--porcelain", "results", "docs/results.md"],
+                               cwd=root, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout: cannot tell committed results from a running sweep's")
+    if dirty.strip():
+        pytest.skip("results/ or docs/results.md has uncommitted changes (a sweep is running?)")
     fresh = write_report(root / "results", tmp_path / "results.md", refresh=False).read_text()
     committed = (root / "docs" / "results.md").read_text()
 
