@@ -13,7 +13,9 @@ so one action or one update costs a handful of calls instead of dozens of small 
   the axis); ``ascend`` runs it greedily from several starts;
 * ``energy_weights`` (Eq. 8 folded into per-action-feature weights), ``spread`` (Eq. 10's offset
   and width), ``pair_sum`` / ``pair_add`` (``F(s)ᵀ W G(a)`` and its rank-one update, via a dense
-  ``G(a)`` so the inner loop vectorises) and ``ngac_step`` (Fig. 3 steps 2-5 in one call).
+  ``G(a)`` so the inner loop vectorises) and ``ngac_step`` (Fig. 3 steps 2-5 in one call);
+* ``act``: NGAC's whole action (state features, weights, start, scans, cell centres) as one
+  call of the kernels above, given the random draws.
 
 ``views`` caches the NumPy views of a module's buffers. ``AVAILABLE`` is False where numba
 cannot be imported; the modules then use their torch paths.
@@ -338,6 +340,31 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
         width = (high[i] - low[i]) / np.float32(n_cells[i])
         for b in range(batch):
             out[b, i] = low[i] + (np.float32(cells[b, i]) + np.float32(0.5)) * width
+
+
+@_jit
+def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_start, a_cells, a_lower,
+        a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low, a_high, out_cells,
+        out_action):  # pragma: no cover - compiled
+    """One Gibbs action per row of observations ``x [B, d_s]`` for the Eq. 4 policy at inverse
+    temperature 1 (NGAC's): the state features (``grid_indices``), the folded Eq. 8 weights
+    (``energy_weights``), the start cells from ``u_start`` (``uniform_cells``), the scans
+    (``scan``) and the cells' centres (``cell_centres``) in one call, each step the very kernel
+    the unfused path calls. Writes ``out_cells [B, D]`` and ``out_action [B, D]``; False (nothing
+    written) on a NaN or infinite observation."""
+    batch = x.shape[0]
+    n_a = a_lower.shape[0]
+    state_idx = np.empty((batch, s_lower.shape[0]), dtype=np.int64)
+    if not grid_indices(x, s_low, s_scale, s_cells, s_lower, s_upper, state_idx):
+        return False
+    v = np.empty((batch, n_a), dtype=theta.dtype)
+    c0 = np.empty(batch, dtype=theta.dtype)
+    energy_weights(state_idx, theta, n_a, norm, v, c0)  # indices < 2 T_s by construction
+    uniform_cells(u_start, a_cells, out_cells)
+    scan(out_cells, v, np.ones(batch, dtype=theta.dtype), a_lower, a_upper, inside_bits,
+         sensitive_bits, a_cells, noise, sweeps, False)
+    cell_centres(out_cells, a_low, a_high, a_cells, out_action)
+    return True
 
 
 @_jit

@@ -182,6 +182,15 @@ class GibbsSampler(nn.Module):
         return cells
 
     @single_thread()
+    def gumbel_noise(self, sweeps: int, batch: int,
+                     generator: torch.Generator | None = None) -> torch.Tensor:
+        """Gumbel-max noise for ``sweeps`` scans of ``batch`` chains, all drawn at once:
+        ``[sweeps, D, batch, max cells]`` float32."""
+        u = torch.rand(sweeps, self.action_dim, batch, self.outside_table.shape[1],
+                       generator=generator)
+        return u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
+
+    @single_thread()
     def _scan(
         self,
         v: torch.Tensor,
@@ -195,11 +204,7 @@ class GibbsSampler(nn.Module):
         v = self._check_weights(v, batch)
         scale = scale.to(v.dtype).expand(batch).contiguous()  # a scalar [1] broadcasts
         cells = self._check_cells(cells, "start")
-        n_max = self.outside_table.shape[1]
-        noise = None
-        if not greedy:  # Gumbel-max sampling; all noise drawn at once
-            u = torch.rand(sweeps, dim, batch, n_max, generator=generator)
-            noise = u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
+        noise = None if greedy else self.gumbel_noise(sweeps, batch, generator)
         if self.backend == "numba":
             _kernels.scan(
                 cells.numpy(), v.contiguous().numpy(), scale.numpy(),

@@ -17,6 +17,7 @@ from torch import nn
 from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
 
 from rrcc_torch import _kernels
+from rrcc_torch._checks import as_float_input
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 
@@ -315,14 +316,47 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             self._last_cells = cells
             return cells
 
+    def _fused(self, greedy: bool) -> bool:
+        """Whether one compiled call can act (``_kernels.act``): a Gibbs sample at inverse
+        temperature 1 from a uniform start, on the compiled backend."""
+        return (not greedy and self.sampler == "gibbs" and not self.warm_start
+                and type(self).boltzmann_scale is GibbsBoltzmannPolicy.boltzmann_scale
+                and self._compiled())
+
+    def _act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cells and actions ``[B, D]`` for flat observations ``[B, d_s]`` in one compiled call;
+        the same random draws, in the same order, and the same numbers as ``select_cells``."""
+        coding, gibbs = self.state_coding, self.gibbs
+        obs = as_float_input(obs, coding.in_dim, finite=False).to(torch.float32).contiguous()
+        batch, dim = obs.shape[0], self.action_dim
+        u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
+        noise = gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
+        cells = torch.empty(batch, dim, dtype=torch.long)
+        action = torch.empty(batch, dim, dtype=torch.promote_types(self.action_coding.low.dtype,
+                                                                   torch.float32))
+        (theta,) = _kernels.views(self, "theta")
+        lower, upper, inside, sensitive, n_cells = gibbs._tables()
+        ok = _kernels.act(
+            obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
+            theta, float(self.n_state_features * self.n_action_features), u_start.numpy(),
+            n_cells, lower, upper, inside, sensitive, noise.numpy(), self.sweeps,
+            *_kernels.views(self.action_coding, "low", "high"), cells.numpy(), action.numpy())
+        if not ok:
+            as_float_input(obs, coding.in_dim)  # raises, naming NaN or inf
+        self._last_cells = cells
+        return cells, action
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]
-        state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
         mode = interaction_type()
         greedy = mode is not None and mode != InteractionType.RANDOM
-        cells = self.select_cells(state_idx, greedy=greedy)
-        action = self.action_coding.cell_centres(cells, check=False)
+        if self._fused(greedy):
+            cells, action = self._act(obs.reshape(-1, obs.shape[-1]))
+        else:
+            state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
+            cells = self.select_cells(state_idx, greedy=greedy)
+            action = self.action_coding.cell_centres(cells, check=False)
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, -1))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, -1))
         return tensordict

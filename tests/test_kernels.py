@@ -196,3 +196,44 @@ def test_cached_views_follow_a_transposed_theta(monkeypatch):
         policy.gibbs.backend = "torch"
         reference = policy.energy_weights(state_idx)[0]
     assert torch.equal(compiled, reference)
+
+
+@pytest.mark.parametrize("batch", [(), (3,), (2, 2)])
+def test_one_call_action_equals_the_step_by_step_path(batch):
+    policy = _policy(seed=2)
+    for rep in range(20):
+        obs = torch.rand(*batch, 5, generator=torch.Generator().manual_seed(rep)) * 1.4 - 0.2
+        td = TensorDict({"observation": obs}, list(batch))
+        state = policy.generator.get_state()
+        with torch.no_grad():
+            assert policy._fused(greedy=False)
+            fused = policy(td.clone())
+            after_fused = policy.generator.get_state()
+            policy.generator.set_state(state)
+            flat = policy.state_coding(obs.reshape(-1, 5))
+            cells = policy.select_cells(flat).reshape(*batch, 4)
+        assert torch.equal(fused["action_cells"], cells)
+        assert torch.equal(fused["action"], policy.action_coding.cell_centres(cells))
+        assert torch.equal(after_fused, policy.generator.get_state())  # the same draws
+
+
+def test_one_call_action_names_a_nan_observation_and_leaves_the_policy_usable():
+    policy = _policy()
+    obs = torch.rand(2, 5)
+    obs[1, 3] = float("nan")
+    with torch.no_grad(), pytest.raises(ValueError, match="NaN"):
+        policy(TensorDict({"observation": obs}, [2]))
+    with torch.no_grad():
+        assert policy(TensorDict({"observation": torch.rand(2, 5)}, [2]))["action"].shape == (2, 4)
+
+
+def test_one_call_action_is_used_only_where_it_equals_the_policy():
+    q = _policy(QBoltzmannPolicy)
+    warm = GibbsBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(5,)),
+                                           Bounded(-1.0, 1.0, shape=(4,)), cells=10, seed=0,
+                                           warm_start=True)
+    with torch.no_grad():
+        assert not q._fused(False)  # its Eq. 10 temperature
+        assert not warm._fused(False)  # its start
+        assert not _policy()._fused(True)  # the greedy ascent
+    assert not _policy()._fused(False)  # gradients tracked: the autograd-safe path

@@ -44,13 +44,13 @@ def test_gibbs_sampling_runs_on_one_thread_and_restores_two(two_threads, monkeyp
 
 def test_training_runs_on_one_thread_and_restores_two(two_threads, monkeypatch):
     seen = []
-    scan = _kernels.scan
+    act = _kernels.act  # the NGAC policy's one-call action
 
     def spy(*args):
         seen.append(torch.get_num_threads())
-        return scan(*args)
+        return act(*args)
 
-    monkeypatch.setattr(_kernels, "scan", spy)
+    monkeypatch.setattr(_kernels, "act", spy)
     train(task="target-2", algo="ngac", steps=20, seed=0, window=10)
     assert seen and set(seen) == {1}
     assert torch.get_num_threads() == 2
