@@ -144,6 +144,8 @@ def breakdown(task_name: str, algo: str, steps: int, seed: int) -> Breakdown:
     td = env.reset()
     rtd = rand_env.reset()
     clock = time.perf_counter
+    grad = torch.is_grad_enabled()
+    torch.set_grad_enabled(False)  # as inside a collector's rollout
     for i in range(steps + 20):  # the first 20 steps warm up and are not recorded
         t0 = clock()
         policy(td)
@@ -160,6 +162,7 @@ def breakdown(task_name: str, algo: str, steps: int, seed: int) -> Breakdown:
             out.env.append(t2 - t1)
             out.update.append(t3 - t2)
             out.random_env.append(t4 - t3)
+    torch.set_grad_enabled(grad)
     env.close()
     rand_env.close()
     return out
