@@ -14,8 +14,8 @@ so one action or one update costs a handful of calls instead of dozens of small 
 * ``energy_weights`` (Eq. 8 folded into per-action-feature weights), ``spread`` (Eq. 10's offset
   and width), ``pair_sum`` / ``pair_add`` (``F(s)ᵀ W G(a)`` and its rank-one update, via a dense
   ``G(a)`` so the inner loop vectorises) and ``ngac_step`` (Fig. 3 steps 2-5 in one call);
-* ``act``: NGAC's whole action (state features, weights, start, scans, cell centres) as one
-  call of the kernels above, given the random draws.
+* ``act``: a policy's whole action (state features, weights, Eq. 10's temperature for
+  Q-learning, start, scans, cell centres) as one call of the kernels above, given the draws.
 
 ``views`` caches the NumPy views of a module's buffers. ``AVAILABLE`` is False where numba
 cannot be imported; the modules then use their torch paths.
@@ -343,26 +343,41 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
 
 
 @_jit
-def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_start, a_cells, a_lower,
-        a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low, a_high, out_cells,
-        out_action):  # pragma: no cover - compiled
-    """One Gibbs action per row of observations ``x [B, d_s]`` for the Eq. 4 policy at inverse
-    temperature 1 (NGAC's): the state features (``grid_indices``), the folded Eq. 8 weights
-    (``energy_weights``), the start cells from ``u_start`` (``uniform_cells``), the scans
-    (``scan``) and the cells' centres (``cell_centres``) in one call, each step the very kernel
-    the unfused path calls. Writes ``out_cells [B, D]`` and ``out_action [B, D]``; False (nothing
-    written) on a NaN or infinite observation."""
-    batch = x.shape[0]
+def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temperature,
+        min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
+        a_low, a_high, out_cells, out_action):  # pragma: no cover - compiled
+    """One Gibbs action per row of observations ``x [B, d_s]`` in one call, each step the very
+    kernel the step-by-step path calls: the state features (``grid_indices``), the folded Eq. 8
+    weights (``energy_weights``), the inverse temperature (1 for NGAC; with ``u_width [B·S, D]``
+    uniforms, Q-learning's Eq. 10 ``1 / (T · max(width, min_width))`` over ``S`` uniform cells,
+    ``spread``), the start cells from ``u_start`` (``uniform_cells``), the scans (``scan``) and
+    the cells' centres (``cell_centres``). Writes ``out_cells [B, D]`` and ``out_action [B, D]``;
+    False (nothing written) on a NaN or infinite observation."""
+    batch, dim = out_cells.shape
     n_a = a_lower.shape[0]
+    real = theta.dtype.type
     state_idx = np.empty((batch, s_lower.shape[0]), dtype=np.int64)
     if not grid_indices(x, s_low, s_scale, s_cells, s_lower, s_upper, state_idx):
         return False
     v = np.empty((batch, n_a), dtype=theta.dtype)
     c0 = np.empty(batch, dtype=theta.dtype)
     energy_weights(state_idx, theta, n_a, norm, v, c0)  # indices < 2 T_s by construction
+    scale = np.ones(batch, dtype=theta.dtype)
+    if u_width.shape[0] > 0:
+        width_cells = np.empty(u_width.shape, dtype=np.int64)
+        uniform_cells(u_width, a_cells, width_cells)
+        moments = np.empty((batch, 2), dtype=np.float64)
+        spread(v, c0, width_cells.reshape((batch, u_width.shape[0] // batch, dim)), a_lower,
+               a_upper, moments)
+        floor = real(min_width)
+        for b in range(batch):
+            width = real(moments[b, 1])
+            if width < floor:  # a NaN width stays NaN, as with torch's clamp_min
+                width = floor
+            scale[b] = real(1.0) / (real(temperature) * width)
     uniform_cells(u_start, a_cells, out_cells)
-    scan(out_cells, v, np.ones(batch, dtype=theta.dtype), a_lower, a_upper, inside_bits,
-         sensitive_bits, a_cells, noise, sweeps, False)
+    scan(out_cells, v, scale, a_lower, a_upper, inside_bits, sensitive_bits, a_cells, noise,
+         sweeps, False)
     cell_centres(out_cells, a_low, a_high, a_cells, out_action)
     return True
 

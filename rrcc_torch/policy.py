@@ -317,11 +317,17 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             return cells
 
     def _fused(self, greedy: bool) -> bool:
-        """Whether one compiled call can act (``_kernels.act``): a Gibbs sample at inverse
-        temperature 1 from a uniform start, on the compiled backend."""
+        """Whether one compiled call can act (``_kernels.act``): a Gibbs sample from a uniform
+        start at this class's own temperature, on the compiled backend."""
         return (not greedy and self.sampler == "gibbs" and not self.warm_start
-                and type(self).boltzmann_scale is GibbsBoltzmannPolicy.boltzmann_scale
-                and self._compiled())
+                and type(self).boltzmann_scale is type(self)._fused_scale and self._compiled())
+
+    _fused_scale = None  # the boltzmann_scale that _act reproduces (set below each class)
+
+    def _width_draws(self, batch: int) -> tuple[torch.Tensor, float, float]:
+        """The uniforms, temperature and floor of Eq. 10's width for ``_kernels.act``: none
+        here (inverse temperature 1)."""
+        return torch.empty(0, self.action_dim), 1.0, 0.0
 
     def _act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Cells and actions ``[B, D]`` for flat observations ``[B, d_s]`` in one compiled call;
@@ -329,6 +335,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         coding, gibbs = self.state_coding, self.gibbs
         obs = as_float_input(obs, coding.in_dim, finite=False).to(torch.float32).contiguous()
         batch, dim = obs.shape[0], self.action_dim
+        u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
         u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
         noise = gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
         cells = torch.empty(batch, dim, dtype=torch.long)
@@ -338,8 +345,9 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         lower, upper, inside, sensitive, n_cells = gibbs._tables()
         ok = _kernels.act(
             obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
-            theta, float(self.n_state_features * self.n_action_features), u_start.numpy(),
-            n_cells, lower, upper, inside, sensitive, noise.numpy(), self.sweeps,
+            theta, float(self.n_state_features * self.n_action_features), u_width.numpy(),
+            temperature, min_width, u_start.numpy(), n_cells, lower, upper, inside, sensitive,
+            noise.numpy(), self.sweeps,
             *_kernels.views(self.action_coding, "low", "high"), cells.numpy(), action.numpy())
         if not ok:
             as_float_input(obs, coding.in_dim)  # raises, naming NaN or inf
@@ -360,6 +368,9 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, -1))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, -1))
         return tensordict
+
+
+GibbsBoltzmannPolicy._fused_scale = GibbsBoltzmannPolicy.boltzmann_scale
 
 
 class QBoltzmannPolicy(GibbsBoltzmannPolicy):
@@ -420,3 +431,11 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         """``1 / (T · width(s))`` of Eq. 10."""
         _, width = self.offset_width(v, c0)
         return 1.0 / (self.temperature * width.clamp_min(self.min_width))
+
+    def _width_draws(self, batch: int) -> tuple[torch.Tensor, float, float]:
+        """``offset_width``'s uniforms (drawn as ``uniform_cells`` draws them), ``T``, floor."""
+        u = torch.rand(batch * self.n_width_actions, self.action_dim, generator=self.generator)
+        return u, self.temperature, self.min_width
+
+
+QBoltzmannPolicy._fused_scale = QBoltzmannPolicy.boltzmann_scale

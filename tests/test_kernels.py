@@ -198,9 +198,10 @@ def test_cached_views_follow_a_transposed_theta(monkeypatch):
     assert torch.equal(compiled, reference)
 
 
+@pytest.mark.parametrize("cls", [GibbsBoltzmannPolicy, QBoltzmannPolicy])
 @pytest.mark.parametrize("batch", [(), (3,), (2, 2)])
-def test_one_call_action_equals_the_step_by_step_path(batch):
-    policy = _policy(seed=2)
+def test_one_call_action_equals_the_step_by_step_path(cls, batch):
+    policy = _policy(cls, seed=2)
     for rep in range(20):
         obs = torch.rand(*batch, 5, generator=torch.Generator().manual_seed(rep)) * 1.4 - 0.2
         td = TensorDict({"observation": obs}, list(batch))
@@ -228,12 +229,17 @@ def test_one_call_action_names_a_nan_observation_and_leaves_the_policy_usable():
 
 
 def test_one_call_action_is_used_only_where_it_equals_the_policy():
-    q = _policy(QBoltzmannPolicy)
+    class Hotter(QBoltzmannPolicy):
+        def boltzmann_scale(self, v, c0):
+            return 2.0 * super().boltzmann_scale(v, c0)
+
+    hot = _policy(Hotter)
     warm = GibbsBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(5,)),
                                            Bounded(-1.0, 1.0, shape=(4,)), cells=10, seed=0,
                                            warm_start=True)
     with torch.no_grad():
-        assert not q._fused(False)  # its Eq. 10 temperature
+        assert _policy(QBoltzmannPolicy)._fused(False)
+        assert not hot._fused(False)  # a temperature the kernel does not know
         assert not warm._fused(False)  # its start
         assert not _policy()._fused(True)  # the greedy ascent
     assert not _policy()._fused(False)  # gradients tracked: the autograd-safe path
