@@ -203,6 +203,16 @@ class ArmSim:
         self.q = np.zeros(self.links) if q0 is None else np.asarray(q0, dtype=np.float64)
         self._set(self.q)
 
+    def reset_noisy(self, rng: np.random.Generator, noise: float) -> None:
+        """Back to the stretched start moved by uniform noise of ``noise`` rad per joint, kept
+        collision-free (up to 100 draws, else the plain start; ``noise`` = 0: no draw)."""
+        if noise > 0.0:
+            for _ in range(100):
+                self.reset(rng.uniform(-1.0, 1.0, size=self.links) * noise)
+                if not self._contacts()[0]:
+                    return
+        self.reset()
+
     def substeps_for(self, targets: np.ndarray) -> int:
         """Substeps of the interpolation: no arm point travels more than ``max_travel`` in one.
 
@@ -345,15 +355,7 @@ class ArmEnv(BulletEnvBase):
         return {"joint_angles": q.clamp_(self._low, self._high)}
 
     def _reset_sim(self) -> None:
-        sim: ArmSim = self.sim
-        if self.init_noise > 0.0:
-            # small perturbation of the stretched start pose, kept collision-free
-            for _ in range(100):
-                q0 = self._rng.uniform(-1.0, 1.0, size=self.links) * self.init_noise
-                sim.reset(q0)
-                if not sim._contacts()[0]:
-                    return
-        sim.reset()
+        self.sim.reset_noisy(self._rng, self.init_noise)
 
     def render(self, width: int = 320, height: int = 320) -> np.ndarray:  # noqa: D102
         return self.sim.render(width, height)

@@ -131,6 +131,15 @@ class CrawlerSim:
                 physicsClientId=cid,
             )
 
+    def reset_noisy(self, rng: np.random.Generator, noise: float) -> None:
+        """Back to the start pose moved by uniform noise, ``noise`` × half the joint range
+        (``noise`` = 0: the plain start, no draw)."""
+        if noise > 0.0:
+            span = (self.high - self.low) / 2
+            self.reset(rng.uniform(-1.0, 1.0, size=span.shape) * span * noise)
+        else:
+            self.reset()
+
     def reset(self, q0: np.ndarray | None = None) -> None:
         """Back to the settled start pose; ``q0`` (optional) overrides the joint angles."""
         cid = self.client.id
@@ -251,13 +260,7 @@ class CrawlerEnv(BulletEnvBase):
         }
 
     def _reset_sim(self) -> None:
-        sim: CrawlerSim = self.sim
-        if self.init_noise > 0.0:
-            span = (sim.high - sim.low) / 2
-            q0 = self._rng.uniform(-1.0, 1.0, size=span.shape) * span * self.init_noise
-            sim.reset(q0)
-        else:
-            sim.reset()
+        self.sim.reset_noisy(self._rng, self.init_noise)
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:  # noqa: D102
         return self.sim.render(width, height)

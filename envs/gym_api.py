@@ -6,6 +6,8 @@ keys as the TorchRL envs (``"joint_angles"`` Box float32, crawler also ``"touch"
 so ``torchrl.envs.GymEnv`` wrapping them yields the same keys.  ``info`` carries
 ``"substeps"`` and ``"touch_event"`` / ``"collision"``.  Neither id sets a time limit (the crawler
 is a continuing task); pass ``max_episode_steps=`` to ``gymnasium.make`` to add one.
+``init_noise`` (default 0) perturbs the start pose as in the TorchRL envs, drawn from the
+generator ``reset(seed=...)`` seeds.
 """
 
 from __future__ import annotations
@@ -28,9 +30,12 @@ class _BulletGym(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
     event_key = "event"
 
-    def __init__(self, sim: Any, render_mode: str | None) -> None:
+    def __init__(self, sim: Any, render_mode: str | None, init_noise: float = 0.0) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not init_noise >= 0.0:
+            raise ValueError(f"init_noise must be >= 0, got {init_noise!r}")
+        self.init_noise = float(init_noise)
         self.sim = sim
         self.render_mode = render_mode
         low, high = sim.low.astype(np.float32), sim.high.astype(np.float32)
@@ -44,7 +49,7 @@ class _BulletGym(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        self.sim.reset()
+        self.sim.reset_noisy(self.np_random, self.init_noise)  # seeded by reset(seed=...)
         return self._obs(), {"substeps": 0, self.event_key: False}
 
     def step(
@@ -85,10 +90,10 @@ class CrawlerGym(_BulletGym):
 
     def __init__(
         self, legs: int = 2, render_mode: str | None = None,
-        physics: CrawlerPhysics | None = None,
+        physics: CrawlerPhysics | None = None, init_noise: float = 0.0,
     ) -> None:
         legs = check_legs(legs)
-        super().__init__(CrawlerSim(legs, physics), render_mode)
+        super().__init__(CrawlerSim(legs, physics), render_mode, init_noise)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
             "touch": spaces.MultiBinary(legs),
@@ -114,10 +119,11 @@ class ArmGym(_BulletGym):
     event_key = "collision"
 
     def __init__(
-        self, links: int = 4, render_mode: str | None = None, layout: ArmLayout | None = None
+        self, links: int = 4, render_mode: str | None = None, layout: ArmLayout | None = None,
+        init_noise: float = 0.0,
     ) -> None:
         links = check_links(links)
-        super().__init__(ArmSim(links, layout), render_mode)
+        super().__init__(ArmSim(links, layout), render_mode, init_noise)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
         })

@@ -278,3 +278,23 @@ def test_hold_next_reset_keeps_the_current_state_for_one_reset(make) -> None:
     assert torch.equal(env.reset()["joint_angles"], after)  # held: the state is kept
     assert not torch.equal(env.reset()["joint_angles"], after)  # the hold lasts one reset
     env.close()
+
+
+@pytest.mark.parametrize("kind", ["crawler", "arm"])
+def test_gym_init_noise_follows_the_reset_seed_like_the_torchrl_env(kind: str) -> None:
+    if kind == "crawler":
+        g, env = gym.make("rrcc/Crawler-v0", legs=2, init_noise=0.3), CrawlerEnv(
+            legs=2, seed=5, init_noise=0.3)
+    else:
+        g, env = gym.make("rrcc/Arm-v0", links=4, init_noise=0.3), ArmEnv(
+            links=4, seed=5, init_noise=0.3)
+    first, _ = g.reset(seed=5)
+    again, _ = g.reset(seed=5)
+    other, _ = g.reset(seed=6)
+    assert np.array_equal(first["joint_angles"], again["joint_angles"])
+    assert not np.array_equal(first["joint_angles"], other["joint_angles"])
+    assert np.allclose(first["joint_angles"], env.reset()["joint_angles"].numpy())
+    with pytest.raises(ValueError, match="init_noise"):
+        gym.make("rrcc/Arm-v0", links=4, init_noise=-1.0)
+    g.close()
+    env.close()
