@@ -175,7 +175,10 @@ def scan(cells, v, scale, lower, upper, inside_bits, sensitive_bits, n_cells, no
          greedy):  # pragma: no cover - compiled
     """Gibbs scans (Eq. 9) of ``cells [B, D]`` in place, for energy weights ``v [B, T]`` times
     ``scale [B]``; Gumbel-max draws from ``noise [sweeps, D, B, cells]``, or coordinate ascent
-    (``greedy``: the conditional maximiser, stopping after a sweep that changes nothing)."""
+    (``greedy``: the conditional maximiser, stopping after a sweep that changes nothing).
+    False (nothing done) when a start cell lies off the grid."""
+    if not cells_in_grid(cells, n_cells):
+        return False
     n_max = noise.shape[3] if noise.shape[0] > 0 else int(n_cells.max())
     logits = np.empty(n_max + 1, dtype=np.float64)
     v_scaled = np.empty(v.shape[1], dtype=v.dtype)
@@ -184,14 +187,18 @@ def scan(cells, v, scale, lower, upper, inside_bits, sensitive_bits, n_cells, no
             v_scaled[k] = v[b, k] * scale[b]
         _chain(cells[b], v_scaled, lower, upper, inside_bits, sensitive_bits, n_cells, noise, b,
                sweeps, greedy, logits)
+    return True
 
 
 @_jit
 def ascend(v, starts, lower, upper, inside_bits, sensitive_bits, n_cells, max_sweeps,
            best_cells, best_energy):  # pragma: no cover - compiled
     """Coordinate ascent of ``Σ_k g_k v_k`` from each of ``starts [B, S, D]``; the best end per
-    row goes to ``best_cells [B, D]`` and its energy to ``best_energy [B]``."""
+    row goes to ``best_cells [B, D]`` and its energy to ``best_energy [B]``. False (nothing
+    done) when a start lies off the grid."""
     batch, n_starts, dim = starts.shape
+    if not cells_in_grid(starts.reshape((batch * n_starts, dim)), n_cells):
+        return False
     words = inside_bits.shape[2]
     logits = np.empty(int(n_cells.max()) + 1, dtype=np.float64)
     no_noise = np.zeros((0, 1, 1, 1), dtype=np.float32)
@@ -212,6 +219,7 @@ def ascend(v, starts, lower, upper, inside_bits, sensitive_bits, n_cells, max_sw
             if s == 0 or energy > best_energy[b]:  # the first start stands, even if NaN
                 best_energy[b] = energy
                 best_cells[b] = cell
+    return True
 
 
 @_jit
@@ -377,7 +385,7 @@ def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temp
             scale[b] = real(1.0) / (real(temperature) * width)
     uniform_cells(u_start, a_cells, out_cells)
     scan(out_cells, v, scale, a_lower, a_upper, inside_bits, sensitive_bits, a_cells, noise,
-         sweeps, False)
+         sweeps, False)  # uniform starts: on the grid
     cell_centres(out_cells, a_low, a_high, a_cells, out_action)
     return True
 

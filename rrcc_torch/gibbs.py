@@ -166,20 +166,19 @@ class GibbsSampler(nn.Module):
     def _check_cells(self, cells: torch.Tensor, name: str) -> torch.Tensor:
         """Start cells as a contiguous int64 copy; they must lie on the grid (the compiled scan
         reads its tables at them)."""
-        n_cells = self.coding.cells
         if cells.is_floating_point() or cells.shape[-1] != self.action_dim:
             raise ValueError(f"{name} must be integer cells [..., {self.action_dim}], got "
                              f"{cells.dtype} {tuple(cells.shape)}")
         cells = cells.to(torch.long).contiguous().clone()
-        flat = cells.reshape(-1, self.action_dim)
-        if self.backend == "numba":
-            ok = _kernels.cells_in_grid(flat.numpy(), _kernels.views(self.coding, "cells")[0])
-        else:
-            ok = bool(((flat >= 0) & (flat < n_cells)).all())
-        if not ok:
-            raise ValueError(f"{name} must lie on the grid: 0 <= cell < {n_cells.tolist()} per "
-                             "axis")
+        if self.backend != "numba":  # the compiled scan checks the grid itself (_off_grid)
+            flat = cells.reshape(-1, self.action_dim)
+            if not bool(((flat >= 0) & (flat < self.coding.cells)).all()):
+                self._off_grid(name)
         return cells
+
+    def _off_grid(self, name: str) -> None:
+        raise ValueError(f"{name} must lie on the grid: 0 <= cell < "
+                         f"{self.coding.cells.tolist()} per axis")
 
     @single_thread()
     def gumbel_noise(self, sweeps: int, batch: int,
@@ -199,17 +198,19 @@ class GibbsSampler(nn.Module):
         sweeps: int,
         generator: torch.Generator | None,
         greedy: bool,
+        checked: bool = False,
     ) -> torch.Tensor:
         batch, dim = cells.shape
         v = self._check_weights(v, batch)
         scale = scale.to(v.dtype).expand(batch).contiguous()  # a scalar [1] broadcasts
-        cells = self._check_cells(cells, "start")
+        cells = cells.clone() if checked else self._check_cells(cells, "start")
         noise = None if greedy else self.gumbel_noise(sweeps, batch, generator)
         if self.backend == "numba":
-            _kernels.scan(
+            if not _kernels.scan(
                 cells.numpy(), v.contiguous().numpy(), scale.numpy(),
                 *self._tables(), (_NO_NOISE if noise is None else noise).numpy(), sweeps, greedy,
-            )
+            ):
+                self._off_grid("start")
             return cells
         counts = self._outside_counts(cells)
         v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
@@ -246,9 +247,10 @@ class GibbsSampler(nn.Module):
         One sweep resamples every axis once from its conditional (Eq. 9). ``start`` defaults to
         uniformly random cells.
         """
+        checked = start is None  # uniform cells lie on the grid
         if start is None:
             start = self.uniform_cells(v.shape[0], generator)
-        return self._scan(v, scale, start, sweeps, generator, greedy=False)
+        return self._scan(v, scale, start, sweeps, generator, greedy=False, checked=checked)
 
     def ascend(
         self, v: torch.Tensor, starts: torch.Tensor, max_sweeps: int = 50
@@ -265,12 +267,14 @@ class GibbsSampler(nn.Module):
         if self.backend == "numba":
             cells = torch.empty(batch, dim, dtype=torch.long)
             best = torch.empty(batch, dtype=torch.float64)
-            _kernels.ascend(v.contiguous().numpy(), starts.numpy(),
-                            *self._tables(), max_sweeps, cells.numpy(), best.numpy())
+            if not _kernels.ascend(v.contiguous().numpy(), starts.numpy(),
+                                   *self._tables(), max_sweeps, cells.numpy(), best.numpy()):
+                self._off_grid("starts")
             return cells, best.to(v.dtype)
         flat_v = v.repeat_interleave(n_starts, dim=0)
         ones = torch.ones(batch * n_starts, dtype=v.dtype)
-        ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True)
+        ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True,
+                          checked=True)  # checked above
         ends = ends.reshape(batch, n_starts, dim)
         energy = self.energy(v, ends)  # [B, S]
         best = energy.argmax(-1)
