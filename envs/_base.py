@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -60,6 +61,17 @@ def whole(value: Any) -> int | None:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         return None
     return int(value)
+
+
+def check_noise(init_noise: float) -> float:
+    """``init_noise`` as a finite float >= 0; ``ValueError`` naming it otherwise."""
+    try:
+        noise = float(init_noise)
+    except (TypeError, ValueError):
+        noise = float("nan")
+    if not (math.isfinite(noise) and noise >= 0.0):
+        raise ValueError(f"init_noise must be a finite number >= 0, got {init_noise!r}")
+    return noise
 
 
 def check_max_steps(max_steps: int | None) -> None:

@@ -13,7 +13,7 @@ import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
-from ._base import BulletEnvBase, StepInfo, whole
+from ._base import BulletEnvBase, StepInfo, check_noise, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import CRAWLER
 
@@ -229,7 +229,7 @@ class CrawlerEnv(BulletEnvBase):
     ) -> None:
         legs = check_legs(legs)
         self.legs = legs
-        self.init_noise = float(init_noise)
+        self.init_noise = check_noise(init_noise)
         sim = CrawlerSim(legs, physics)
         super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
         low = torch.as_tensor(sim.low, dtype=torch.float32)

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ._base import check_action
+from ._base import check_action, check_noise
 from .arm import ArmLayout, ArmSim, check_links
 from .crawler import CrawlerPhysics, CrawlerSim, check_legs
 
@@ -26,16 +26,19 @@ CRAWLER_ID = "rrcc/Crawler-v0"
 ARM_ID = "rrcc/Arm-v0"
 
 
+def _check_options(render_mode: str | None, init_noise: float) -> float:
+    """Checked before a sim (and its PyBullet client) exists, so a bad one leaks nothing."""
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    return check_noise(init_noise)
+
+
 class _BulletGym(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
     event_key = "event"
 
-    def __init__(self, sim: Any, render_mode: str | None, init_noise: float = 0.0) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if not init_noise >= 0.0:
-            raise ValueError(f"init_noise must be >= 0, got {init_noise!r}")
-        self.init_noise = float(init_noise)
+    def __init__(self, sim: Any, render_mode: str | None, init_noise: float) -> None:
+        self.init_noise = init_noise  # checked (with render_mode) before the sim was built
         self.sim = sim
         self.render_mode = render_mode
         low, high = sim.low.astype(np.float32), sim.high.astype(np.float32)
@@ -93,6 +96,7 @@ class CrawlerGym(_BulletGym):
         physics: CrawlerPhysics | None = None, init_noise: float = 0.0,
     ) -> None:
         legs = check_legs(legs)
+        init_noise = _check_options(render_mode, init_noise)
         super().__init__(CrawlerSim(legs, physics), render_mode, init_noise)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
@@ -123,6 +127,7 @@ class ArmGym(_BulletGym):
         init_noise: float = 0.0,
     ) -> None:
         links = check_links(links)
+        init_noise = _check_options(render_mode, init_noise)
         super().__init__(ArmSim(links, layout), render_mode, init_noise)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),

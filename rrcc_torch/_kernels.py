@@ -27,7 +27,6 @@ import numpy as np
 
 try:
     import numba
-    from numba.cpython.unsafe.numbers import trailing_zeros
 
     AVAILABLE = True
     _jit = numba.njit(cache=True, nogil=True)
@@ -36,6 +35,19 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
     def _jit(fn):
         return fn
+
+
+try:  # numba's own count-trailing-zeros intrinsic (an internal module, so a fallback)
+    from numba.cpython.unsafe.numbers import trailing_zeros
+except ImportError:  # pragma: no cover - only on numba versions that moved it
+
+    @_jit
+    def trailing_zeros(x):  # x != 0
+        n = 0
+        while (x & 1) == 0:
+            x >>= 1
+            n += 1
+        return n
 
 
 def views(module, *names: str) -> tuple[np.ndarray, ...]:

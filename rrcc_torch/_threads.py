@@ -18,7 +18,17 @@ __all__ = ["single_thread"]
 
 class single_thread:  # noqa: N801 - used like a function: ``with single_thread():``
     """Run the block (or, as ``@single_thread()``, the function) with one intra-op thread and
-    restore the caller's setting afterwards; with one thread already, it costs one call."""
+    restore the caller's setting afterwards; with one thread already, it costs one call.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch._threads import single_thread
+        >>> before = torch.get_num_threads()
+        >>> with single_thread():
+        ...     inside = torch.get_num_threads()
+        >>> inside, torch.get_num_threads() == before
+        (1, True)
+    """
 
     def __enter__(self) -> None:
         self._threads = torch.get_num_threads()

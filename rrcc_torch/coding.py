@@ -234,8 +234,9 @@ class RectangularCoarseCoding(_GridCoding):
         ok = _kernels.grid_indices(
             flat.numpy(), *_kernels.views(self, "low", "scale", "cells", "lower", "upper"),
             out.numpy())
-        if not ok:
-            as_float_input(x, self.in_dim)  # raises, naming NaN or inf
+        if not ok:  # raises, naming NaN or inf (also a finite float64 beyond float32's range)
+            as_float_input(flat, self.in_dim)
+            raise ValueError("input contains NaN or inf")
         return out.reshape(*x.shape[:-1], self.n_features)
 
     def indices_from_cells(self, cells: torch.Tensor) -> torch.Tensor:

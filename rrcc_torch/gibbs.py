@@ -71,7 +71,11 @@ class GibbsSampler(nn.Module):
         self.max_exact_cells = int(max_exact_cells)
         self._build_tables()
         # the tables derive from the coding's buffers: rebuild them after a state_dict load
-        self.register_load_state_dict_post_hook(lambda module, _keys: module._build_tables())
+        self.register_load_state_dict_post_hook(GibbsSampler._rebuild_after_load)
+
+    @staticmethod
+    def _rebuild_after_load(module: GibbsSampler, _keys: object) -> None:
+        module._build_tables()  # a named hook, so samplers and policies pickle
 
     @property
     def action_dim(self) -> int:

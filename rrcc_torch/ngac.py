@@ -140,6 +140,7 @@ class NGACLoss(LinearTDLoss):
         n_a = tr.action_idx.shape[-1]
         params = (self.critic_weights, self.advantage_weights, self.actor_network.theta)
         if self.actor_network._compiled() and all(p.is_contiguous() for p in params):
+            self.actor_network._check_theta()
             diag = torch.empty(batch, 3, dtype=torch.float64)  # δ, Â, V(s) per transition
             _kernels.ngac_step(
                 tr.state_idx.numpy(), tr.action_idx.numpy(), tr.next_state_idx.numpy(),

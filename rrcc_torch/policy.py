@@ -252,6 +252,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
         norm = self.n_state_features * self.n_action_features
         if self._compiled():
+            self._check_theta()
             if state_idx.shape[:-1] != action_idx.shape[:-1]:
                 raise ValueError(f"state and action features need the same batch shape, got "
                                  f"{tuple(state_idx.shape)} and {tuple(action_idx.shape)}")
@@ -279,6 +280,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         n_a = self.n_action_features
         norm = self.n_state_features * n_a
         if self._compiled():
+            self._check_theta()
             flat = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
             (theta,) = _kernels.views(self, "theta")
             v = torch.empty(flat.shape[0], n_a, dtype=self.theta.dtype)
@@ -318,11 +320,17 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
 
     def _fused(self, greedy: bool) -> bool:
         """Whether one compiled call can act (``_kernels.act``): a Gibbs sample from a uniform
-        start at this class's own temperature, on the compiled backend."""
+        start, on the compiled backend, by this library's own classes (a subclass may override
+        any step, so it acts step by step)."""
         return (not greedy and self.sampler == "gibbs" and not self.warm_start
-                and type(self).boltzmann_scale is type(self)._fused_scale and self._compiled())
+                and type(self) in _FUSED and self._compiled())
 
-    _fused_scale = None  # the boltzmann_scale that _act reproduces (set below each class)
+    def _check_theta(self) -> None:
+        """``theta`` must be ``[2T_s, 2T_a]`` before compiled code indexes it."""
+        shape = (2 * self.n_state_features, 2 * self.n_action_features)
+        if tuple(self.theta.shape) != shape:
+            raise ValueError(f"theta must have shape {list(shape)} (2 T_s, 2 T_a), got "
+                             f"{list(self.theta.shape)}")
 
     def _width_draws(self, batch: int) -> tuple[torch.Tensor, float, float]:
         """The uniforms, temperature and floor of Eq. 10's width for ``_kernels.act``: none
@@ -333,7 +341,9 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         """Cells and actions ``[B, D]`` for flat observations ``[B, d_s]`` in one compiled call;
         the same random draws, in the same order, and the same numbers as ``select_cells``."""
         coding, gibbs = self.state_coding, self.gibbs
-        obs = as_float_input(obs, coding.in_dim, finite=False).to(torch.float32).contiguous()
+        self._check_theta()
+        # checked before any draw, as the step-by-step path rejects it before sampling
+        obs = as_float_input(obs.to(torch.float32), coding.in_dim).contiguous()
         batch, dim = obs.shape[0], self.action_dim
         u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
         u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
@@ -349,8 +359,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             temperature, min_width, u_start.numpy(), n_cells, lower, upper, inside, sensitive,
             noise.numpy(), self.sweeps,
             *_kernels.views(self.action_coding, "low", "high"), cells.numpy(), action.numpy())
-        if not ok:
-            as_float_input(obs, coding.in_dim)  # raises, naming NaN or inf
+        if not ok:  # not reached: the observation was checked above
+            raise ValueError("observation contains NaN or inf")
         self._last_cells = cells
         return cells, action
 
@@ -368,9 +378,6 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, -1))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, -1))
         return tensordict
-
-
-GibbsBoltzmannPolicy._fused_scale = GibbsBoltzmannPolicy.boltzmann_scale
 
 
 class QBoltzmannPolicy(GibbsBoltzmannPolicy):
@@ -410,6 +417,8 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         if temperature <= 0:
             raise ValueError(f"temperature must be > 0, got {temperature}")
         self.temperature = float(temperature)
+        if int(n_width_actions) < 1:
+            raise ValueError(f"n_width_actions must be >= 1, got {n_width_actions}")
         self.n_width_actions = int(n_width_actions)
         self.min_width = float(min_width)
 
@@ -438,4 +447,5 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         return u, self.temperature, self.min_width
 
 
-QBoltzmannPolicy._fused_scale = QBoltzmannPolicy.boltzmann_scale
+
+_FUSED = (GibbsBoltzmannPolicy, QBoltzmannPolicy)  # the classes whose steps _kernels.act does

@@ -298,3 +298,21 @@ def test_gym_init_noise_follows_the_reset_seed_like_the_torchrl_env(kind: str) -
         gym.make("rrcc/Arm-v0", links=4, init_noise=-1.0)
     g.close()
     env.close()
+
+
+@pytest.mark.parametrize("noise", [-0.1, float("inf"), float("nan"), "a lot"])
+def test_bad_init_noise_is_rejected_before_any_client_is_opened(noise) -> None:
+    makers = [lambda: CrawlerEnv(legs=1, init_noise=noise),
+              lambda: ArmEnv(links=4, init_noise=noise),
+              lambda: gym.make("rrcc/Crawler-v0", legs=1, init_noise=noise),
+              lambda: gym.make("rrcc/Arm-v0", links=4, init_noise=noise)]
+    gc.collect()
+    probe = CrawlerEnv(legs=1)  # PyBullet hands out the lowest free client id
+    free = probe.client_id
+    probe.close()
+    for make in makers:
+        with pytest.raises(ValueError, match="init_noise must be a finite number >= 0"):
+            make()
+    probe = CrawlerEnv(legs=1)
+    assert probe.client_id <= free  # no client was left open by the failed constructions
+    probe.close()

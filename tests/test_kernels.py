@@ -243,3 +243,44 @@ def test_one_call_action_is_used_only_where_it_equals_the_policy():
         assert not warm._fused(False)  # its start
         assert not _policy()._fused(True)  # the greedy ascent
     assert not _policy()._fused(False)  # gradients tracked: the autograd-safe path
+
+
+def test_one_call_action_skips_subclasses_and_checks_theta_and_draws_nothing_on_bad_input():
+    class Mine(GibbsBoltzmannPolicy):
+        def select_cells(self, state_idx, greedy=False):
+            raise RuntimeError("the override runs")
+
+    mine = Mine.from_specs(Bounded(0.0, 1.0, shape=(5,)), Bounded(-1.0, 1.0, shape=(4,)),
+                           cells=10, seed=0)
+    td = TensorDict({"observation": torch.rand(5)}, [])
+    with torch.no_grad(), pytest.raises(RuntimeError, match="the override runs"):
+        mine(td)
+    policy = _policy()
+    state = policy.generator.get_state()
+    with torch.no_grad(), pytest.raises(ValueError, match="NaN"):
+        policy(TensorDict({"observation": torch.full((5,), float("nan"))}, []))
+    assert torch.equal(policy.generator.get_state(), state)  # as the step-by-step path
+    policy.theta.data = torch.zeros(20, 30)
+    with torch.no_grad(), pytest.raises(ValueError, match="theta must have shape"):
+        policy(td)
+    with torch.no_grad(), pytest.raises(ValueError, match="theta must have shape"):
+        policy.energy_weights(policy.state_coding(torch.rand(1, 5)))
+    with pytest.raises(ValueError, match="n_width_actions must be >= 1"):
+        QBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(5,)), Bounded(-1.0, 1.0, shape=(4,)),
+                                    cells=10, seed=0, n_width_actions=0)
+
+
+def test_float64_inputs_beyond_float32_are_named_not_coded_as_garbage():
+    coding = RectangularCoarseCoding([0.0, 0.0], [1.0, 1.0], 50, cells=10, seed=0)
+    with pytest.raises(ValueError, match="inf"):
+        coding(torch.tensor([[1e39, 0.5]], dtype=torch.float64))
+
+
+def test_policies_and_losses_pickle():
+    import pickle
+
+    policy = _policy(QBoltzmannPolicy)
+    loss = QLearningLoss(policy)
+    clone = pickle.loads(pickle.dumps(loss))
+    assert torch.equal(clone.actor_network.theta, policy.theta)
+    clone.actor_network.load_state_dict(policy.state_dict())  # the named hook rebuilds tables

@@ -8,13 +8,21 @@ from rrcc_torch.trainers.evaluate import (
     pretrained_manifest,
     pretrained_names,
 )
-from rrcc_torch.trainers.online import ALGOS, TrainConfig, TrainResult, make_agent, train
+from rrcc_torch.trainers.online import (
+    ALGOS,
+    ResumeError,
+    TrainConfig,
+    TrainResult,
+    make_agent,
+    train,
+)
 from rrcc_torch.trainers.tasks import TASKS, Task, get_task
 
 __all__ = [
     "ALGOS",
     "TASKS",
     "CheckpointError",
+    "ResumeError",
     "average_reward",
     "load_policy",
     "load_pretrained",

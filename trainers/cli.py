@@ -76,6 +76,10 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+class UsageError(ValueError):
+    """Bad input the command line could not catch (shown as ``rrcc CMD: error: ...``)."""
+
+
 def _policy_and_task(name: str):
     from rrcc_torch.trainers.evaluate import (
         load_policy,
@@ -90,9 +94,12 @@ def _policy_and_task(name: str):
     names = pretrained_names()
     task = task_of(name)
     if task not in TASKS:
-        raise ValueError(f"{name!r} is neither a checkpoint file nor a pretrained name "
+        raise UsageError(f"{name!r} is neither a checkpoint file nor a pretrained name "
                          f"(shipped: {names})")
-    return load_pretrained(name), get_task(task)
+    try:
+        return load_pretrained(name), get_task(task)
+    except ValueError as err:  # a known task without a shipped policy
+        raise UsageError(str(err)) from None
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -183,9 +190,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = _parser()
     args = parser.parse_args(argv)
     run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce}
+    from rrcc_torch.trainers.checkpoint import CheckpointError
+    from rrcc_torch.trainers.online import ResumeError
+
     try:
         run[args.command](args)
-    except ValueError as err:  # bad input found past argparse (CheckpointError is one): usage
+    except (UsageError, CheckpointError, ResumeError) as err:  # bad input past argparse
         parser.exit(2, f"rrcc {args.command}: error: {err}\n")
 
 

@@ -29,13 +29,30 @@ from rrcc_torch._threads import single_thread
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
-__all__ = ["ALGOS", "TrainConfig", "TrainResult", "make_agent", "online_collector", "train"]
+__all__ = ["ALGOS", "ResumeError", "TrainConfig", "TrainResult", "make_agent", "online_collector",
+           "train"]
 
 ALGOS = ("ngac", "qlearning")
 UPDATES = ("step", "sgd")
 CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
 RUN_FIELDS = ("seed", "alpha_p", "window", "update")  # a resumed run must keep these (and steps
 # may only grow: a longer run continues where the checkpoint stopped)
+
+
+class ResumeError(ValueError):
+    """A checkpoint that cannot continue this run: other settings, or already past ``steps``.
+
+    Example:
+        >>> import tempfile
+        >>> from rrcc_torch.trainers import ResumeError, train
+        >>> out = tempfile.mkdtemp()
+        >>> _ = train(task="target-2", steps=100, window=50, out=out)
+        >>> try:
+        ...     train(task="target-2", steps=100, window=50, alpha_p=0.5, out=out, resume=True)
+        ... except ResumeError as err:
+        ...     print("alpha_p" in str(err))
+        True
+    """
 
 
 @dataclass
@@ -193,10 +210,10 @@ def train(
         changed = [f"{key} {saved.get(key)!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
                    if saved.get(key) != getattr(config, key)]
         if changed:
-            raise ValueError(f"{ckpt_path} was trained with other settings ({', '.join(changed)});"
+            raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)});"
                              " resume with the same ones or train into another --out")
         if int(state["step"]) > config.steps:
-            raise ValueError(f"{ckpt_path} is already at step {int(state['step'])}, past "
+            raise ResumeError(f"{ckpt_path} is already at step {int(state['step'])}, past "
                              f"steps={config.steps}; resume with steps >= {int(state['step'])}")
         loss.load_state_dict(state["loss"])
         if optimizer is not None and state.get("optimizer") is not None:
