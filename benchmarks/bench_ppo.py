@@ -1,0 +1,113 @@
+"""Against TorchRL's PPO: what a user choosing between the two would want to know.
+
+Same task, same number of decision steps, same seeds: the paper's online NGAC
+(:func:`rrcc_torch.trainers.train`, one update per step, Gibbs actions on the 10-cell grid) and
+a standard TorchRL PPO (``ClipPPOLoss`` + ``GAE``, a 64-64 MLP ``TanhNormal`` actor and a 64-64
+critic on the concatenated observation, 1000-frame batches, 10 epochs of 64-transition
+minibatches, Adam 3e-4, γ 0.99, λ 0.95, clip 0.2, entropy 1e-3: common defaults, **not tuned**
+for this task). Reported per run: wall seconds per 1000 decision steps (acting + learning on
+one thread) and the average reward per step over the last 5000 steps and over the whole run.
+
+Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
+[--json results/bench_ppo.json]``. One torch thread; no assertion on the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import torch
+from _timing import machine  # benchmarks/_timing.py
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.envs import CatTensors, TransformedEnv
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from rrcc_torch.trainers import train
+from rrcc_torch.trainers.tasks import get_task
+
+BATCH, EPOCHS, MINIBATCH, TAIL = 1000, 10, 64, 5
+
+
+def ppo_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
+    """Window (1000-step) average rewards and wall seconds of one PPO run."""
+    torch.manual_seed(seed)
+    base = get_task(task_name).env(seed)
+    keys = [k for k in base.observation_spec.keys() if k != "info"]
+    env = TransformedEnv(base, CatTensors(in_keys=keys, out_key="observation", del_keys=False))
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    act_dim = env.action_spec.shape[-1]
+    net = nn.Sequential(MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[64, 64]),
+                        NormalParamExtractor())
+    space = env.action_spec.space
+    actor = ProbabilisticActor(
+        TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"], spec=env.action_spec, distribution_class=TanhNormal,
+        distribution_kwargs={"low": space.low, "high": space.high}, return_log_prob=True)
+    critic = ValueOperator(MLP(in_features=obs_dim, out_features=1, num_cells=[64, 64]),
+                           in_keys=["observation"])
+    loss = ClipPPOLoss(actor, critic, clip_epsilon=0.2, entropy_coeff=1e-3)
+    gae = GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=True)
+    optim = torch.optim.Adam(loss.parameters(), lr=3e-4)
+    collector = Collector(env, actor, frames_per_batch=BATCH, total_frames=steps,
+                          auto_register_policy_transforms=False)
+    curve = []
+    start = time.perf_counter()
+    for batch in collector:
+        with torch.no_grad():
+            gae(batch)
+        flat = batch.reshape(-1)
+        for _ in range(EPOCHS):
+            for idx in torch.randperm(flat.numel()).split(MINIBATCH):
+                out = loss(flat[idx])
+                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                optim.zero_grad()
+                total.backward()
+                optim.step()
+        curve.append(float(batch["next", "reward"].mean()))
+    seconds = time.perf_counter() - start
+    collector.shutdown()
+    return curve, seconds
+
+
+def ngac_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
+    result = train(task=task_name, algo="ngac", steps=steps, seed=seed, window=BATCH)
+    return [row["avg_reward"] for row in result.curve], result.seconds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default="crawler-2")
+    ap.add_argument("--steps", type=int, default=50_000)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--json", default=None, help="also write the numbers to this file")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = []
+    for seed in range(args.seeds):
+        for name, run in (("NGAC (rrcc-torch)", ngac_run), ("PPO (TorchRL)", ppo_run)):
+            curve, seconds = run(args.task, args.steps, seed)
+            rows.append({"learner": name, "seed": seed, "seconds": seconds,
+                         "tail": statistics.fmean(curve[-TAIL:]), "mean": statistics.fmean(curve),
+                         "curve": curve})
+            print(f"done {name} seed {seed}", flush=True)
+    print(f"\n{machine()}\n{args.task}, {args.steps:,} decision steps per run\n")
+    print("| learner | seed | s per 1000 steps | reward/step, last 5000 steps | whole run |")
+    print("| --- | ---: | ---: | ---: | ---: |")
+    for r in rows:
+        print(f"| {r['learner']} | {r['seed']} | {1000 * r['seconds'] / args.steps:.2f} | "
+              f"{r['tail']:.3f} | {r['mean']:.3f} |")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"task": args.task, "steps": args.steps, "machine": machine(),
+                       "runs": rows}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
