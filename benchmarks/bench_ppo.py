@@ -9,7 +9,8 @@ for this task). Reported per run: wall seconds per 1000 decision steps (acting +
 one thread) and the average reward per step over the last 5000 steps and over the whole run.
 
 Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
-[--json results/bench_ppo.json]``. One torch thread; no assertion on the numbers.
+[--learners ngac ppo] [--json results/bench_ppo.json]``. One torch thread; no assertion on the
+numbers.
 """
 
 from __future__ import annotations
@@ -86,12 +87,16 @@ def main() -> None:
     ap.add_argument("--task", default="crawler-2")
     ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"], choices=["ngac", "ppo"])
     ap.add_argument("--json", default=None, help="also write the numbers to this file")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = []
     for seed in range(args.seeds):
-        for name, run in (("NGAC (rrcc-torch)", ngac_run), ("PPO (TorchRL)", ppo_run)):
+        for key, name, run in (("ngac", "NGAC (rrcc-torch)", ngac_run),
+                               ("ppo", "PPO (TorchRL)", ppo_run)):
+            if key not in args.learners:
+                continue
             curve, seconds = run(args.task, args.steps, seed)
             rows.append({"learner": name, "seed": seed, "seconds": seconds,
                          "tail": statistics.fmean(curve[-TAIL:]), "mean": statistics.fmean(curve),
