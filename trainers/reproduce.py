@@ -108,7 +108,7 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
         else:
             with mp.get_context("spawn").Pool(workers) as pool:
                 for job, name in zip(todo, pool.imap(_run, todo), strict=True):
-                    log(f"finished {name} ({time.perf_counter() - start:.0f} s)")
+                    log(f"finished {name} ({time.perf_counter() - start:.0f} s into the sweep)")
                     aggregate(job.figure, results, steps=job.steps)
     return [aggregate(fig, results, steps=steps or DEFAULT_STEPS[fig]) for fig in figures]
 
