@@ -29,6 +29,8 @@ def _positive(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
 FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14",
                   "curves"]
 REACH_FIGURES = {"fig11": "arm-4", "fig12": "arm-8"}  # a learned reach of the shipped policy
@@ -103,12 +105,9 @@ def _policy_and_task(name: str):
 
 
 def _train(args: argparse.Namespace) -> None:
-    import torch
-
-    from rrcc_torch.trainers.online import train
+    from rrcc_torch.trainers.online import train  # runs on one torch thread itself
     from rrcc_torch.trainers.plots import plot_curve
 
-    torch.set_num_threads(1)  # small tensors: one thread is fastest
     out = args.out or Path("runs") / f"{args.task}-{args.algo}-s{args.seed}"
     if args.steps is None:  # a resumed run keeps its length unless --steps says otherwise
         args.steps = DEFAULT_STEPS

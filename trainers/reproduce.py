@@ -64,11 +64,8 @@ def _finished(job: Job) -> bool:
 
 
 def _run(job: Job) -> str:
-    import torch
+    from rrcc_torch.trainers.online import train  # runs on one torch thread itself
 
-    from rrcc_torch.trainers.online import train
-
-    torch.set_num_threads(1)
     algo, alpha_p = LABELS[job.label]
     train(task=FIGURES[job.figure], algo=algo, alpha_p=alpha_p, steps=job.steps, seed=job.seed,
           out=job.work_dir, resume=True, checkpoint_every=max(1000, job.steps // 10))
