@@ -144,25 +144,23 @@ def breakdown(task_name: str, algo: str, steps: int, seed: int) -> Breakdown:
     td = env.reset()
     rtd = rand_env.reset()
     clock = time.perf_counter
-    grad = torch.is_grad_enabled()
-    torch.set_grad_enabled(False)  # as inside a collector's rollout
-    for i in range(steps + 20):  # the first 20 steps warm up and are not recorded
-        t0 = clock()
-        policy(td)
-        t1 = clock()
-        full, td = env.step_and_maybe_reset(td)
-        t2 = clock()
-        loss.step(full, ALPHA_P) if ngac else loss.step(full)
-        t3 = clock()
-        rtd["action"] = rand_env.action_spec.rand()
-        _, rtd = rand_env.step_and_maybe_reset(rtd)
-        t4 = clock()
-        if i >= 20:
-            out.policy.append(t1 - t0)
-            out.env.append(t2 - t1)
-            out.update.append(t3 - t2)
-            out.random_env.append(t4 - t3)
-    torch.set_grad_enabled(grad)
+    with torch.no_grad():  # as inside a collector's rollout
+        for i in range(steps + 20):  # the first 20 steps warm up and are not recorded
+            t0 = clock()
+            policy(td)
+            t1 = clock()
+            full, td = env.step_and_maybe_reset(td)
+            t2 = clock()
+            loss.step(full, ALPHA_P) if ngac else loss.step(full)
+            t3 = clock()
+            rtd["action"] = rand_env.action_spec.rand()
+            _, rtd = rand_env.step_and_maybe_reset(rtd)
+            t4 = clock()
+            if i >= 20:
+                out.policy.append(t1 - t0)
+                out.env.append(t2 - t1)
+                out.update.append(t3 - t2)
+                out.random_env.append(t4 - t3)
     env.close()
     rand_env.close()
     return out
