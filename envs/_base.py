@@ -74,10 +74,15 @@ def check_noise(init_noise: float) -> float:
     return noise
 
 
-def check_max_steps(max_steps: int | None) -> None:
-    """``max_steps`` must be a positive int or None; ``ValueError`` otherwise."""
-    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+def check_max_steps(max_steps: int | None) -> int | None:
+    """``max_steps`` as a positive int (Python or NumPy, not a bool) or None; ``ValueError``
+    naming it otherwise."""
+    if max_steps is None:
+        return None
+    count = whole(max_steps)
+    if count is None or count < 1:
         raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+    return count
 
 
 def control_specs(low: torch.Tensor, high: torch.Tensor, batch: tuple[int, ...],
@@ -115,10 +120,9 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
     def __init__(
         self, sim: Sim, seed: int | None, max_steps: int | None, device: str | torch.device
     ) -> None:
-        check_max_steps(max_steps)
         super().__init__(device=device, batch_size=torch.Size([]))
         self.sim = sim
-        self.max_steps = max_steps
+        self.max_steps = check_max_steps(max_steps)
         self._count = 0
         self._rng = np.random.default_rng(seed)
         self._seed = seed

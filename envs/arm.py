@@ -30,7 +30,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 
 from rrcc_torch._kernels import _jit
 
-from ._base import BulletEnvBase, StepInfo, check_noise, whole
+from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import ARM
 
@@ -343,6 +343,7 @@ class ArmEnv(BulletEnvBase):
         links = check_links(links)
         self.links = links
         self.init_noise = check_noise(init_noise)
+        max_steps = check_max_steps(max_steps)  # before a client opens
         sim = ArmSim(links, layout)
         super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
         low = torch.as_tensor(sim.low, dtype=torch.float32)

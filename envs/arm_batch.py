@@ -54,7 +54,7 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         if count is None or count < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         links = check_links(links)
-        check_max_steps(max_steps)
+        max_steps = check_max_steps(max_steps)
         num_envs = count
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.links, self.num_envs, self.max_steps = links, num_envs, max_steps

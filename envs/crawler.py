@@ -13,7 +13,7 @@ import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
-from ._base import BulletEnvBase, StepInfo, check_noise, whole
+from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import CRAWLER
 
@@ -230,6 +230,7 @@ class CrawlerEnv(BulletEnvBase):
         legs = check_legs(legs)
         self.legs = legs
         self.init_noise = check_noise(init_noise)
+        max_steps = check_max_steps(max_steps)  # before a client opens
         sim = CrawlerSim(legs, physics)
         super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
         low = torch.as_tensor(sim.low, dtype=torch.float32)

@@ -15,7 +15,7 @@ from torchrl.data import Binary, Bounded
 from torchrl.envs import GymEnv, SerialEnv
 from torchrl.envs.utils import check_env_specs
 
-from rrcc_torch.envs import ArmEnv, CrawlerEnv
+from rrcc_torch.envs import ArmBatchEnv, ArmEnv, CrawlerEnv
 from rrcc_torch.envs._urdf import ASSETS, COMMITTED, asset_name, render_text
 
 VARIANTS = [("crawler", n) for n in (1, 2, 3, 4)] + [("arm", 4), ("arm", 8)]
@@ -201,6 +201,25 @@ def test_numpy_integer_counts_are_accepted_as_ints() -> None:
     assert type(arm.links) is int and arm.action_spec.shape == (4,)
     crawler.close()
     arm.close()
+
+
+@pytest.mark.parametrize("max_steps", [0, -3, True, 5.0, "10"])
+def test_bad_max_steps_is_rejected_before_any_client_is_opened(max_steps) -> None:
+    gc.collect()
+    probe = CrawlerEnv(legs=1)
+    free = probe.client_id
+    probe.close()
+    for make in (lambda: CrawlerEnv(legs=1, max_steps=max_steps),
+                 lambda: ArmEnv(links=4, max_steps=max_steps),
+                 lambda: ArmBatchEnv(links=4, num_envs=2, max_steps=max_steps)):
+        with pytest.raises(ValueError, match="max_steps must be a positive int or None"):
+            make()
+    probe = CrawlerEnv(legs=1)
+    assert probe.client_id <= free
+    probe.close()
+    env = ArmEnv(links=4, max_steps=np.int64(3))
+    assert type(env.max_steps) is int and env.rollout(10).shape[0] == 3
+    env.close()
 
 
 def test_crawler_is_continuing_and_truncates_only_with_max_steps() -> None:
