@@ -201,3 +201,16 @@ def test_cli_reproduce_fig11_draws_a_reach_of_the_shipped_arm_policy(tmp_path, c
     cli_main(["reproduce", "fig11", "--results", str(tmp_path)])
     assert (tmp_path / "fig11.png").stat().st_size > 0
     assert "fig11.png" in capsys.readouterr().out
+
+
+def test_train_takes_a_logger_by_name_and_rejects_unknown_ones(tmp_path):
+    result = train(task="target-2", steps=200, window=100, seed=0, out=tmp_path, logger="csv")
+    logged = list((tmp_path / "logs").rglob("avg_reward.csv"))
+    assert len(logged) == 1
+    rows = logged[0].read_text().split()
+    assert [float(r.split(",")[1]) for r in rows] == pytest.approx(
+        [row["avg_reward"] for row in result.curve])
+    with pytest.raises(ValueError, match=r"one of \('csv', 'tensorboard', 'none'\), got 'wandb'"):
+        train(task="target-2", steps=100, window=100, logger="wandb")
+    with pytest.raises(ValueError, match="give out="):
+        train(task="target-2", steps=100, window=100, logger="csv")

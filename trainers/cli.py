@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rrcc_torch.trainers.online import ALGOS, UPDATES
+from rrcc_torch.trainers.online import ALGOS, LOGGERS, UPDATES
 from rrcc_torch.trainers.tasks import TASKS
 
 __all__ = ["main"]
@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--update", choices=UPDATES, default="step")
     tr.add_argument("--out", type=Path, default=None, help="default: runs/<task>-<algo>-s<seed>")
     tr.add_argument("--resume", action="store_true", help="continue the run found in --out")
-    tr.add_argument("--logger", choices=["csv", "tensorboard", "none"], default="csv")
+    tr.add_argument("--logger", choices=LOGGERS, default="csv")
     tr.add_argument("--no-progress", action="store_true")
 
     ev = sub.add_parser("eval", help="average reward of a trained policy against random")
@@ -115,15 +115,10 @@ def _train(args: argparse.Namespace) -> None:
             from rrcc_torch.trainers.checkpoint import load_checkpoint
 
             args.steps = int(load_checkpoint(out / "checkpoint.pt")["config"]["steps"])
-    logger = None
-    if args.logger != "none":
-        from torchrl.record.loggers import get_logger
-
-        logger = get_logger(args.logger, logger_name=str(out / "logs"), experiment_name="train")
     result = train(task=args.task, algo=args.algo, steps=args.steps, seed=args.seed,
                    alpha_p=args.alpha_p, window=args.window,
                    checkpoint_every=args.checkpoint_every, update=args.update, out=out,
-                   resume=args.resume, logger=logger, progress=not args.no_progress)
+                   resume=args.resume, logger=args.logger, progress=not args.no_progress)
     plot_curve(result.curve, out / "curve.png", title=f"{args.task} {args.algo} seed {args.seed}")
     last = result.curve[-1]["avg_reward"] if result.curve else float("nan")
     print(f"{args.task} {args.algo}: {args.steps} steps, last window average reward {last:.4f}; "

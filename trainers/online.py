@@ -29,11 +29,12 @@ from rrcc_torch._threads import single_thread
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
-__all__ = ["ALGOS", "ResumeError", "TrainConfig", "TrainResult", "make_agent", "online_collector",
-           "train"]
+__all__ = ["ALGOS", "LOGGERS", "ResumeError", "TrainConfig", "TrainResult", "make_agent",
+           "make_logger", "online_collector", "train"]
 
 ALGOS = ("ngac", "qlearning")
 UPDATES = ("step", "sgd")
+LOGGERS = ("csv", "tensorboard", "none")
 CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
 RUN_FIELDS = ("seed", "alpha_p", "window", "update")  # a resumed run must keep these (and steps
 # may only grow: a longer run continues where the checkpoint stopped)
@@ -118,6 +119,23 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
     raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
 
 
+def make_logger(logger: Logger | str | None, out: str | Path | None) -> Logger | None:
+    """``logger`` as train() uses it: a TorchRL ``Logger`` or None as given, or one of
+    ``LOGGERS`` by name (``"csv"`` / ``"tensorboard"`` write under ``out/logs``)."""
+    if logger is None or isinstance(logger, Logger):
+        return logger
+    if not isinstance(logger, str) or logger not in LOGGERS:
+        raise ValueError(f"logger must be a torchrl Logger, None or one of {LOGGERS}, "
+                         f"got {logger!r}")
+    if logger == "none":
+        return None
+    if out is None:
+        raise ValueError(f"logger={logger!r} writes under out/logs; give out= too")
+    from torchrl.record.loggers import get_logger
+
+    return get_logger(logger, logger_name=str(Path(out) / "logs"), experiment_name="train")
+
+
 def online_collector(env: EnvBase, policy: Any, total_frames: int = -1) -> Collector:
     """TorchRL's ``Collector`` yielding one transition per iteration, as online training needs.
 
@@ -164,7 +182,7 @@ def train(
     out: str | Path | None = None,
     *,
     resume: bool = False,
-    logger: Logger | None = None,
+    logger: Logger | str | None = None,
     progress: bool = False,
     on_window: Callable[[dict[str, float]], None] | None = None,
     stop_after: int | None = None,
@@ -172,6 +190,8 @@ def train(
 ) -> TrainResult:
     """Train online for ``config.steps`` decision steps; keyword overrides patch the config.
 
+    ``logger``: a TorchRL ``Logger``, or ``"csv"`` / ``"tensorboard"`` (written under
+    ``out/logs``), gets each window's ``avg_reward`` and ``td_error``.
     ``out`` (optional) receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at the
     end) and ``curve.csv``; ``resume=True`` continues the run found there (same
     seed, ``alpha_p``, ``window`` and ``update``; ``steps`` at least the checkpoint's step, so a
@@ -187,6 +207,7 @@ def train(
     """
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
+    logger = make_logger(logger, out)
     task = get_task(config.task)
     out_dir = Path(out) if out is not None else None
     ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
