@@ -11,6 +11,11 @@ steps/s counted over all arms. ``--arm-costs`` adds what one collision-checked s
 8-link arm costs in PyBullet (setting the pose; ``performCollisionDetection`` +
 ``getContactPoints``; ``getClosestPoints`` against the obstacle ring, what conservative
 advancement would need) and the decision steps/s that the substep count alone allows.
+``--shared-world N1 N2 ...`` measures the alternative to ``ArmBatchEnv``'s one PyBullet world
+per arm: ``N`` 8-link arms in one world around one obstacle ring (collision filters keep the
+arms from touching each other), one ``performCollisionDetection`` per substep for all of them;
+it prints the cost per arm-substep of setting the poses and of the whole substep, and checks
+that every arm's contacts agree with a lone ``ArmSim``'s at the same poses.
 """
 
 from __future__ import annotations
@@ -143,19 +148,101 @@ def arm_costs(links: int = 8, steps: int = 1000) -> None:
           f"(= {1e6 / core_us:,.0f} decision steps/s) |")
 
 
+class SharedWorld:
+    """``n`` arms in one PyBullet world around one obstacle ring (``--shared-world``)."""
+
+    def __init__(self, n: int, links: int) -> None:
+        import pybullet as p
+
+        from rrcc_torch.envs._bullet import urdf_path
+        from rrcc_torch.envs.arm import ArmSim
+
+        self.sim = sim = ArmSim(links)
+        self.cid = cid = sim.client.id
+        self.arms = [sim.arm] + [p.loadURDF(urdf_path("arm", links), useFixedBase=True,
+                                            physicsClientId=cid) for _ in range(n - 1)]
+        for body in (sim.obstacles, sim.goal):  # group 2 meets group 1 (the arms) only
+            p.setCollisionFilterGroupMask(body, -1, 2, 1, physicsClientId=cid)
+        for arm in self.arms:
+            for link in range(-1, links + 1):
+                p.setCollisionFilterGroupMask(arm, link, 1, 2, physicsClientId=cid)
+        self.owner = {arm: i for i, arm in enumerate(self.arms)}
+
+    def set_poses(self, poses: list[list[list[float]]]) -> None:
+        import pybullet as p
+
+        for arm, pose in zip(self.arms, poses, strict=True):
+            p.resetJointStatesMultiDof(arm, self.sim.joints, pose, physicsClientId=self.cid)
+
+    def substep(self, poses: list[list[list[float]]]) -> list[tuple[bool, bool]]:
+        """(hit an obstacle, tip on the goal) of every arm after one collision check."""
+        import pybullet as p
+
+        self.set_poses(poses)
+        p.performCollisionDetection(physicsClientId=self.cid)
+        flags = [[False, False] for _ in self.arms]
+        for c in p.getContactPoints(physicsClientId=self.cid):
+            a, b, link_a = c[1], c[2], c[3]
+            if a not in self.owner:  # put the arm first
+                a, b, link_a = b, a, c[4]
+            if a in self.owner and b == self.sim.obstacles:
+                flags[self.owner[a]][0] = True
+            elif a in self.owner and b == self.sim.goal and link_a == self.sim.tip_link:
+                flags[self.owner[a]][1] = True
+        return [(hit, goal) for hit, goal in flags]
+
+
+def shared_world(sizes: list[int], links: int = 8, rounds: int = 100) -> None:
+    """Cost per arm-substep with ``N`` arms in one PyBullet world, against one world per arm."""
+    from rrcc_torch.envs.arm import ArmSim
+
+    lone = ArmSim(links)
+    rng = np.random.default_rng(0)
+    print()
+    print(f"| {links}-link arms in one PyBullet world | set poses, µs per arm | whole substep, "
+          "µs per arm | contacts differing from a lone arm's |")
+    print("| ---: | ---: | ---: | ---: |")
+    for n in sizes:
+        world = SharedWorld(n, links)
+        poses = rng.uniform(lone.low, lone.high, size=(rounds, n, links)) * 0.6
+        lists = [pose[:, :, None].tolist() for pose in poses]
+        t0 = time.perf_counter()
+        for pose in lists:
+            world.set_poses(pose)
+        set_us = (time.perf_counter() - t0) / (rounds * n) * 1e6
+        t0 = time.perf_counter()
+        for pose in lists:
+            world.substep(pose)
+        step_us = (time.perf_counter() - t0) / (rounds * n) * 1e6
+        checked = min(rounds, 10)
+        differ = 0
+        for r in range(checked):
+            for i, flags in enumerate(world.substep(lists[r])):
+                lone._set(poses[r, i])
+                differ += flags != lone._contacts()
+        world.sim.close()
+        print(f"| {n} | {set_us:.1f} | {step_us:.1f} | {differ} of {checked * n} |")
+    lone.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--arm-costs", action="store_true", help="the 8-link arm's substep costs")
     ap.add_argument("--batch", type=int, nargs="*", default=[], help="ArmBatchEnv sizes")
+    ap.add_argument("--shared-world", type=int, nargs="*", default=[],
+                    help="arms per PyBullet world to measure (8 links)")
+    ap.add_argument("--only-extras", action="store_true",
+                    help="skip the per-variant table (print only --batch/--arm-costs/...)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
-    print("| variant | env steps/s | core steps/s | substeps/decision | mean reward |")
-    print("| --- | ---: | ---: | ---: | ---: |")
-    for kind, n in VARIANTS:
+    if not args.only_extras:
+        print("| variant | env steps/s | core steps/s | substeps/decision | mean reward |")
+        print("| --- | ---: | ---: | ---: | ---: |")
+    for kind, n in [] if args.only_extras else VARIANTS:
         rate, sub, rew = bench_env(kind, n, args.steps)
         core = bench_core(kind, n, args.steps)
         name = f"crawler, {n} leg{'s' if n > 1 else ''}" if kind == "crawler" else f"arm, {n} links"
@@ -171,6 +258,8 @@ def main() -> None:
                 print(f"| ArmBatchEnv, {links} links | {n} | {rate:,.0f} | {sub:.1f} |")
     if args.arm_costs:
         arm_costs()
+    if args.shared_world:
+        shared_world(args.shared_world)
 
 
 if __name__ == "__main__":
