@@ -15,7 +15,14 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from ._base import ClosesOnCollection, check_action, check_max_steps, control_specs, whole
+from ._base import (
+    ClosesOnCollection,
+    check_action,
+    check_max_steps,
+    check_noise,
+    control_specs,
+    whole,
+)
 from .arm import ArmLayout, ArmSim, arm_observation_spec, check_links
 
 __all__ = ["ArmBatchEnv"]
@@ -28,6 +35,9 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
     with a leading batch dimension ``[N]``. Arms whose episode ends (goal reached, or
     ``max_steps``) are reset by TorchRL's partial reset (the ``"_reset"`` mask that
     ``step_and_maybe_reset`` and the collectors pass); the others keep their state.
+    ``init_noise`` starts each reset arm off the stretched pose as ``ArmEnv`` does, arm ``i``
+    drawing from its own generator seeded ``seed + i``: it starts where
+    ``ArmEnv(seed=seed + i, init_noise=...)`` would.
 
     Example:
         >>> import torch
@@ -49,17 +59,20 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         max_steps: int | None = None,
         device: str | torch.device = "cpu",
         layout: ArmLayout | None = None,
+        init_noise: float = 0.0,
     ) -> None:
         count = whole(num_envs)
         if count is None or count < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         links = check_links(links)
         max_steps = check_max_steps(max_steps)
+        self.init_noise = check_noise(init_noise)
         num_envs = count
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.links, self.num_envs, self.max_steps = links, num_envs, max_steps
         self.sims = [ArmSim(links, layout) for _ in range(num_envs)]
         self._count = np.zeros(num_envs, dtype=np.int64)
+        self._set_seed(seed)
         self.is_closed = False
         sim = self.sims[0]
         self._sim_low, self._sim_high = sim.low, sim.high
@@ -90,7 +103,7 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         which = (range(self.num_envs) if mask is None
                  else np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
         for i in which:
-            self.sims[i].reset()
+            self.sims[i].reset_noisy(self._rngs[i], self.init_noise)
             self._count[i] = 0
         zeros = np.zeros(self.num_envs, dtype=bool)
         out = self._pack(np.zeros(self.num_envs, dtype=np.int64), zeros, zeros, zeros)
@@ -114,7 +127,11 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
-        self._seed = seed  # the arm task has no randomness of its own
+        """Arm ``i`` draws its noisy starts from ``default_rng(seed + i)`` (fresh entropy for
+        ``None``); without ``init_noise`` the task has no randomness."""
+        self._seed = seed
+        self._rngs = [np.random.default_rng(None if seed is None else seed + i)
+                      for i in range(self.num_envs)]
 
     def render(self, index: int = 0, width: int = 320, height: int = 320) -> np.ndarray:
         """An ``rgb_array`` image of arm ``index`` (PyBullet TinyRenderer)."""

@@ -49,6 +49,31 @@ def test_each_batched_arm_follows_a_lone_arm_env_through_goals_and_partial_reset
         env.close()
 
 
+def test_noisy_batched_starts_match_lone_arm_envs_seeded_seed_plus_index() -> None:
+    links, n, seed, noise = 4, 3, 5, 0.3
+    batch = ArmBatchEnv(links=links, num_envs=n, seed=seed, max_steps=4, init_noise=noise)
+    lone = [ArmEnv(links=links, seed=seed + i, max_steps=4, init_noise=noise) for i in range(n)]
+    td = batch.reset()
+    lone_td = [env.reset() for env in lone]
+    starts = td["joint_angles"].clone()
+    assert not torch.equal(starts[0], starts[1])  # each arm has its own draws
+    assert starts.abs().max() <= noise and starts.abs().max() > 0
+    rng = np.random.default_rng(1)
+    for _ in range(10):  # through truncations: every reset draws a new noisy start
+        actions = rng.uniform(batch._sim_low, batch._sim_high, size=(n, links)) * 0.3
+        td["action"] = torch.as_tensor(actions, dtype=torch.float32)
+        _, td = batch.step_and_maybe_reset(td)
+        for i, env in enumerate(lone):
+            lone_td[i]["action"] = torch.as_tensor(actions[i], dtype=torch.float32)
+            _, lone_td[i] = env.step_and_maybe_reset(lone_td[i])
+            assert torch.equal(td["joint_angles"][i], lone_td[i]["joint_angles"])
+    with pytest.raises(ValueError, match="init_noise"):
+        ArmBatchEnv(links=links, num_envs=2, init_noise=-1.0)
+    batch.close()
+    for env in lone:
+        env.close()
+
+
 def test_bad_batched_actions_raise_value_error_naming_the_rows_and_env_stays_usable() -> None:
     env = ArmBatchEnv(links=4, num_envs=3)
     td = env.reset()
