@@ -53,3 +53,23 @@ def test_reach_picture_of_the_shipped_arm_policy(tmp_path):
     path, decisions = reach_picture("arm-4", tmp_path / "reach.png", max_steps=12, tries=5)
     assert path.is_file() and path.stat().st_size > 1000
     assert decisions == -1 or decisions >= 3  # no solution is shorter than curl-rotate-extend
+
+
+def test_export_considers_runs_in_extra_folders_for_their_own_task_only(tmp_path):
+    from rrcc_torch.trainers import train
+    from rrcc_torch.trainers.pretrain import export_best
+
+    extra = tmp_path / "long"
+    train(task="crawler-1", algo="ngac", steps=300, window=100, seed=0, out=extra / "c1")
+    train(task="target-2", algo="ngac", steps=100, window=100, seed=0, out=extra / "toy")
+    manifest = export_best(tmp_path / "no-sweep", out=tmp_path / "out", eval_steps=20,
+                           extra=[extra])
+    shipped = manifest.get("crawler-1-ngac")  # 20 evaluation steps: either outcome may come
+    if shipped is not None:
+        assert shipped["source"] == str(extra / "c1") and shipped["steps"] == 300
+        assert [p.name for p in (tmp_path / "out").glob("*.pt")] == ["crawler-1-ngac.pt"]
+    else:
+        assert str(extra / "c1") in manifest["not_shipped"]["crawler-1-ngac"]
+        assert not list((tmp_path / "out").glob("*.pt"))
+    for task in ("crawler-2", "crawler-3", "crawler-4", "arm-4", "arm-8"):
+        assert manifest["not_shipped"][f"{task}-ngac"] == "no run yet"

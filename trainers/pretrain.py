@@ -8,6 +8,10 @@ policy (weights and config only: no action log, no critic) is exported to
 from and how it evaluated, and why each task without one has none.
 
     python -m rrcc_torch.trainers.pretrain [--work runs/reproduce] [--eval-steps 1000]
+        [--extra runs/long]
+
+``--extra`` adds the runs found in other folders (each a ``rrcc train --out`` folder), such as
+runs extended past the sweep's length with ``rrcc train ... --steps N --resume``.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -41,33 +46,44 @@ def _score(curve: Path) -> float | None:
     return tail_mean(rows) if rows else None
 
 
+def _candidates(sweep: Path, algo: str, extra: Sequence[Path], task: str) -> list[Path]:
+    """Run folders with a checkpoint: the sweep's runs of ``algo`` for one figure, and those
+    of ``extra`` (any ``rrcc train --out`` folders) trained on ``task`` with ``algo``."""
+    runs = [run for label, (label_algo, _) in LABELS.items() if label_algo == algo
+            for run in sorted(sweep.glob(f"{label}_seed*"))]
+    for folder in extra:
+        for run in sorted(Path(folder).iterdir()):
+            ckpt = run / "checkpoint.pt"
+            if ckpt.is_file():
+                config = load_checkpoint(ckpt)["config"]
+                if config["task"] == task and config["algo"] == algo:
+                    runs.append(run)
+    return [run for run in runs if (run / "checkpoint.pt").is_file()]
+
+
 def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINED_DIR,
-                eval_steps: int = 1000, min_steps: int = 1) -> dict:
-    """Export the best finished run per (task, algorithm); returns the manifest."""
-    work, out = Path(work), Path(out)
+                eval_steps: int = 1000, min_steps: int = 1,
+                extra: Sequence[str | Path] = ()) -> dict:
+    """Export the best run per (task, algorithm) among the sweep's and those in the ``extra``
+    folders (longer runs, say); returns the manifest."""
+    work, out, extra = Path(work), Path(out), [Path(folder) for folder in extra]
     out.mkdir(parents=True, exist_ok=True)
     manifest: dict = {"not_shipped": {}}
     for figure, task in FIGURES.items():
         for algo in ("ngac", "qlearning"):
             best = None
-            for label, (label_algo, _) in LABELS.items():
-                if label_algo != algo:
+            for run in _candidates(work / figure, algo, extra, task):
+                payload = load_checkpoint(run / "checkpoint.pt", task=task, algo=algo)
+                if payload["step"] < min_steps:
                     continue
-                for run in sorted((work / figure).glob(f"{label}_seed*")):
-                    ckpt = run / "checkpoint.pt"
-                    if not ckpt.is_file():
-                        continue
-                    payload = load_checkpoint(ckpt, task=task, algo=algo)
-                    if payload["step"] < min_steps:
-                        continue
-                    score = _score(run / "curve.csv")
-                    if score is not None and (best is None or score > best[0]):
-                        best = (score, run, payload)
+                score = _score(run / "curve.csv")
+                if score is not None and (best is None or score > best[0]):
+                    best = (score, run, payload)
             name = f"{task}-{algo}"
             target = out / f"{name}.pt"
             target.unlink(missing_ok=True)
             if best is None:
-                manifest["not_shipped"][name] = "no sweep run yet"
+                manifest["not_shipped"][name] = "no run yet"
                 continue
             score, run, payload = best
             ngac = manifest.get(f"{task}-ngac")
@@ -111,8 +127,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("runs/reproduce"))
     parser.add_argument("--eval-steps", type=int, default=1000)
+    parser.add_argument("--extra", type=Path, nargs="*", default=[],
+                        help="folders of other runs (rrcc train --out DIR/NAME) to consider too")
     args = parser.parse_args(argv)
-    export_best(args.work, eval_steps=args.eval_steps)
+    export_best(args.work, eval_steps=args.eval_steps, extra=args.extra)
 
 
 if __name__ == "__main__":
