@@ -111,3 +111,21 @@ def test_committed_results_page_matches_the_committed_results(tmp_path):
         return [ln for ln in text.splitlines() if ln.startswith("|") or " runs finished" in ln]
 
     assert numbers(fresh) == numbers(committed)
+
+
+def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(tmp_path):
+    from rrcc_torch.trainers import train
+    from rrcc_torch.trainers.longer import collect
+
+    results = tmp_path / "results"
+    train(task="target-2", algo="ngac", steps=300, window=100, seed=3, alpha_p=0.0005,
+          out=tmp_path / "runs" / "anything")
+    (tmp_path / "runs" / "unfinished").mkdir()  # no checkpoint: skipped
+    written = collect(tmp_path / "runs", results)
+    assert [p.name for p in written] == ["target-2-ngac-0.0005_seed3.csv"]
+    assert written[0].read_text() == (tmp_path / "runs" / "anything" / "curve.csv").read_text()
+    assert (results / "long.png").is_file()
+    page = write_report(results, tmp_path / "results.md", refresh=False).read_text()
+    section = page.split("## Longer runs", 1)[1].split("##", 1)[0]
+    rows = [r["avg_reward"] for r in csv.DictReader(written[0].open())]
+    assert f"| target-2-ngac-0.0005_seed3 | {sum(map(float, rows)) / 3:.3f} (300) |" in section

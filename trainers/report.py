@@ -13,8 +13,9 @@ import json
 import os
 from pathlib import Path
 
+from rrcc_torch.trainers.longer import read_long
 from rrcc_torch.trainers.pretrain import beats_random
-from rrcc_torch.trainers.reproduce import FIGURES, LABELS, aggregate
+from rrcc_torch.trainers.reproduce import DEFAULT_STEPS, FIGURES, LABELS, aggregate, tail_mean
 
 __all__ = ["write_report"]
 
@@ -213,6 +214,34 @@ def _status(results: Path) -> list[str]:
     ]
 
 
+def _longer(results: Path, link: str) -> list[str]:
+    """The runs trained past the sweep's length (``results/long``): their end-of-training
+    reward at every 100,000 steps."""
+    curves = read_long(results)
+    if not curves:
+        return []
+    length = max(DEFAULT_STEPS.values())
+    marks = sorted({int(r["step"]) for rows in curves.values() for r in rows
+                    if int(r["step"]) % length == 0})
+    lines = ["## Longer runs", "",
+             "Single runs trained past the sweep's length (`python -m "
+             "rrcc_torch.trainers.longer`: each is `rrcc train ... --steps N` with a sweep run's "
+             "settings, extended exactly from the sweep's checkpoint). Each cell: the run's "
+             "average over its 5 windows before that step.", "",
+             f"![longer runs]({link}/long.png)", "",
+             "| run | " + " | ".join(f"{m:,} steps" for m in marks) + " | last (at step) |",
+             "| --- | " + " | ".join("---:" for _ in marks) + " | ---: |"]
+    for name, rows in curves.items():
+        cells = []
+        for mark in marks:
+            upto = sum(1 for r in rows if r["step"] <= mark)
+            reached = upto > 0 and rows[upto - 1]["step"] == mark
+            cells.append(f"{tail_mean(rows, upto):.3f}" if reached else "")
+        cells.append(f"{tail_mean(rows):.3f} ({int(rows[-1]['step']):,})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
 def write_report(results: str | Path = "results", out: str | Path = "docs/results.md",
                  refresh: bool = True, readme: str | Path | None = None) -> Path:
     """Aggregate the finished runs (``refresh``) and write the results page."""
@@ -255,7 +284,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     for claim, (answer, detail) in claims:
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
-    lines += ["", *_status(results)]
+    lines += ["", *_status(results), *_longer(results, link)]
     lines += ["## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
     for fig, name in (("fig11", "arm-4"), ("fig12", "arm-8")):

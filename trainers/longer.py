@@ -1,0 +1,76 @@
+"""Runs trained past the sweep's length: does a curve still rise after 100,000 steps?
+
+The sweep stops every run at ``DEFAULT_STEPS``. A longer run is an ordinary ``rrcc train`` run
+(extending a finished sweep run with ``--resume`` and a larger ``--steps`` gives exactly the
+run a straight one of that length would), e.g.::
+
+    rrcc train --task crawler-4 --algo ngac --alpha-p 0.001 --seed 0 --steps 500000 \\
+        --out runs/long/crawler-4-ngac-0.001-s0
+    python -m rrcc_torch.trainers.longer --runs runs/long --results results
+
+copies each run's curve to ``results/long/<task>-<label>_seed<k>.csv`` (the name from the
+run's own checkpoint), and plots them all in ``results/long.png``; the results page
+(``python -m rrcc_torch.trainers.report``) then lists them beside the sweep's length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+from pathlib import Path
+
+from rrcc_torch.trainers.checkpoint import load_checkpoint
+from rrcc_torch.trainers.plots import plot_curves
+
+__all__ = ["collect", "read_long"]
+
+
+def _name(config: dict) -> str:
+    label = f"ngac-{config['alpha_p']:g}" if config["algo"] == "ngac" else config["algo"]
+    return f"{config['task']}-{label}_seed{config['seed']}"
+
+
+def collect(runs: str | Path = "runs/long", results: str | Path = "results") -> list[Path]:
+    """Copy the curve of every run folder under ``runs`` into ``results/long/`` and plot."""
+    runs, target = Path(runs), Path(results) / "long"
+    target.mkdir(parents=True, exist_ok=True)
+    written = []
+    for run in sorted(runs.iterdir()):
+        ckpt, curve = run / "checkpoint.pt", run / "curve.csv"
+        if ckpt.is_file() and curve.is_file():
+            dest = target / f"{_name(load_checkpoint(ckpt)['config'])}.csv"
+            shutil.copyfile(curve, dest)
+            written.append(dest)
+    curves = read_long(results)
+    if curves:
+        series = {name: ([r["step"] for r in rows], [r["avg_reward"] for r in rows],
+                         [0.0] * len(rows)) for name, rows in curves.items()}
+        plot_curves(series, Path(results) / "long.png",
+                    title="single runs trained past the sweep's 100,000 steps")
+    return written
+
+
+def read_long(results: str | Path = "results") -> dict[str, list[dict[str, float]]]:
+    """``name -> curve rows`` of the committed longer runs (empty if there are none)."""
+    folder = Path(results) / "long"
+    if not folder.is_dir():
+        return {}
+    out = {}
+    for path in sorted(folder.glob("*.csv")):
+        with path.open() as fh:
+            out[path.stem] = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=Path, default=Path("runs/long"))
+    parser.add_argument("--results", type=Path, default=Path("results"))
+    args = parser.parse_args(argv)
+    for path in collect(args.runs, args.results):
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
