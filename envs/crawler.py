@@ -105,13 +105,19 @@ class CrawlerSim:
         states = p.getJointStates(self.robot, self.joints, physicsClientId=self.client.id)
         return np.fromiter((s[0] for s in states), dtype=np.float64, count=len(self.joints))
 
-    def _touch(self) -> np.ndarray:
-        touch = np.zeros(self.legs, dtype=np.float64)
+    def _touch_bits(self) -> int:
+        """Bit ``i`` set while tip ``i`` touches the ground."""
+        bits = 0
         for c in p.getContactPoints(self.robot, self.plane, physicsClientId=self.client.id):
             i = self._tip_index.get(c[3])
             if i is not None:
-                touch[i] = 1.0
-        return touch
+                bits |= 1 << i
+        return bits
+
+    def _touch(self, bits: int | None = None) -> np.ndarray:
+        """The touch sensors as 0/1 floats (of ``bits``, or read now)."""
+        bits = self._touch_bits() if bits is None else bits
+        return np.array([(bits >> i) & 1 for i in range(self.legs)], dtype=np.float64)
 
     def body_x(self) -> float:
         return p.getJointState(self.robot, 0, physicsClientId=self.client.id)[0]
@@ -158,33 +164,35 @@ class CrawlerSim:
 
         Returns the reward (forward displacement of the body in cm) and what ended the step.
         """
-        cid = self.client.id
+        cid, robot, joints = self.client.id, self.robot, self.joints
         ph = self.phys
+        arrive_tol, stall_tol = ph.arrive_tol, ph.stall_tol
         self._drive(targets)
         x0 = self.body_x()
-        touch0 = self.touch
-        q_prev = self.q
+        bits0 = sum(1 << i for i, t in enumerate(self.touch.tolist()) if t)
+        goal = targets.tolist()
+        q = q_prev = self.q.tolist()
+        bits = bits0
         stalled = 0
         event = False
         n = 0
+        # the substep loop runs on Python floats (a handful of joints: cheaper than numpy)
         while n < ph.max_substeps:
             p.stepSimulation(physicsClientId=cid)
             n += 1
-            q = self._angles()
-            touch = self._touch()
-            if not np.array_equal(touch, touch0):
+            q = [s[0] for s in p.getJointStates(robot, joints, physicsClientId=cid)]
+            bits = self._touch_bits()
+            if bits != bits0:
                 event = True  # a touch sensor changed on the way: stop here (Sec. 5.1)
                 break
-            if np.max(np.abs(q - targets)) < ph.arrive_tol:
+            if all(abs(a - b) < arrive_tol for a, b in zip(q, goal, strict=True)):
                 break  # arrived
-            stalled = stalled + 1 if np.max(np.abs(q - q_prev)) < ph.stall_tol else 0
+            still = all(abs(a - b) < stall_tol for a, b in zip(q, q_prev, strict=True))
+            stalled = stalled + 1 if still else 0
             if stalled >= ph.stall_substeps:
                 break  # blocked (e.g. a leg pressing on the ground): as far as it goes
             q_prev = q
-        else:
-            q = self._angles()
-            touch = self._touch()
-        self.q, self.touch = q, touch
+        self.q, self.touch = np.array(q, dtype=np.float64), self._touch(bits)
         reward = (self.body_x() - x0) * 100.0  # centimetres
         return reward, StepInfo(substeps=n, event=event)
 
