@@ -2,9 +2,54 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Sequence
+from typing import Any
 
 import torch
+
+
+def as_int(value: Any, name: str, minimum: int = 1, maximum: int | None = None) -> int:
+    """``value`` as an ``int`` in ``[minimum, maximum]`` (a Python or NumPy integer, not a bool
+    or a float such as 2.5), else ``ValueError`` naming ``name``."""
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if ok and minimum <= int(value) and (maximum is None or int(value) <= maximum):
+        return int(value)
+    span = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+    raise ValueError(f"{name} must be an int {span}, got {value!r}")
+
+
+def as_real(value: Any, name: str, *, above: float | None = None, at_least: float | None = None,
+            below: float | None = None, at_most: float | None = None) -> float:
+    """``value`` as a finite ``float`` within the given bounds, else ``ValueError`` naming
+    ``name`` (NaN, inf, strings and bools are refused)."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    x = float(value) if ok else math.nan
+    ok = ok and math.isfinite(x) and (above is None or x > above) and (
+        at_least is None or x >= at_least) and (below is None or x < below) and (
+        at_most is None or x <= at_most)
+    if ok:
+        return x
+    bounds = [f"> {above}" if above is not None else "", f">= {at_least}" if at_least is not None
+              else "", f"< {below}" if below is not None else "",
+              f"<= {at_most}" if at_most is not None else ""]
+    wanted = " and ".join(b for b in bounds if b)
+    raise ValueError(f"{name} must be a finite number{' ' + wanted if wanted else ''}, "
+                     f"got {value!r}")
+
+
+def as_flag(value: Any, name: str) -> bool:
+    """``value`` as a ``bool`` (Python or NumPy bool only: a string such as ``'no'`` is
+    refused rather than read as True)."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    raise ValueError(f"{name} must be True or False, got {value!r}")
+
+
+def as_seed(value: Any, name: str = "seed") -> int | None:
+    """``None`` or an int >= 0, else ``ValueError``."""
+    return None if value is None else as_int(value, name, minimum=0)
 
 
 def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool = True
@@ -16,6 +61,7 @@ def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool 
     """
     if not isinstance(x, torch.Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    x = x.detach()  # the codings are piecewise constant: nothing to differentiate
     if not x.is_floating_point():
         raise ValueError(
             f"{name} has dtype {x.dtype}; a floating dtype is needed (cast with .float())"
@@ -47,8 +93,17 @@ def as_cell_input(cells: torch.Tensor, n_cells: torch.Tensor, name: str = "cells
 
 def per_dim(value: float | int | Sequence | torch.Tensor, dim: int, name: str,
             dtype: torch.dtype) -> torch.Tensor:
-    """Broadcast a scalar or per-dimension sequence to a 1-D tensor of length ``dim``."""
-    t = torch.as_tensor(value, dtype=dtype).flatten()
+    """Broadcast a scalar or per-dimension sequence to a 1-D tensor of length ``dim``
+    (for an integer ``dtype`` the values must be whole: 2.5 cells is an error, not 2)."""
+    try:
+        raw = torch.as_tensor(value)
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise ValueError(f"{name} must be a number or a sequence of numbers, got "
+                         f"{value!r}") from err
+    if not dtype.is_floating_point and (raw.dtype == torch.bool or (
+            raw.is_floating_point() and not torch.equal(raw, raw.round()))):
+        raise ValueError(f"{name} must hold whole numbers, got {value!r}")
+    t = raw.to(dtype).flatten()
     if t.numel() == 1:
         t = t.expand(dim).clone()
     if t.numel() != dim:

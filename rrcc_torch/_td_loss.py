@@ -12,6 +12,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from rrcc_torch import _kernels
+from rrcc_torch._checks import as_cell_input, as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
 STEP_SIZES = ("value", "literal")
@@ -43,6 +44,16 @@ class Transition(NamedTuple):
         if inplace:
             return target.addmm_((f * coef[:, None]).T, g)
         return torch.addmm(target, (f * coef[:, None]).T, g)
+
+
+def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tensor:
+    value = tensordict.get(key, None)
+    if value is None:
+        raise KeyError(f"the loss reads ('next', {key!r}), which the tensordict lacks")
+    if value.numel() != batch:
+        raise ValueError(f"('next', {key!r}) must hold one value per transition ({batch}), got "
+                         f"shape {tuple(value.shape)}")
+    return value.reshape(batch)
 
 
 def _indicator(idx: torch.Tensor, size: int) -> torch.Tensor:
@@ -85,13 +96,9 @@ class LinearTDLoss(LossModule):
         super().__init__()
         if step_size not in STEP_SIZES:
             raise ValueError(f"unknown step_size {step_size!r}; choose one of {STEP_SIZES}")
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
-        if alpha <= 0:
-            raise ValueError(f"alpha must be > 0, got {alpha}")
         self.actor_network = actor_network
-        self.gamma = float(gamma)
-        self.alpha = float(alpha)
+        self.gamma = as_real(gamma, "gamma", at_least=0.0, at_most=1.0)
+        self.alpha = as_real(alpha, "alpha", above=0.0)
         self.step_size = step_size
         self._in_keys: list[NestedKey] | None = None
 
@@ -127,17 +134,29 @@ class LinearTDLoss(LossModule):
         if cells is None:
             raise KeyError(f"the loss reads the action cells at {keys.action_cells!r}, "
                            "which the policy writes")
-        cells = cells.reshape(-1, actor.action_dim)
-        reward = nxt.get(keys.reward).reshape(-1).to(torch.float32)
-        if not math.isfinite(reward.sum(dtype=torch.float64).item()):
-            raise ValueError("reward contains NaN or inf")
-        ended = nxt.get(keys.terminated, None)
-        if ended is None:
-            ended = nxt.get(keys.done)
         state_coding = actor.state_coding
         d_s = state_coding.in_dim
         obs = actor.observation(tensordict).reshape(-1, d_s)
-        both = state_coding(torch.cat([obs, actor.observation(nxt).reshape(-1, d_s)]))
+        batch = obs.shape[0]
+        if batch == 0:
+            raise ValueError("the loss needs at least one transition (the batch is empty)")
+        cells = as_cell_input(cells, actor.action_coding.cells, name=str(keys.action_cells))
+        if cells.numel() != batch * actor.action_dim:
+            raise ValueError(f"{keys.action_cells!r} must have shape [*batch, {actor.action_dim}]"
+                             f" for the {batch} transition(s), got {tuple(cells.shape)}")
+        cells = cells.reshape(batch, actor.action_dim)
+        reward = _entry(nxt, keys.reward, batch).to(torch.float32)
+        if not math.isfinite(reward.sum(dtype=torch.float64).item()):
+            raise ValueError("reward contains NaN or inf")
+        if nxt.get(keys.terminated, None) is not None:
+            ended = _entry(nxt, keys.terminated, batch)
+        else:
+            ended = _entry(nxt, keys.done, batch)
+        next_obs = actor.observation(nxt).reshape(-1, d_s)
+        if next_obs.shape[0] != batch:
+            raise ValueError(f"'next' holds {next_obs.shape[0]} observation(s) for {batch} "
+                             "transition(s)")
+        both = state_coding(torch.cat([obs, next_obs]))
         return Transition(
             state_idx=both[: obs.shape[0]],
             action_idx=actor.action_indices(cells),

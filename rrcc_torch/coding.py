@@ -14,7 +14,15 @@ import torch
 from torch import nn
 
 from rrcc_torch import _kernels
-from rrcc_torch._checks import as_cell_input, as_float_input, per_dim
+from rrcc_torch._checks import (
+    as_cell_input,
+    as_flag,
+    as_float_input,
+    as_int,
+    as_real,
+    as_seed,
+    per_dim,
+)
 
 __all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
 
@@ -133,19 +141,13 @@ class RectangularCoarseCoding(_GridCoding):
         seed: int | None = None,
     ):
         super().__init__(low, high, cells)
-        if n_features < 1:
-            raise ValueError(f"n_features must be >= 1, got {n_features}")
-        if not 0.0 < activation < 1.0:
-            raise ValueError(f"activation must lie in (0, 1), got {activation}")
         dim = self.in_dim
-        if max_sensitive is None:
-            max_sensitive = min(dim, 4)
-        if not 1 <= max_sensitive <= dim:
-            raise ValueError(f"max_sensitive must lie in [1, {dim}], got {max_sensitive}")
-        self.n_features = int(n_features)
-        self.activation = float(activation)
-        self.max_sensitive = int(max_sensitive)
-        self.complement = bool(complement)
+        self.n_features = as_int(n_features, "n_features")
+        self.activation = as_real(activation, "activation", above=0.0, below=1.0)
+        self.max_sensitive = as_int(min(dim, 4) if max_sensitive is None else max_sensitive,
+                                    "max_sensitive", 1, dim)
+        self.complement = as_flag(complement, "complement")
+        seed = as_seed(seed)
         gen = torch.Generator().manual_seed(seed) if seed is not None else None
         lower, upper = self._draw_rectangles(gen)
         self.register_buffer("lower", lower)
@@ -226,9 +228,9 @@ class RectangularCoarseCoding(_GridCoding):
                 "forward returns a fixed number of active indices only with complement=True; "
                 "use active() or dense() for complement=False"
             )
+        x = as_float_input(x, self.in_dim, finite=False)
         if not _kernels.AVAILABLE or x.device.type != "cpu":
             return self.indices_from_active(self.active(x))
-        x = as_float_input(x, self.in_dim, finite=False)
         flat = x.reshape(-1, self.in_dim).to(torch.float32).contiguous()
         out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
         ok = _kernels.grid_indices(

@@ -7,6 +7,7 @@ from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
 from rrcc_torch import _kernels
+from rrcc_torch._checks import as_real
 from rrcc_torch._td_loss import LinearTDLoss, Transition
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
@@ -72,7 +73,7 @@ class NGACLoss(LinearTDLoss):
     ):
         super().__init__(actor_network, gamma=gamma, alpha=alpha, step_size=step_size)
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
-        self.critic_weights = nn.Parameter(torch.full((2 * n_s,), float(v_init)))
+        self.critic_weights = nn.Parameter(torch.full((2 * n_s,), as_real(v_init, "v_init")))
         self.advantage_weights = nn.Parameter(torch.zeros(2 * n_s, 2 * n_a))
         value_steps = step_size == "value"
         # loss scales that make an SGD step of lr alpha the value-space step (DESIGN D4)
@@ -85,8 +86,13 @@ class NGACLoss(LinearTDLoss):
 
     def advantage(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
         """Â(s, a) = ψᵀ w (Fig. 3 step 2): the mean of ``w`` over the active pairs."""
-        rows = nn.functional.embedding_bag(state_idx, self.advantage_weights, mode="sum")
-        return rows.gather(-1, action_idx).sum(-1) / (state_idx.shape[-1] * action_idx.shape[-1])
+        if state_idx.shape[:-1] != action_idx.shape[:-1]:
+            raise ValueError(f"state and action features need the same batch shape, got "
+                             f"{tuple(state_idx.shape)} and {tuple(action_idx.shape)}")
+        flat = state_idx.reshape(-1, state_idx.shape[-1])
+        rows = nn.functional.embedding_bag(flat, self.advantage_weights, mode="sum")
+        pairs = rows.gather(-1, action_idx.reshape(flat.shape[0], -1)).sum(-1)
+        return pairs.reshape(state_idx.shape[:-1]) / (state_idx.shape[-1] * action_idx.shape[-1])
 
     def _terms(self, tr: Transition) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         value = self.state_value(tr.state_idx)
@@ -124,10 +130,11 @@ class NGACLoss(LinearTDLoss):
 
     def make_optimizer(self, alpha_p: float = 0.001) -> torch.optim.SGD:
         """Plain SGD that, stepped on the summed ``loss_*``, performs Fig. 3 exactly."""
+        alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
         return torch.optim.SGD(
             [
                 {"params": [self.critic_weights, self.advantage_weights], "lr": self.alpha},
-                {"params": [self.actor_network.theta], "lr": float(alpha_p)},
+                {"params": [self.actor_network.theta], "lr": alpha_p},
             ],
             lr=self.alpha,
         )
@@ -135,6 +142,7 @@ class NGACLoss(LinearTDLoss):
     @torch.no_grad()
     def step(self, tensordict: TensorDictBase, alpha_p: float = 0.001) -> TensorDictBase:
         """Fig. 3 steps 2-5 in place, without autograd; returns the diagnostics."""
+        alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
         tr = self.transition(tensordict)
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]

@@ -17,7 +17,7 @@ from torch import nn
 from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
 
 from rrcc_torch import _kernels
-from rrcc_torch._checks import as_float_input
+from rrcc_torch._checks import as_flag, as_float_input, as_int, as_real, as_seed
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 
@@ -138,18 +138,20 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         self.action_coding = action_coding
         self.gibbs = GibbsSampler(action_coding)
         action_dim = action_coding.in_dim
-        self.sweeps = int(sweeps) if sweeps is not None else 5 * action_dim  # Sec. 5.1
-        if self.sweeps < 1:
-            raise ValueError(f"sweeps must be >= 1, got {sweeps}")
+        self.sweeps = 5 * action_dim if sweeps is None else as_int(sweeps, "sweeps")  # Sec. 5.1
         self.sampler = sampler
-        self.warm_start = bool(warm_start)
+        self.warm_start = as_flag(warm_start, "warm_start")
+        mode_starts = as_int(mode_starts, "mode_starts")
+        seed = as_seed(seed)
         n_s, n_a = state_coding.n_features, action_coding.n_features
-        self.theta = nn.Parameter(torch.full((2 * n_s, 2 * n_a), float(theta_init)))
+        self.theta = nn.Parameter(torch.full((2 * n_s, 2 * n_a),
+                                             as_real(theta_init, "theta_init")))
         self.generator = torch.Generator()
         self.generator.manual_seed(seed if seed is not None else int(torch.randint(2**62, ())))
         starts = self.gibbs.uniform_cells(mode_starts, self.generator)
         self.register_buffer("mode_starts", starts)
         self._last_cells: torch.Tensor | None = None
+        self._last_shape: torch.Size | None = None  # batch shape of the warm-start chains
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -179,6 +181,9 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         holding ``action_key``) gives the action box, cut into ``cells`` cells per axis.
         ``seed`` fixes both codings and the sampler.
         """
+        cells = as_int(cells, "cells")
+        state_cells = None if state_cells is None else as_int(state_cells, "state_cells")
+        seed = as_seed(seed)
         if isinstance(action_spec, Composite):
             action_spec = action_spec[action_key]
         if not isinstance(action_spec, Bounded):
@@ -225,14 +230,25 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         """The concatenated observation ``[*B, d_s]`` read from the ``in_keys`` (the state
         coding checks it)."""
         parts = []
+        batch = tensordict.batch_size
         for key in self.in_keys:
             value = tensordict.get(key, None)
             if value is None:
                 raise KeyError(f"the policy reads {key!r}, which the tensordict lacks")
             if not value.is_floating_point():
                 value = value.float()
-            parts.append(value.reshape(*tensordict.batch_size, -1))
-        return torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
+            # the dims past the tensordict's batch are the entry's features
+            parts.append(value.reshape(*batch, 1) if value.ndim == len(batch)
+                         else value.flatten(len(batch)))
+        obs = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
+        if obs.shape[-1] != self.state_coding.in_dim:
+            shapes = ", ".join(f"{key!r}: {tuple(tensordict.get(key).shape)}"
+                               for key in self.in_keys)
+            raise ValueError(
+                f"the observation has {obs.shape[-1]} values per element of the tensordict's "
+                f"batch {tuple(batch)}, the policy expects {self.state_coding.in_dim} ({shapes}); "
+                "a batch of observations needs a tensordict with that batch size")
+        return obs
 
     def state_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Active state features of Eq. 6 ``[*B, T_s]`` for the tensordict's observation."""
@@ -367,6 +383,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]
+        if batch_shape != self._last_shape:  # warm starts only continue the same chains
+            self._last_cells, self._last_shape = None, batch_shape
         mode = interaction_type()
         greedy = mode is not None and mode != InteractionType.RANDOM
         if self._fused(greedy):
@@ -375,8 +393,9 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
             cells = self.select_cells(state_idx, greedy=greedy)
             action = self.action_coding.cell_centres(cells, check=False)
-        tensordict.set(self.out_keys[0], action.reshape(*batch_shape, -1))
-        tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, -1))
+        dim = self.action_dim
+        tensordict.set(self.out_keys[0], action.reshape(*batch_shape, dim))
+        tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, dim))
         return tensordict
 
 
@@ -412,15 +431,11 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         q_init: float = 20.0,
         **kwargs,
     ):
-        kwargs.setdefault("theta_init", q_init)
+        kwargs.setdefault("theta_init", as_real(q_init, "q_init"))
         super().__init__(state_coding, action_coding, **kwargs)
-        if temperature <= 0:
-            raise ValueError(f"temperature must be > 0, got {temperature}")
-        self.temperature = float(temperature)
-        if int(n_width_actions) < 1:
-            raise ValueError(f"n_width_actions must be >= 1, got {n_width_actions}")
-        self.n_width_actions = int(n_width_actions)
-        self.min_width = float(min_width)
+        self.temperature = as_real(temperature, "temperature", above=0.0)
+        self.n_width_actions = as_int(n_width_actions, "n_width_actions")
+        self.min_width = as_real(min_width, "min_width", above=0.0)
 
     def offset_width(self, v: torch.Tensor, c0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and standard deviation of Q over uniformly drawn actions, ``[B]`` each."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from rrcc_torch._checks import as_int
 from rrcc_torch._td_loss import LinearTDLoss, Transition
 from rrcc_torch.policy import QBoltzmannPolicy
 
@@ -54,8 +55,8 @@ class QLearningLoss(LinearTDLoss):
         max_sweeps: int = 50,
     ):
         super().__init__(actor_network, gamma=gamma, alpha=alpha, step_size=step_size)
-        self.n_max_starts = int(n_max_starts)
-        self.max_sweeps = int(max_sweeps)
+        self.n_max_starts = as_int(n_max_starts, "n_max_starts", minimum=0)
+        self.max_sweeps = as_int(max_sweeps, "max_sweeps")
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self._scale = float(n_s * n_a) if step_size == "value" else 1.0
 

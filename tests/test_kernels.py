@@ -265,7 +265,7 @@ def test_one_call_action_skips_subclasses_and_checks_theta_and_draws_nothing_on_
         policy(td)
     with torch.no_grad(), pytest.raises(ValueError, match="theta must have shape"):
         policy.energy_weights(policy.state_coding(torch.rand(1, 5)))
-    with pytest.raises(ValueError, match="n_width_actions must be >= 1"):
+    with pytest.raises(ValueError, match="n_width_actions must be an int >= 1"):
         QBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(5,)), Bounded(-1.0, 1.0, shape=(4,)),
                                     cells=10, seed=0, n_width_actions=0)
 
