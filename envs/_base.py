@@ -63,15 +63,30 @@ def whole(value: Any) -> int | None:
     return int(value)
 
 
-def check_noise(init_noise: float) -> float:
-    """``init_noise`` as a finite float >= 0; ``ValueError`` naming it otherwise."""
+def check_noise(init_noise: float, high: float = math.inf, bound: str = "") -> float:
+    """``init_noise`` as a finite float in ``[0, high]``; ``ValueError`` naming it otherwise.
+
+    ``bound`` says in the message what ``high`` is (e.g. "the bend limit").
+    """
     try:
         noise = float(init_noise)
     except (TypeError, ValueError):
         noise = float("nan")
-    if not (math.isfinite(noise) and noise >= 0.0):
-        raise ValueError(f"init_noise must be a finite number >= 0, got {init_noise!r}")
+    if not (math.isfinite(noise) and 0.0 <= noise <= high):
+        upper = "" if math.isinf(high) else f" and <= {float(high)!r}{bound}"
+        raise ValueError(f"init_noise must be a finite number >= 0{upper}, got {init_noise!r}")
     return noise
+
+
+def check_seed(seed: int | None) -> int | None:
+    """``seed`` as an ``int`` >= 0 (Python or NumPy integer, not a bool) or None; ``ValueError``
+    naming it otherwise (before NumPy, TorchRL or gymnasium see it)."""
+    if seed is None:
+        return None
+    value = whole(seed)
+    if value is None or value < 0:
+        raise ValueError(f"seed must be None or an int >= 0, got {seed!r}")
+    return value
 
 
 def check_max_steps(max_steps: int | None) -> int | None:
@@ -120,9 +135,11 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
     def __init__(
         self, sim: Sim, seed: int | None, max_steps: int | None, device: str | torch.device
     ) -> None:
+        seed = check_seed(seed)  # the subclasses check both before their sim's client opens
+        max_steps = check_max_steps(max_steps)
         super().__init__(device=device, batch_size=torch.Size([]))
         self.sim = sim
-        self.max_steps = check_max_steps(max_steps)
+        self.max_steps = max_steps
         self._count = 0
         self._rng = np.random.default_rng(seed)
         self._seed = seed
@@ -186,6 +203,7 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
         return TensorDict(out, batch_size=(), device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
+        seed = check_seed(seed)
         self._seed = seed
         self._rng = np.random.default_rng(seed)
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pybullet as p
@@ -30,7 +31,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 
 from rrcc_torch._kernels import _jit
 
-from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, whole
+from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, check_seed, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import ARM
 
@@ -38,6 +39,9 @@ LINKS_MIN = 2
 LINKS_PAPER = (4, 8)
 _MAX_LINKS = 32
 _SAMPLES = 17  # poses sampled to size the substeps
+# init_noise is in rad around the all-zero start: at most the smallest joint limit (the bends'
+# 160 deg), so a noisy start never leaves the limits
+NOISE_MAX = min(ARM["shoulder_limit"], ARM["bend_limit"])
 
 
 @_jit
@@ -83,6 +87,25 @@ class ArmLayout:
     max_travel: float = 0.1  # max displacement of any arm point per collision-checked substep
 
 
+def check_layout(layout: Any) -> ArmLayout:
+    """``layout``, or the default ``ArmLayout()`` for None; ``TypeError`` naming the class for
+    anything else (checked before a PyBullet client opens)."""
+    if layout is None:
+        return ArmLayout()
+    if not isinstance(layout, ArmLayout):
+        raise TypeError(
+            f"layout must be an ArmLayout or None, got {type(layout).__name__} {layout!r}"
+        )
+    return layout
+
+
+def check_arm_noise(init_noise: float) -> float:
+    """``init_noise`` (rad) as a float in ``[0, NOISE_MAX]`` (the bend limit, 160 deg), so the
+    noisy start stays within the joint limits; ``ValueError`` naming the bound otherwise."""
+    limit = f" (rad: the smallest joint limit, {math.degrees(NOISE_MAX):g} deg)"
+    return check_noise(init_noise, NOISE_MAX, limit)
+
+
 def _slot_width(links: int, lay: ArmLayout) -> float:
     """Clockwise half-width of a slot: the accordion's band where it crosses the ring."""
     ln = ARM["reach"] / links
@@ -100,7 +123,7 @@ def arm_keyposes(links: int, layout: ArmLayout | None = None) -> tuple[np.ndarra
     turned to the goal axis (reach < ring_inner, so it passes the ring).  Extend: straight along
     the goal axis; the tip meets the goal on the way.
     """
-    lay = layout or ArmLayout()
+    lay = check_layout(layout)
     a = lay.curl
     bends = np.array([(2 * a if i % 2 == 0 else -2 * a) for i in range(links - 1)])
     curl = np.concatenate([[lay.start_axis - a], bends])
@@ -143,7 +166,7 @@ class ArmSim:
 
     def __init__(self, links: int, layout: ArmLayout | None = None) -> None:
         self.links = links
-        self.lay = layout or ArmLayout()
+        self.lay = check_layout(layout)  # before the client opens
         lay = self.lay
         self.client = BulletClient()
         cid = self.client.id
@@ -313,7 +336,8 @@ class ArmEnv(BulletEnvBase):
     solutions take three steps (curl, rotate, extend; ``scripted.arm_solution``).  Extra keys,
     under ``"info"``: ``("info", "substeps")`` (int64 ``[1]``, collision-checked poses) and
     ``("info", "collision")`` (bool ``[1]``).
-    ``max_steps`` (optional) truncates long episodes.
+    ``max_steps`` (optional) truncates long episodes.  ``init_noise`` (rad, at most the bend
+    limit of 160 deg, so the start stays within limits) noises the stretched start pose.
 
     Example:
         >>> import torch
@@ -342,8 +366,10 @@ class ArmEnv(BulletEnvBase):
     ) -> None:
         links = check_links(links)
         self.links = links
-        self.init_noise = check_noise(init_noise)
+        self.init_noise = check_arm_noise(init_noise)
         max_steps = check_max_steps(max_steps)  # before a client opens
+        seed = check_seed(seed)
+        layout = check_layout(layout)
         sim = ArmSim(links, layout)
         super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
         low = torch.as_tensor(sim.low, dtype=torch.float32)

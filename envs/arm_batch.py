@@ -19,11 +19,18 @@ from ._base import (
     ClosesOnCollection,
     check_action,
     check_max_steps,
-    check_noise,
+    check_seed,
     control_specs,
     whole,
 )
-from .arm import ArmLayout, ArmSim, arm_observation_spec, check_links
+from .arm import (
+    ArmLayout,
+    ArmSim,
+    arm_observation_spec,
+    check_arm_noise,
+    check_layout,
+    check_links,
+)
 
 __all__ = ["ArmBatchEnv"]
 
@@ -66,7 +73,9 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         links = check_links(links)
         max_steps = check_max_steps(max_steps)
-        self.init_noise = check_noise(init_noise)
+        self.init_noise = check_arm_noise(init_noise)
+        seed = check_seed(seed)
+        layout = check_layout(layout)  # all checked before the first client opens
         num_envs = count
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.links, self.num_envs, self.max_steps = links, num_envs, max_steps
@@ -129,6 +138,7 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         """Arm ``i`` draws its noisy starts from ``default_rng(seed + i)`` (fresh entropy for
         ``None``); without ``init_noise`` the task has no randomness."""
+        seed = check_seed(seed)
         self._seed = seed
         self._rngs = [np.random.default_rng(None if seed is None else seed + i)
                       for i in range(self.num_envs)]

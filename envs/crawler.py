@@ -7,17 +7,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
-from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, whole
+from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, check_seed, whole
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import CRAWLER
 
 LEGS_ALLOWED = (1, 2, 3, 4)
+NOISE_MAX = 1.0  # init_noise is a fraction of each joint's half range around the centred start
 
 
 def check_legs(legs: int) -> int:
@@ -55,12 +57,30 @@ class CrawlerPhysics:
     body_friction: float = 0.3
 
 
+def check_physics(physics: Any) -> CrawlerPhysics:
+    """``physics``, or the default ``CrawlerPhysics()`` for None; ``TypeError`` naming the class
+    for anything else (checked before a PyBullet client opens)."""
+    if physics is None:
+        return CrawlerPhysics()
+    if not isinstance(physics, CrawlerPhysics):
+        raise TypeError(
+            f"physics must be a CrawlerPhysics or None, got {type(physics).__name__} {physics!r}"
+        )
+    return physics
+
+
+def check_crawler_noise(init_noise: float) -> float:
+    """``init_noise`` as a float in ``[0, 1]``: a start pose noised by more than a joint's half
+    range would leave the joint limits; ``ValueError`` naming the bound otherwise."""
+    return check_noise(init_noise, NOISE_MAX, " (a fraction of each joint's half range)")
+
+
 class CrawlerSim:
     """PyBullet core of the crawler: ``reset()`` and ``step(targets)`` on numpy arrays."""
 
     def __init__(self, legs: int, physics: CrawlerPhysics | None = None) -> None:
         self.legs = legs
-        self.phys = physics or CrawlerPhysics()
+        self.phys = check_physics(physics)  # before the client opens
         self.client = BulletClient()
         cid = self.client.id
         ph = self.phys
@@ -215,7 +235,8 @@ class CrawlerEnv(BulletEnvBase):
     1 s passes; reward = forward displacement of the body in **cm**.  Continuing task: only
     ``max_steps`` (if given) truncates.  Extra keys, under ``"info"`` (diagnostics, not state):
     ``("info", "substeps")`` (int64 ``[1]``, 1/200 s each) and ``("info", "touch_event")``
-    (bool ``[1]``, a touch change ended the step).
+    (bool ``[1]``, a touch change ended the step).  ``init_noise`` in ``[0, 1]`` moves each
+    joint of the start pose by up to that fraction of its half range, so it stays within limits.
 
     Example:
         >>> from rrcc_torch.envs import CrawlerEnv
@@ -237,8 +258,10 @@ class CrawlerEnv(BulletEnvBase):
     ) -> None:
         legs = check_legs(legs)
         self.legs = legs
-        self.init_noise = check_noise(init_noise)
+        self.init_noise = check_crawler_noise(init_noise)
         max_steps = check_max_steps(max_steps)  # before a client opens
+        seed = check_seed(seed)
+        physics = check_physics(physics)
         sim = CrawlerSim(legs, physics)
         super().__init__(sim, seed=seed, max_steps=max_steps, device=device)
         low = torch.as_tensor(sim.low, dtype=torch.float32)

@@ -6,8 +6,9 @@ keys as the TorchRL envs (``"joint_angles"`` Box float32, crawler also ``"touch"
 so ``torchrl.envs.GymEnv`` wrapping them yields the same keys.  ``info`` carries
 ``"substeps"`` and ``"touch_event"`` / ``"collision"``.  Neither id sets a time limit (the crawler
 is a continuing task); pass ``max_episode_steps=`` to ``gymnasium.make`` to add one.
-``init_noise`` (default 0) perturbs the start pose as in the TorchRL envs, drawn from the
-generator ``reset(seed=...)`` seeds.
+``init_noise`` (default 0) perturbs the start pose as in the TorchRL envs (same bounds), drawn
+from the generator ``reset(seed=...)`` seeds (None or an int >= 0, checked here: gymnasium's own
+check raises its ``Error``, not a ``ValueError``).
 """
 
 from __future__ import annotations
@@ -18,19 +19,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ._base import check_action, check_noise
-from .arm import ArmLayout, ArmSim, check_links
-from .crawler import CrawlerPhysics, CrawlerSim, check_legs
+from ._base import check_action, check_seed
+from .arm import ArmLayout, ArmSim, check_arm_noise, check_layout, check_links
+from .crawler import CrawlerPhysics, CrawlerSim, check_crawler_noise, check_legs, check_physics
 
 CRAWLER_ID = "rrcc/Crawler-v0"
 ARM_ID = "rrcc/Arm-v0"
 
 
-def _check_options(render_mode: str | None, init_noise: float) -> float:
-    """Checked before a sim (and its PyBullet client) exists, so a bad one leaks nothing."""
+def _check_render_mode(render_mode: str | None) -> None:
+    """Checked (with the other options) before a sim and its PyBullet client exist, so a bad one
+    leaks nothing."""
     if render_mode not in (None, "rgb_array"):
         raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-    return check_noise(init_noise)
 
 
 class _BulletGym(gym.Env):
@@ -51,7 +52,7 @@ class _BulletGym(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         self.sim.reset_noisy(self.np_random, self.init_noise)  # seeded by reset(seed=...)
         return self._obs(), {"substeps": 0, self.event_key: False}
 
@@ -96,7 +97,9 @@ class CrawlerGym(_BulletGym):
         physics: CrawlerPhysics | None = None, init_noise: float = 0.0,
     ) -> None:
         legs = check_legs(legs)
-        init_noise = _check_options(render_mode, init_noise)
+        _check_render_mode(render_mode)
+        init_noise = check_crawler_noise(init_noise)
+        physics = check_physics(physics)
         super().__init__(CrawlerSim(legs, physics), render_mode, init_noise)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),
@@ -127,7 +130,9 @@ class ArmGym(_BulletGym):
         init_noise: float = 0.0,
     ) -> None:
         links = check_links(links)
-        init_noise = _check_options(render_mode, init_noise)
+        _check_render_mode(render_mode)
+        init_noise = check_arm_noise(init_noise)
+        layout = check_layout(layout)
         super().__init__(ArmSim(links, layout), render_mode, init_noise)
         self.observation_space = spaces.Dict({
             "joint_angles": spaces.Box(self._low, self._high, dtype=np.float32),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import re
 import resource
 
 import gymnasium as gym
@@ -16,7 +17,9 @@ from torchrl.envs import GymEnv, SerialEnv
 from torchrl.envs.utils import check_env_specs
 
 from rrcc_torch.envs import ArmBatchEnv, ArmEnv, CrawlerEnv
-from rrcc_torch.envs._urdf import ASSETS, COMMITTED, asset_name, render_text
+from rrcc_torch.envs._urdf import ARM, ASSETS, COMMITTED, asset_name, render_text
+from rrcc_torch.envs.arm import ArmLayout
+from rrcc_torch.envs.crawler import CrawlerPhysics
 
 VARIANTS = [("crawler", n) for n in (1, 2, 3, 4)] + [("arm", 4), ("arm", 8)]
 
@@ -323,6 +326,7 @@ def test_gym_init_noise_follows_the_reset_seed_like_the_torchrl_env(kind: str) -
 def test_bad_init_noise_is_rejected_before_any_client_is_opened(noise) -> None:
     makers = [lambda: CrawlerEnv(legs=1, init_noise=noise),
               lambda: ArmEnv(links=4, init_noise=noise),
+              lambda: ArmBatchEnv(links=4, num_envs=2, init_noise=noise),
               lambda: gym.make("rrcc/Crawler-v0", legs=1, init_noise=noise),
               lambda: gym.make("rrcc/Arm-v0", links=4, init_noise=noise)]
     gc.collect()
@@ -335,3 +339,125 @@ def test_bad_init_noise_is_rejected_before_any_client_is_opened(noise) -> None:
     probe = CrawlerEnv(legs=1)
     assert probe.client_id <= free  # no client was left open by the failed constructions
     probe.close()
+
+
+def _assert_rejected_before_any_client_is_opened(makers, error: type[Exception],
+                                                 match: str) -> None:
+    """Every maker raises ``error`` (message matching ``match``) and leaves no client open."""
+    gc.collect()
+    probe = CrawlerEnv(legs=1)  # PyBullet hands out the lowest free client id
+    free = probe.client_id
+    probe.close()
+    for make in makers:
+        with pytest.raises(error, match=match):
+            make()
+    probe = CrawlerEnv(legs=1)
+    assert probe.client_id <= free  # no client was left open by the failed constructions
+    probe.close()
+
+
+BAD_SEEDS = [1.5, 2.0, "a", "3", -1, np.int64(-2), True, False, [0]]
+
+
+@pytest.mark.parametrize("seed", BAD_SEEDS, ids=repr)
+def test_bad_seed_is_rejected_before_any_client_is_opened(seed) -> None:
+    _assert_rejected_before_any_client_is_opened(
+        [lambda: CrawlerEnv(legs=1, seed=seed), lambda: ArmEnv(links=4, seed=seed),
+         lambda: ArmBatchEnv(links=4, num_envs=2, seed=seed)],
+        ValueError, r"seed must be None or an int >= 0, got ")
+
+
+@pytest.mark.parametrize("seed", BAD_SEEDS, ids=repr)
+def test_bad_seed_in_set_seed_or_gym_reset_raises_and_leaves_the_generator_as_it_was(
+    seed,
+) -> None:
+    match = r"seed must be None or an int >= 0, got "
+    envs = [CrawlerEnv(legs=2, seed=3, init_noise=0.5), ArmEnv(links=4, seed=3, init_noise=0.5),
+            ArmBatchEnv(links=4, num_envs=2, seed=3, init_noise=0.5)]
+    twins = [CrawlerEnv(legs=2, seed=3, init_noise=0.5), ArmEnv(links=4, seed=3, init_noise=0.5),
+             ArmBatchEnv(links=4, num_envs=2, seed=3, init_noise=0.5)]
+    for env, twin in zip(envs, twins, strict=True):
+        with pytest.raises(ValueError, match=match):
+            env.set_seed(seed)
+        assert env._seed == 3
+        assert torch.equal(env.reset()["joint_angles"], twin.reset()["joint_angles"])
+        env.close()
+        twin.close()
+    for g in (gym.make("rrcc/Crawler-v0", legs=2, init_noise=0.5),
+              gym.make("rrcc/Arm-v0", links=4, init_noise=0.5)):
+        first, _ = g.reset(seed=3)
+        with pytest.raises(ValueError, match=match):  # not gymnasium's own error.Error
+            g.reset(seed=seed)
+        assert g.unwrapped.np_random_seed == 3
+        g.close()
+
+
+def test_numpy_integer_seeds_give_the_same_starts_as_python_ints() -> None:
+    for make in (lambda s: CrawlerEnv(legs=2, seed=s, init_noise=0.5),
+                 lambda s: ArmEnv(links=4, seed=s, init_noise=0.5),
+                 lambda s: ArmBatchEnv(links=4, num_envs=2, seed=s, init_noise=0.5)):
+        a, b = make(np.int64(7)), make(7)
+        assert type(a._seed) is int and a._seed == 7
+        assert torch.equal(a.reset()["joint_angles"], b.reset()["joint_angles"])
+        a.close()
+        b.close()
+    g = gym.make("rrcc/Arm-v0", links=4, init_noise=0.5)
+    first, _ = g.reset(seed=np.int64(7))  # gymnasium alone refuses NumPy integers
+    again, _ = g.reset(seed=7)
+    assert np.array_equal(first["joint_angles"], again["joint_angles"])
+    g.close()
+
+
+@pytest.mark.parametrize("bad", [{"time_step": 0.01}, {}, "default", ArmLayout()],
+                         ids=["dict", "empty-dict", "str", "ArmLayout"])
+def test_physics_of_the_wrong_type_raises_type_error_before_any_client_is_opened(bad) -> None:
+    _assert_rejected_before_any_client_is_opened(
+        [lambda: CrawlerEnv(legs=1, physics=bad),
+         lambda: gym.make("rrcc/Crawler-v0", legs=1, physics=bad)],
+        TypeError, "physics must be a CrawlerPhysics or None, got ")
+
+
+@pytest.mark.parametrize("bad", [{"ring_outer": 0.8}, {}, "default", CrawlerPhysics()],
+                         ids=["dict", "empty-dict", "str", "CrawlerPhysics"])
+def test_layout_of_the_wrong_type_raises_type_error_before_any_client_is_opened(bad) -> None:
+    _assert_rejected_before_any_client_is_opened(
+        [lambda: ArmEnv(links=4, layout=bad),
+         lambda: ArmBatchEnv(links=4, num_envs=2, layout=bad),
+         lambda: gym.make("rrcc/Arm-v0", links=4, layout=bad)],
+        TypeError, "layout must be an ArmLayout or None, got ")
+
+
+@pytest.mark.parametrize("noise", [1.0 + 1e-9, 1.5, 5, 100.0])
+def test_crawler_init_noise_above_one_is_rejected_before_any_client_is_opened(noise) -> None:
+    _assert_rejected_before_any_client_is_opened(
+        [lambda: CrawlerEnv(legs=1, init_noise=noise),
+         lambda: gym.make("rrcc/Crawler-v0", legs=1, init_noise=noise)],
+        ValueError, r"init_noise must be a finite number >= 0 and <= 1\.0 \(a fraction of each "
+        r"joint's half range\), got ")
+
+
+@pytest.mark.parametrize("noise", [ARM["bend_limit"] + 1e-9, 3.0, np.pi, 100])
+def test_arm_init_noise_above_the_bend_limit_is_rejected_before_any_client_is_opened(
+    noise,
+) -> None:
+    _assert_rejected_before_any_client_is_opened(
+        [lambda: ArmEnv(links=4, init_noise=noise),
+         lambda: ArmBatchEnv(links=4, num_envs=2, init_noise=noise),
+         lambda: gym.make("rrcc/Arm-v0", links=4, init_noise=noise)],
+        ValueError, r"init_noise must be a finite number >= 0 and <= "
+        + re.escape(f"{ARM['bend_limit']!r} (rad: the smallest joint limit, 160 deg), got "))
+
+
+@pytest.mark.parametrize("make", [lambda: CrawlerEnv(legs=2, seed=0, init_noise=1.0),
+                                  lambda: ArmEnv(links=4, seed=0, init_noise=ARM["bend_limit"])],
+                         ids=["crawler-1.0", "arm-bend-limit"])
+def test_init_noise_at_its_bound_starts_within_the_limits_and_observes_the_real_state(
+    make,
+) -> None:
+    env = make()
+    for _ in range(20):
+        obs = env.reset()["joint_angles"]
+        q = env.sim.q
+        assert np.all(env.sim.low <= q) and np.all(q <= env.sim.high)
+        assert torch.equal(obs, torch.as_tensor(q, dtype=torch.float32))  # nothing clamped
+    env.close()
