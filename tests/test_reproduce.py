@@ -35,6 +35,24 @@ def test_sweep_writes_finished_runs_and_a_rerun_skips_them(tmp_path):
     assert lines == ["fig13: 2 of 2 runs done, 0 to run with 1 worker(s)"]
 
 
+@pytest.mark.parametrize(
+    "steps, error, message",
+    [
+        (1500, ValueError, "steps must be a multiple of the curve's window of 1000 decision steps"),
+        (999, ValueError, "got 999"),
+        (0, ValueError, "steps must be an int >= 1, got 0"),
+        (2000.0, TypeError, "steps must be an int >= 1, got float 2000.0"),
+    ],
+)
+def test_sweep_refuses_steps_that_are_not_whole_windows_before_running(steps, error, message,
+                                                                       tmp_path):
+    with pytest.raises(error) as info:
+        run_sweep("fig13", seeds=1, steps=steps, workers=1, results=tmp_path / "results",
+                  work=tmp_path / "work", log=lambda line: None)
+    assert message in str(info.value)
+    assert not any(tmp_path.iterdir())
+
+
 def test_aggregate_gives_mean_and_std_over_runs_and_the_tail_average(tmp_path):
     runs = tmp_path / "fig7" / "runs"
     _write_run(runs, "qlearning", 0, [0.0] * 5 + [1.0] * 5)

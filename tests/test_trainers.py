@@ -3,10 +3,11 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
-from rrcc_torch.trainers import CheckpointError, load_checkpoint, train
+from rrcc_torch.trainers import CheckpointError, TrainConfig, load_checkpoint, train
 from rrcc_torch.trainers.cli import main as cli_main
 
 
@@ -82,6 +83,16 @@ def test_checkpoints_load_with_weights_only(tmp_path):
         (["reproduce", "fig7", "--workers", "-1"], "must be >= 1, got -1"),
         (["eval", "no-such-policy"], "neither a checkpoint file nor a pretrained name"),
         (["eval", "crawler-3"], "no pretrained policy 'crawler-3'; shipped:"),
+        (["train", "--seed", "-1"], "must be an int in [0, 2**62], got -1"),
+        (["train", "--seed", "0.5"], "invalid int value: '0.5'"),
+        (["eval", "crawler-1", "--seed", "-1"], "must be an int in [0, 2**62], got -1"),
+        (["render", "crawler-1", "--gif", "x.gif", "--seed", "-3"], "got -3"),
+        (["train", "--alpha-p", "nan"], "must be a finite number > 0, got nan"),
+        (["train", "--alpha-p", "-1"], "must be a finite number > 0, got -1"),
+        (["train", "--alpha-p", "inf"], "must be a finite number > 0, got inf"),
+        (["train", "--alpha-p", "fast"], "invalid float value: 'fast'"),
+        (["reproduce", "fig7", "--steps", "1500"], "multiple of 1000 (the curve's window"),
+        (["reproduce", "curves", "--steps", "999"], "must be a multiple of 1000"),
     ],
 )
 def test_cli_bad_arguments_get_argparse_messages_naming_allowed_values(argv, message, capsys):
@@ -214,3 +225,136 @@ def test_train_takes_a_logger_by_name_and_rejects_unknown_ones(tmp_path):
         train(task="target-2", steps=100, window=100, logger="wandb")
     with pytest.raises(ValueError, match="give out="):
         train(task="target-2", steps=100, window=100, logger="csv")
+
+
+def _no_env(monkeypatch):
+    """Make building any env of the trainers' tasks fail, to show a check came first."""
+    from rrcc_torch.trainers import tasks
+
+    def boom(seed):
+        raise AssertionError("an env was built before the bad input was refused")
+
+    for name, task in tasks.TASKS.items():
+        monkeypatch.setitem(tasks.TASKS, name, tasks.Task(name, boom, task.cells, task.figure,
+                                                          task.renders))
+
+
+@pytest.mark.parametrize(
+    "field, value, error, message",
+    [
+        ("steps", 20.5, TypeError, "steps must be an int >= 1, got float 20.5"),
+        ("steps", "20", TypeError, "steps must be an int >= 1, got str '20'"),
+        ("steps", True, TypeError, "steps must be an int >= 1, got bool True"),
+        ("steps", 0, ValueError, "steps must be an int >= 1, got 0"),
+        ("window", 2.5, TypeError, "window must be an int >= 1, got float 2.5"),
+        ("window", -1, ValueError, "window must be an int >= 1, got -1"),
+        ("checkpoint_every", 0, ValueError, "checkpoint_every must be an int >= 1, got 0"),
+        ("checkpoint_every", None, TypeError, "checkpoint_every must be an int >= 1"),
+        ("seed", None, TypeError, "seed must be an int in [0, 2**62], got NoneType None"),
+        ("seed", "0", TypeError, "seed must be an int in [0, 2**62], got str '0'"),
+        ("seed", -1, ValueError, "seed must be an int in [0, 2**62], got -1"),
+        ("seed", 2**62 + 1, ValueError, "seed must be an int in [0, 2**62]"),
+        ("alpha_p", float("nan"), ValueError, "alpha_p must be a finite number > 0, got nan"),
+        ("alpha_p", float("inf"), ValueError, "alpha_p must be a finite number > 0, got inf"),
+        ("alpha_p", -1, ValueError, "alpha_p must be a finite number > 0, got -1"),
+        ("alpha_p", 0.0, ValueError, "alpha_p must be a finite number > 0, got 0.0"),
+        ("alpha_p", "0.001", TypeError, "alpha_p must be a finite number > 0, got str"),
+    ],
+)
+def test_train_refuses_bad_numbers_naming_the_field_before_building_an_env(
+        field, value, error, message, monkeypatch):
+    _no_env(monkeypatch)
+    with pytest.raises(error) as info:
+        train(**{"task": "target-2", "steps": 100, "window": 50, field: value})
+    assert message in str(info.value)
+    with pytest.raises(error):
+        TrainConfig(task="target-2", **{field: value}).check()
+
+
+def test_train_takes_numpy_numbers_as_the_same_run_and_saves_python_ones(tmp_path):
+    plain = train(task="target-2", steps=200, window=100, seed=1, alpha_p=0.002)
+    numpy = train(task="target-2", steps=np.int64(200), window=np.int32(100), seed=np.int64(1),
+                  alpha_p=np.float64(0.002), checkpoint_every=np.int64(100), out=tmp_path)
+    assert torch.equal(plain.policy.theta, numpy.policy.theta)
+    assert [r["avg_reward"] for r in plain.curve] == [r["avg_reward"] for r in numpy.curve]
+    config = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["config"]
+    assert type(config["steps"]) is int and type(config["alpha_p"]) is float
+
+
+def test_resume_without_out_is_refused_instead_of_training_from_scratch(monkeypatch):
+    _no_env(monkeypatch)
+    with pytest.raises(ValueError, match="resume needs out="):
+        train(task="target-2", steps=100, window=50, resume=True)
+
+
+@pytest.mark.parametrize("steps, error", [(0, ValueError), (-5, ValueError), (2.5, TypeError),
+                                          ("10", TypeError)])
+def test_average_reward_needs_an_int_number_of_steps_of_at_least_one(steps, error):
+    from rrcc_torch.trainers import average_reward, get_task
+
+    env = get_task("target-2").env(0)
+    try:
+        with pytest.raises(error, match="steps must be an int >= 1"):
+            average_reward(env, None, steps)
+    finally:
+        env.close()
+
+
+def test_tensorboard_logger_without_the_package_says_to_install_it(tmp_path, capsys,
+                                                                   monkeypatch):
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # import fails
+    with pytest.raises(ImportError, match="pip install tensorboard"):
+        train(task="target-2", steps=100, window=50, logger="tensorboard", out=tmp_path / "a")
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(["train", "--task", "target-2", "--steps", "100", "--logger", "tensorboard",
+                  "--out", str(tmp_path / "b"), "--no-progress"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "rrcc train: error: --logger tensorboard needs the tensorboard package" in err
+    assert "pip install tensorboard" in err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_cli_train_shorter_than_a_window_says_no_window_finished(tmp_path, capsys):
+    cli_main(["train", "--task", "target-2", "--steps", "50", "--window", "100", "--out",
+              str(tmp_path), "--no-progress", "--logger", "none"])
+    out = capsys.readouterr().out
+    assert "50 steps, no window of 100 steps finished" in out
+    assert "nan" not in out
+
+
+def test_cli_render_of_a_task_without_a_renderer_is_a_usage_error(tmp_path, capsys):
+    train(task="target-2", steps=50, seed=0, window=50, out=tmp_path / "run")
+    gif = tmp_path / "x.gif"
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(["render", str(tmp_path / "run" / "checkpoint.pt"), "--gif", str(gif)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "rrcc render: error: task 'target-2' has no renderer" in err
+    assert "arm-4, arm-8, crawler-1, crawler-2, crawler-3, crawler-4" in err
+    assert not gif.exists()
+
+
+def test_every_task_says_truly_whether_its_env_renders():
+    from rrcc_torch.trainers import TASKS
+
+    for task in TASKS.values():
+        env = task.env(0)
+        try:
+            assert callable(getattr(env, "render", None)) == task.renders, task.name
+        finally:
+            env.close()
+
+
+@pytest.mark.parametrize("figure", ["fig2", "fig11", "fig12"])
+@pytest.mark.parametrize("option", [["--steps", "1000"], ["--seeds", "2"], ["--workers", "1"]])
+def test_cli_reproduce_figures_without_a_sweep_refuse_the_sweep_options(figure, option,
+                                                                       tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(["reproduce", figure, *option, "--results", str(tmp_path)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"rrcc reproduce: error: --steps, --seeds and --workers apply to the learning-curve " \
+           f"figures only (fig7, fig8, fig9, fig10, fig13, fig14, curves); {figure} takes none " \
+           f"of them (got {option[0]})" in err
+    assert not any(tmp_path.iterdir())

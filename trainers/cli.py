@@ -3,16 +3,20 @@
     rrcc train [--task crawler-1] [--algo ngac] [--steps N] [--seed S] [--out DIR] [--resume]
     rrcc eval CHECKPOINT_OR_NAME [--steps 1000] [--seed S] [--greedy]
     rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40]
-    rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2]
+    rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2] [--results results]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
+from rrcc_torch.trainers._checks import MAX_SEED
 from rrcc_torch.trainers.online import ALGOS, LOGGERS, UPDATES
+from rrcc_torch.trainers.reproduce import DEFAULT_STEPS as SWEEP_STEPS
+from rrcc_torch.trainers.reproduce import WINDOW
 from rrcc_torch.trainers.tasks import TASKS
 
 __all__ = ["main"]
@@ -20,20 +24,52 @@ __all__ = ["main"]
 DEFAULT_TASK, DEFAULT_STEPS = "crawler-1", 15_000  # bare `rrcc train`: about a minute
 
 
-def _positive(text: str) -> int:
-    """argparse type: an integer >= 1."""
+def _int_between(text: str, low: int, high: int | None, span: str) -> int:
+    """An argparse int in ``[low, high]`` (``span``: the range as the message states it)."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    if value < low or (high is not None and value > high):
+        raise argparse.ArgumentTypeError(f"must be {span}, got {value}")
+    return value
+
+
+def _positive(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_between(text, 1, None, ">= 1")
+
+
+def _seed(text: str) -> int:
+    """argparse type: a seed, an integer in [0, 2**62]."""
+    return _int_between(text, 0, MAX_SEED, "an int in [0, 2**62]")
+
+
+def _positive_real(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _whole_windows(text: str) -> int:
+    """argparse type: decision steps of a sweep run, a positive multiple of the curve's window."""
+    value = _positive(text)
+    if value % WINDOW:
+        raise argparse.ArgumentTypeError(
+            f"must be a multiple of {WINDOW} (the curve's window: a run of {value} steps would "
+            f"never finish its last window), got {value}")
     return value
 
 
 FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14",
                   "curves"]
 REACH_FIGURES = {"fig11": "arm-4", "fig12": "arm-8"}  # a learned reach of the shipped policy
+SWEEP_OPTIONS = {"steps": None, "seeds": 10, "workers": 2}  # learning-curve figures only
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -45,8 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--algo", choices=ALGOS, default="ngac")
     tr.add_argument("--steps", type=_positive, default=None,
                     help=f"decision steps (default {DEFAULT_STEPS}; with --resume, the run's own)")
-    tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--alpha-p", type=float, default=0.001, help="the actor's step (NGAC)")
+    tr.add_argument("--seed", type=_seed, default=0)
+    tr.add_argument("--alpha-p", type=_positive_real, default=0.001,
+                    help="the actor's step (NGAC)")
     tr.add_argument("--window", type=_positive, default=1000)
     tr.add_argument("--checkpoint-every", type=_positive, default=10_000)
     tr.add_argument("--update", choices=UPDATES, default="step")
@@ -58,22 +95,27 @@ def _parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="average reward of a trained policy against random")
     ev.add_argument("policy", help="a checkpoint file or a pretrained name")
     ev.add_argument("--steps", type=_positive, default=1000)
-    ev.add_argument("--seed", type=int, default=12345)
+    ev.add_argument("--seed", type=_seed, default=12345)
     ev.add_argument("--greedy", action="store_true", help="coordinate-ascent maximiser of Θ")
 
     rd = sub.add_parser("render", help="render a rollout of a trained policy to a GIF")
     rd.add_argument("policy", help="a checkpoint file or a pretrained name")
     rd.add_argument("--gif", type=Path, required=True)
     rd.add_argument("--steps", type=_positive, default=40)
-    rd.add_argument("--seed", type=int, default=0)
+    rd.add_argument("--seed", type=_seed, default=0)
 
     rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments "
                         "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed; fig11/12:"
                         " a reach of the shipped arm-4/arm-8 policy)")
     rp.add_argument("figure", choices=FIGURE_CHOICES)
-    rp.add_argument("--seeds", type=_positive, default=10)
-    rp.add_argument("--steps", type=_positive, default=None, help="decision steps per run")
-    rp.add_argument("--workers", type=_positive, default=2)
+    only = "; learning-curve figures only"  # default None: fig2/11/12 refuse an explicit value
+    rp.add_argument("--seeds", type=_positive, default=None,
+                    help=f"seeds 0..N-1 (default {SWEEP_OPTIONS['seeds']}{only})")
+    rp.add_argument("--steps", type=_whole_windows, default=None,
+                    help=f"decision steps per run, a multiple of {WINDOW} (default "
+                    f"{max(SWEEP_STEPS.values())}{only})")
+    rp.add_argument("--workers", type=_positive, default=None,
+                    help=f"processes (default {SWEEP_OPTIONS['workers']}{only})")
     rp.add_argument("--results", type=Path, default=Path("results"))
     return parser
 
@@ -82,7 +124,16 @@ class UsageError(ValueError):
     """Bad input the command line could not catch (shown as ``rrcc CMD: error: ...``)."""
 
 
-def _policy_and_task(name: str):
+def _check_renders(task) -> None:
+    if not task.renders:
+        rendered = ", ".join(sorted(n for n, t in TASKS.items() if t.renders))
+        raise UsageError(f"task {task.name!r} has no renderer; rrcc render draws the tasks "
+                         f"{rendered}")
+
+
+def _policy_and_task(name: str, render: bool = False):
+    """The policy and task of a checkpoint file or a pretrained name (``render``: refuse, before
+    loading it, a task whose env cannot render)."""
     from rrcc_torch.trainers.evaluate import (
         load_policy,
         load_pretrained,
@@ -92,12 +143,18 @@ def _policy_and_task(name: str):
     from rrcc_torch.trainers.tasks import get_task
 
     if Path(name).is_file():
+        if render:
+            from rrcc_torch.trainers.checkpoint import load_checkpoint
+
+            _check_renders(get_task(load_checkpoint(name)["config"]["task"]))
         return load_policy(name)
     names = pretrained_names()
     task = task_of(name)
     if task not in TASKS:
         raise UsageError(f"{name!r} is neither a checkpoint file nor a pretrained name "
                          f"(shipped: {names})")
+    if render:
+        _check_renders(get_task(task))
     try:
         return load_pretrained(name), get_task(task)
     except ValueError as err:  # a known task without a shipped policy
@@ -105,9 +162,12 @@ def _policy_and_task(name: str):
 
 
 def _train(args: argparse.Namespace) -> None:
-    from rrcc_torch.trainers.online import train  # runs on one torch thread itself
+    from rrcc_torch.trainers.online import has_tensorboard, train  # train: on one torch thread
     from rrcc_torch.trainers.plots import plot_curve
 
+    if args.logger == "tensorboard" and not has_tensorboard():
+        raise UsageError("--logger tensorboard needs the tensorboard package: "
+                         "pip install tensorboard (or use --logger csv)")
     out = args.out or Path("runs") / f"{args.task}-{args.algo}-s{args.seed}"
     if args.steps is None:  # a resumed run keeps its length unless --steps says otherwise
         args.steps = DEFAULT_STEPS
@@ -120,8 +180,11 @@ def _train(args: argparse.Namespace) -> None:
                    checkpoint_every=args.checkpoint_every, update=args.update, out=out,
                    resume=args.resume, logger=args.logger, progress=not args.no_progress)
     plot_curve(result.curve, out / "curve.png", title=f"{args.task} {args.algo} seed {args.seed}")
-    last = result.curve[-1]["avg_reward"] if result.curve else float("nan")
-    print(f"{args.task} {args.algo}: {args.steps} steps, last window average reward {last:.4f}; "
+    if result.curve:
+        outcome = f"last window average reward {result.curve[-1]['avg_reward']:.4f}"
+    else:  # steps < window: the curve has no point yet
+        outcome = f"no window of {args.window} steps finished (the curve is empty)"
+    print(f"{args.task} {args.algo}: {args.steps} steps, {outcome}; "
           f"wrote {out}/curve.csv, curve.png, checkpoint.pt ({result.seconds:.0f} s)")
 
 
@@ -143,7 +206,7 @@ def _render(args: argparse.Namespace) -> None:
     import torch
     from PIL import Image
 
-    policy, task = _policy_and_task(args.policy)
+    policy, task = _policy_and_task(args.policy, render=True)
     env = task.env(args.seed)
     frames = [env.render()]
     td = env.reset()
@@ -160,6 +223,15 @@ def _render(args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> None:
+    given = [f"--{key}" for key in SWEEP_OPTIONS if getattr(args, key) is not None]
+    if given and (args.figure == "fig2" or args.figure in REACH_FIGURES):
+        curves = [f for f in FIGURE_CHOICES if f != "fig2" and f not in REACH_FIGURES]
+        raise UsageError(f"--steps, --seeds and --workers apply to the learning-curve figures "
+                         f"only ({', '.join(curves)}); {args.figure} takes none of them (got "
+                         f"{', '.join(given)})")
+    for key, default in SWEEP_OPTIONS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, default)
     if args.figure == "fig2":
         from rrcc_torch.trainers.fig2 import run_fig2
 

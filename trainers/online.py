@@ -26,11 +26,12 @@ from torchrl.record.loggers import Logger
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
 from rrcc_torch._threads import single_thread
+from rrcc_torch.trainers._checks import check_int, check_positive_real, check_seed
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
-__all__ = ["ALGOS", "LOGGERS", "ResumeError", "TrainConfig", "TrainResult", "make_agent",
-           "make_logger", "online_collector", "train"]
+__all__ = ["ALGOS", "LOGGERS", "ResumeError", "TrainConfig", "TrainResult", "has_tensorboard",
+           "make_agent", "make_logger", "online_collector", "train"]
 
 ALGOS = ("ngac", "qlearning")
 UPDATES = ("step", "sgd")
@@ -77,13 +78,28 @@ class TrainConfig:
     update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
 
     def check(self) -> None:
+        """Raise ``ValueError`` (``TypeError`` for a wrong type) naming the first bad field.
+
+        ``steps``, ``window`` and ``checkpoint_every``: ints >= 1; ``seed``: an int in
+        ``[0, 2**62]``; ``alpha_p``: a finite number > 0. NumPy numbers are accepted and stored
+        as Python ones (so that checkpoints stay loadable with ``weights_only=True``).
+
+        Example:
+            >>> from rrcc_torch.trainers import TrainConfig
+            >>> TrainConfig(window=2.5).check()
+            Traceback (most recent call last):
+            ...
+            TypeError: window must be an int >= 1, got float 2.5
+        """
         get_task(self.task)
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {ALGOS}")
         if self.update not in UPDATES:
             raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
-        if self.steps < 1 or self.window < 1 or self.checkpoint_every < 1:
-            raise ValueError("steps, window and checkpoint_every must be >= 1")
+        for name in ("steps", "window", "checkpoint_every"):
+            setattr(self, name, check_int(getattr(self, name), name))
+        self.seed = check_seed(self.seed)
+        self.alpha_p = check_positive_real(self.alpha_p, "alpha_p")
 
 
 @dataclass
@@ -131,9 +147,21 @@ def make_logger(logger: Logger | str | None, out: str | Path | None) -> Logger |
         return None
     if out is None:
         raise ValueError(f"logger={logger!r} writes under out/logs; give out= too")
+    if logger == "tensorboard" and not has_tensorboard():
+        raise ImportError("logger='tensorboard' needs the tensorboard package: "
+                          "pip install tensorboard (or use logger='csv')")
     from torchrl.record.loggers import get_logger
 
     return get_logger(logger, logger_name=str(Path(out) / "logs"), experiment_name="train")
+
+
+def has_tensorboard() -> bool:
+    """Whether ``torch.utils.tensorboard`` (which needs the ``tensorboard`` package) imports."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def online_collector(env: EnvBase, policy: Any, total_frames: int = -1) -> Collector:
@@ -193,11 +221,13 @@ def train(
     ``logger``: a TorchRL ``Logger``, or ``"csv"`` / ``"tensorboard"`` (written under
     ``out/logs``), gets each window's ``avg_reward`` and ``td_error``.
     ``out`` (optional) receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at the
-    end) and ``curve.csv``; ``resume=True`` continues the run found there (same
+    end) and ``curve.csv`` (one row per whole window: none if ``steps < window``);
+    ``resume=True`` (which needs ``out``) continues the run found there (same
     seed, ``alpha_p``, ``window`` and ``update``; ``steps`` at least the checkpoint's step, so a
     finished run can be extended). ``stop_after``
     ends this call after that many steps of this call, as an interruption would (tests). The
     run uses one intra-op thread (its tensors are small) and restores the caller's setting.
+    Bad settings (see :meth:`TrainConfig.check`) raise before any env is built.
 
     Example:
         >>> from rrcc_torch.trainers import train
@@ -207,6 +237,9 @@ def train(
     """
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
+    if resume and out is None:
+        raise ValueError("resume needs out=<the run's folder> (the checkpoint.pt to continue); "
+                         "without out= there is nothing to resume")
     logger = make_logger(logger, out)
     task = get_task(config.task)
     out_dir = Path(out) if out is not None else None

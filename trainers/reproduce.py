@@ -18,7 +18,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "aggregate", "run_sweep"]
+from rrcc_torch.trainers._checks import check_int
+
+__all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "WINDOW", "aggregate", "run_sweep"]
 
 FIGURES: dict[str, str] = {
     "fig7": "crawler-1", "fig8": "crawler-2", "fig9": "crawler-3", "fig10": "crawler-4",
@@ -26,6 +28,7 @@ FIGURES: dict[str, str] = {
 }
 # decision steps per run (see docs/results.md for why these lengths)
 DEFAULT_STEPS: dict[str, int] = {fig: 100_000 for fig in FIGURES}
+WINDOW = 1000  # decision steps per curve point; a run's steps must be a multiple of it
 TAIL = 5  # windows averaged per run for the end-of-training numbers (5 x 1000 steps)
 # the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
 LABELS: dict[str, tuple[str, float]] = {
@@ -68,7 +71,8 @@ def _run(job: Job) -> str:
 
     algo, alpha_p = LABELS[job.label]
     train(task=FIGURES[job.figure], algo=algo, alpha_p=alpha_p, steps=job.steps, seed=job.seed,
-          out=job.work_dir, resume=True, checkpoint_every=max(1000, job.steps // 10))
+          window=WINDOW, out=job.work_dir, resume=True,
+          checkpoint_every=max(1000, job.steps // 10))
     job.final_csv.parent.mkdir(parents=True, exist_ok=True)
     tmp = job.final_csv.with_suffix(".tmp")
     shutil.copyfile(job.work_dir / "curve.csv", tmp)
@@ -84,12 +88,20 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
 
     Jobs run seed by seed and, within a seed, learner by learner across the figures (in the
     order of :data:`LABELS`: the paper's main NGAC step and Q-learning first), so a sweep cut
-    short has the first seeds of every figure. ``steps`` defaults to :data:`DEFAULT_STEPS`.
+    short has the first seeds of every figure. ``steps`` defaults to :data:`DEFAULT_STEPS`;
+    it must be a multiple of :data:`WINDOW` (only whole windows are logged, and a run counts as
+    finished when its curve reaches ``steps``).
     """
     figures = [figure] if isinstance(figure, str) else list(figure)
     for fig in figures:
         if fig not in FIGURES:
             raise ValueError(f"unknown figure {fig!r}; choose one of {sorted(FIGURES)}")
+    if steps is not None:
+        steps = check_int(steps, "steps")
+        if steps % WINDOW:
+            raise ValueError(f"steps must be a multiple of the curve's window of {WINDOW} "
+                             f"decision steps (a run of {steps} would never finish its last "
+                             f"window), got {steps}")
     labels = labels or list(LABELS)
     jobs = [Job(fig, label, seed, steps or DEFAULT_STEPS[fig], str(results), str(work))
             for seed in range(seeds) for label in labels for fig in figures]

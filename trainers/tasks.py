@@ -29,6 +29,7 @@ class Task:
     make_env: Callable[[int | None], EnvBase]
     cells: int  # regular partition of each action (and continuous state) axis
     figure: str | None = None  # the paper's figure for this task
+    renders: bool = True  # its env has render() (an RGB frame), as `rrcc render` needs
 
     def env(self, seed: int | None = None) -> EnvBase:
         return self.make_env(seed)
@@ -65,7 +66,7 @@ TASKS: dict[str, Task] = {
     "crawler-4": Task("crawler-4", _crawler(4), 10, "fig10"),
     "arm-4": Task("arm-4", _arm(4), 100, "fig13"),
     "arm-8": Task("arm-8", _arm(8), 10, "fig14"),
-    "target-2": Task("target-2", _target, 20),
+    "target-2": Task("target-2", _target, 20, renders=False),
 }
 
 
