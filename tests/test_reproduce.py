@@ -11,6 +11,13 @@ from rrcc_torch.trainers.report import write_report
 from rrcc_torch.trainers.reproduce import aggregate, run_sweep
 
 
+def _lengths(windows: int) -> dict[str, int]:
+    """Run lengths for write_report: every figure's runs have ``windows`` windows here."""
+    from rrcc_torch.trainers.reproduce import FIGURES
+
+    return {figure: 1000 * windows for figure in FIGURES}
+
+
 def _write_run(folder, label, seed, values):
     folder.mkdir(parents=True, exist_ok=True)
     with (folder / f"{label}_seed{seed}.csv").open("w", newline="") as fh:
@@ -71,7 +78,7 @@ def test_claims_are_answered_from_the_numbers(tmp_path):
         for seed, jitter in enumerate([-0.5, 0.5]):
             _write_run(runs, "ngac-0.001", seed, [ngac + jitter] * 5)
             _write_run(runs, "qlearning", seed, [q + jitter / 10] * 5)
-    out = write_report(tmp_path, tmp_path / "results.md")
+    out = write_report(tmp_path, tmp_path / "results.md", lengths=_lengths(5))
     text = out.read_text()
     assert "| Q-learning wins with 1 leg (Fig. 7) | **yes** |" in text
     assert "| NGAC wins with 4 legs (Fig. 10) | **yes** |" in text
@@ -89,7 +96,7 @@ def test_spread_claim_is_settled_only_with_five_runs_in_every_figure(tmp_path):
         for seed, jitter in enumerate([-0.5, 0.5, -0.2, 0.2, 0.0]):
             _write_run(runs, "ngac-0.001", seed, [3.0 + jitter] * 5)
             _write_run(runs, "qlearning", seed, [2.0 + jitter / 10] * 5)
-    text = write_report(tmp_path, tmp_path / "results.md").read_text()
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=_lengths(5)).read_text()
     assert "| NGAC's spread is larger | **yes** |" in text
 
 
@@ -103,7 +110,7 @@ def test_a_win_needs_a_learner_that_beats_random_and_still_rising_curves_are_nam
     for seed in range(2):
         _write_run(runs, "ngac-0.001", seed, rising)
         _write_run(runs, "qlearning", seed, flat)
-    text = write_report(tmp_path, tmp_path / "results.md").read_text()
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=_lengths(40)).read_text()
     assert "| NGAC wins with 3 legs (Fig. 9) | **no** | neither learner learned" in text
     assert "8 of 240 runs finished" in text
     assert "still moving when training stopped: fig8 ngac-0.001 (+1.000)." in text
@@ -147,3 +154,19 @@ def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(
     section = page.split("## Longer runs", 1)[1].split("##", 1)[0]
     rows = [r["avg_reward"] for r in csv.DictReader(written[0].open())]
     assert f"| target-2-ngac-0.0005_seed3 | {sum(map(float, rows)) / 3:.3f} (300) |" in section
+
+
+def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_path):
+    runs = tmp_path / "fig9" / "runs"
+    _write_run(runs, "qlearning", 0, [1.0] * 10)
+    _write_run(runs, "qlearning", 1, [5.0] * 5)  # a run still being extended
+    lengths = {**_lengths(5), "fig9": 10_000}
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=lengths).read_text()
+    summary = json.loads((tmp_path / "fig9.json").read_text())["labels"]["qlearning"]
+    assert summary["runs"] == 1 and summary["final_mean"] == 1.0
+    assert "Run length: 5,000 (10,000 for fig9) decision steps per run" in text
+    assert "fig9: 1 run(s) at fewer steps" in text
+    _write_run(runs, "qlearning", 0, [1.0] * 5)  # now no run has the figure's length
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=lengths).read_text()
+    assert "No run has reached 10,000 steps yet (2 shorter run(s) are being extended)." in text
+    assert not (tmp_path / "fig9.png").exists()

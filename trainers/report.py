@@ -11,6 +11,7 @@ import argparse
 import csv
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 from rrcc_torch.trainers.longer import read_long
@@ -180,7 +181,33 @@ def _late_change(curve: list[tuple[float, float]]) -> float:
     return (sum(values[-LATE:]) - sum(values[-2 * LATE:-LATE])) / LATE
 
 
-def _status(results: Path) -> list[str]:
+def _lengths(lengths: Mapping[str, int]) -> str:
+    """The sweep's run lengths, e.g. "100,000 (300,000 for fig9)"."""
+    common = max(set(lengths.values()), key=list(lengths.values()).count)
+    other = [f"{steps:,} for {fig}" for fig, steps in lengths.items() if steps != common]
+    return f"{common:,}" + (f" ({', '.join(other)})" if other else "")
+
+
+def _extending(results: Path, lengths: Mapping[str, int]) -> str:
+    """Figures with finished runs shorter than the figure's length: "fig9: 17 runs"."""
+    parts = []
+    for figure, steps in lengths.items():
+        folder = results / figure / "runs"
+        if folder.is_dir():
+            short = sum(1 for path in folder.glob("*_seed*.csv")
+                        if _last_step(path) < steps)
+            if short:
+                parts.append(f"{figure}: {short} run(s) at fewer steps")
+    return ", ".join(parts)
+
+
+def _last_step(path: Path) -> int:
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return int(float(rows[-1]["step"])) if rows else 0
+
+
+def _status(results: Path, lengths: Mapping[str, int]) -> list[str]:
     """The sweep's progress, its run time, and which mean curves still moved at the end."""
     done, seconds, moving = 0, 0.0, []
     for figure in FIGURES:
@@ -205,7 +232,9 @@ def _status(results: Path) -> list[str]:
         f"whole sweep about {seconds / done * total / 7200:.1f} h at the same pace."
         if done else f"0 of {total} runs finished.",
         "",
-        f"Why 100,000 decision steps per run: docs/training.md (*Run length*). *Late change* in "
+        f"Run length: {_lengths(lengths)} decision steps per run; why: docs/training.md (*Run "
+        f"length*). A figure's table counts only runs of its length (shorter ones are being "
+        f"extended: {_extending(results, lengths) or 'none'}). *Late change* in "
         f"the tables below is the mean curve's average over its last {LATE} windows minus its "
         f"average over the {LATE} before; curves whose late change exceeds their spread over "
         f"runs (std at the end, 2+ runs) were still moving when training stopped: "
@@ -220,7 +249,7 @@ def _longer(results: Path, link: str) -> list[str]:
     curves = read_long(results)
     if not curves:
         return []
-    length = max(DEFAULT_STEPS.values())
+    length = 100_000  # a column every 100k steps
     marks = sorted({int(r["step"]) for rows in curves.values() for r in rows
                     if int(r["step"]) % length == 0})
     lines = ["## Longer runs", "",
@@ -243,14 +272,17 @@ def _longer(results: Path, link: str) -> list[str]:
 
 
 def write_report(results: str | Path = "results", out: str | Path = "docs/results.md",
-                 refresh: bool = True, readme: str | Path | None = None) -> Path:
-    """Aggregate the finished runs (``refresh``) and write the results page."""
+                 refresh: bool = True, readme: str | Path | None = None,
+                 lengths: Mapping[str, int] | None = None) -> Path:
+    """Aggregate the finished runs (``refresh``) and write the results page; a figure counts
+    the runs of its length (``lengths``, default :data:`DEFAULT_STEPS`)."""
+    lengths = {**DEFAULT_STEPS, **(lengths or {})}
     results, out = Path(results), Path(out)
     link = os.path.relpath(results, out.parent)  # image links from the page to the results
     if refresh:
-        for figure in FIGURES:
+        for figure in FIGURES:  # only runs of the figure's length count (DEFAULT_STEPS)
             if (results / figure / "runs").is_dir():
-                aggregate(figure, results)
+                aggregate(figure, results, steps=lengths[figure])
     lines = [
         "# Results",
         "",
@@ -284,7 +316,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     for claim, (answer, detail) in claims:
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
-    lines += ["", *_status(results), *_longer(results, link)]
+    lines += ["", *_status(results, lengths), *_longer(results, link)]
     lines += ["## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
     for fig, name in (("fig11", "arm-4"), ("fig12", "arm-8")):
@@ -299,7 +331,10 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         data = _load(results, figure)
         lines += [f"## {figure}: {task}", "", f"Paper: {PAPER[figure]}", ""]
         if data is None:
-            lines += ["Not run yet.", ""]
+            folder = results / figure / "runs"
+            short = sum(1 for path in folder.glob("*_seed*.csv")) if folder.is_dir() else 0
+            lines += [f"No run has reached {lengths[figure]:,} steps yet ({short} shorter "
+                      "run(s) are being extended)." if short else "Not run yet.", ""]
             continue
         lines += [f"![{figure}]({link}/{figure}.png)", "",
                   "| learner | runs | steps | end of training | whole-run mean "

@@ -28,6 +28,9 @@ FIGURES: dict[str, str] = {
 }
 # decision steps per run (see docs/results.md for why these lengths)
 DEFAULT_STEPS: dict[str, int] = {fig: 100_000 for fig in FIGURES}
+# the 3-legged crawler's learners leave their exploration phase only after ~100k steps (a run
+# extended to 300k rose from 0.05 to 1.8 cm/step between 100k and 170k, then flattened)
+DEFAULT_STEPS["fig9"] = 300_000
 WINDOW = 1000  # decision steps per curve point; a run's steps must be a multiple of it
 TAIL = 5  # windows averaged per run for the end-of-training numbers (5 x 1000 steps)
 # the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
@@ -184,4 +187,6 @@ def aggregate(figure: str, results: str | Path = "results", steps: int | None = 
     if series:
         plot_curves(series, results / f"{figure}.png",
                     title=f"{figure}: {FIGURES[figure]} (mean ± std over runs)")
+    else:  # no run of this length yet: no picture of other runs' curves
+        (results / f"{figure}.png").unlink(missing_ok=True)
     return out_csv
