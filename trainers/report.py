@@ -313,7 +313,12 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         ("Gibbs sampling costs ≥ 10⁴ × less than flat selection at 8-D × 10 cells",
          _selection_claim(results)),
     ]
+    extending = _extending(results, lengths)
     for claim, (answer, detail) in claims:
+        if answer == "not run yet" and extending:
+            answer = "in progress"
+            detail = (f"waits for runs of the full length ({extending}; "
+                      "see *Sweep status* below)")
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
     lines += ["", *_status(results, lengths), *_longer(results, link)]
