@@ -255,7 +255,7 @@ def train(
                      else loss.make_optimizer())
     actions = torch.zeros(config.steps, policy.action_dim, dtype=torch.int16)  # cells taken
     step, curve, elapsed = 0, [], 0.0
-    rng_states = None
+    rng_states, replay = None, None
     sums = {"reward": 0.0, "td_error": 0.0}  # of the current, unfinished window
 
     if resume and ckpt_path is not None and ckpt_path.is_file():
@@ -277,7 +277,7 @@ def train(
         actions[:step] = state["actions"][:step]
         sums.update(state.get("window", {}))  # a window cut by the checkpoint goes on
         curve = _read_curve(curve_path, step)
-        _replay(env, policy, state["actions"])
+        replay = state["actions"]
 
     def checkpoint() -> None:
         if ckpt_path is None:
@@ -294,6 +294,8 @@ def train(
     remaining = config.steps - step
     if stop_after is not None:
         remaining = min(remaining, stop_after)
+    if replay is not None and remaining > 0:  # back to the checkpoint's physical state
+        _replay(env, policy, replay)
     bar = None
     if progress and remaining > 0:
         from tqdm import tqdm
