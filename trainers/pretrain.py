@@ -28,9 +28,16 @@ from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
 
-__all__ = ["EVAL_SEED", "export_best"]
+__all__ = ["EVAL_SEED", "RANDOM_REWARD", "beats_random", "export_best"]
 
 EVAL_SEED = 2024  # a seed no training run used
+
+
+# a uniform random policy's expected reward per decision step (docs/envs.md: the crawler's
+# drift is exactly 0 by mirror symmetry; the arm reaches the goal on 0.9 % / 0.5 % of random
+# steps). A 1000-step sample of it is noisy (about +-0.04 cm on the crawlers), so a policy must
+# beat both the sample and this expectation to ship.
+RANDOM_REWARD = {"arm-4": 0.009, "arm-8": 0.005}
 
 
 def beats_random(task: str, trained: float, random: float) -> bool:
@@ -105,11 +112,12 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
             env = task_obj.env(EVAL_SEED)
             random = average_reward(env, None, eval_steps)
             env.close()
-            if not beats_random(task, trained, random):
+            expected = RANDOM_REWARD.get(task, 0.0)
+            if not (beats_random(task, trained, random) and beats_random(task, trained, expected)):
                 target.unlink()
                 manifest["not_shipped"][name] = (
                     f"best run ({run}, step {payload['step']}) evaluated {trained:.4f} against "
-                    f"random {random:.4f}: below the margin")
+                    f"random {random:.4f} (expected {expected:.4f}): below the margin")
                 print(f"{name}: not shipped ({manifest['not_shipped'][name]})")
                 continue
             manifest[name] = {

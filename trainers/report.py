@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from rrcc_torch.trainers.longer import read_long
-from rrcc_torch.trainers.pretrain import beats_random
+from rrcc_torch.trainers.pretrain import RANDOM_REWARD, beats_random
 from rrcc_torch.trainers.reproduce import DEFAULT_STEPS, FIGURES, LABELS, aggregate, tail_mean
 
 __all__ = ["write_report"]
@@ -30,9 +30,6 @@ PAPER = {
     "fig14": "NGAC is fairly good on the 8-link arm; its spread is larger in all cases.",
 }
 NGAC = [label for label in LABELS if label.startswith("ngac")]
-# a uniform random policy's reward per decision step (docs/envs.md: crawler drift ~0; the arm
-# reaches the goal on 0.9 % / 0.5 % of random steps)
-RANDOM_REWARD = {"arm-4": 0.009, "arm-8": 0.005}
 TIE = 0.002  # distinction rates this close count as a tie (the sampling error of 10^4 pairs)
 LATE = 20  # windows: "late change" = mean of the last LATE windows minus the LATE before
 SEEDS = 10  # runs per learner the sweeps aim at (Sec. 5: 10 trials)
