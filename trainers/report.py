@@ -206,7 +206,7 @@ def _last_step(path: Path) -> int:
 
 def _status(results: Path, lengths: Mapping[str, int]) -> list[str]:
     """The sweep's progress, its run time, and which mean curves still moved at the end."""
-    done, seconds, moving = 0, 0.0, []
+    done, seconds, steps_done, moving = 0, 0.0, 0.0, []
     for figure in FIGURES:
         data = _load(results, figure)
         if data is None:
@@ -215,18 +215,23 @@ def _status(results: Path, lengths: Mapping[str, int]) -> list[str]:
         for label, entry in data["labels"].items():
             done += entry["runs"]
             seconds += entry["run_seconds"]
+            steps_done += entry["runs"] * entry["steps"]
             change = _late_change(curves.get(label, []))
             if change == change and entry["runs"] >= 2 and abs(change) > entry["final_std"]:
                 moving.append(f"{figure} {label} ({change:+.3f})")
     total = SEEDS * len(LABELS) * len(FIGURES)
     per_run = seconds / done / 60 if done else float("nan")
+    # the whole sweep at the finished runs' time per decision step (runs differ in length)
+    total_steps = SEEDS * len(LABELS) * sum(lengths[f] for f in FIGURES)
+    whole = seconds / steps_done * total_steps / 7200 if steps_done else float("nan")
     return [
         "## Sweep status and run time", "",
         f"{done} of {total} runs finished ({SEEDS} seeds × {len(LABELS)} learners × "
         f"{len(FIGURES)} figures). Their run times sum to {seconds / 3600:.1f} h of one worker "
         f"({per_run:.1f} min per run, with two workers sharing the 2-core machine and other "
         f"work); with both cores that is about {seconds / 7200:.1f} h of wall time, and the "
-        f"whole sweep about {seconds / done * total / 7200:.1f} h at the same pace."
+        f"whole sweep ({total_steps / 1e6:.0f}M decision steps) about {whole:.1f} h at the "
+        f"same time per step."
         if done else f"0 of {total} runs finished.",
         "",
         f"Run length: {_lengths(lengths)} decision steps per run; why: docs/training.md (*Run "
