@@ -9,14 +9,18 @@ from typing import Any
 
 import torch
 
+MAX_SEED = 2**62  # the policy seeds its codings with 3 * seed + k (torch takes seeds < 2**64)
 
-def as_int(value: Any, name: str, minimum: int = 1, maximum: int | None = None) -> int:
-    """``value`` as an ``int`` in ``[minimum, maximum]`` (a Python or NumPy integer, not a bool
-    or a float such as 2.5), else ``ValueError`` naming ``name``."""
+
+def as_int(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
+           span: str | None = None) -> int:
+    """``value`` as an ``int`` in ``[minimum, maximum]`` (a Python or NumPy integer, not a bool,
+    a float such as 2.5 or a string such as '20'), else ``ValueError`` naming ``name`` (``span``:
+    the allowed range as the message states it)."""
     ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
     if ok and minimum <= int(value) and (maximum is None or int(value) <= maximum):
         return int(value)
-    span = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+    span = span or (f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]")
     raise ValueError(f"{name} must be an int {span}, got {value!r}")
 
 
@@ -31,9 +35,10 @@ def as_real(value: Any, name: str, *, above: float | None = None, at_least: floa
         at_most is None or x <= at_most)
     if ok:
         return x
-    bounds = [f"> {above}" if above is not None else "", f">= {at_least}" if at_least is not None
-              else "", f"< {below}" if below is not None else "",
-              f"<= {at_most}" if at_most is not None else ""]
+    bounds = [f"> {above:g}" if above is not None else "",
+              f">= {at_least:g}" if at_least is not None else "",
+              f"< {below:g}" if below is not None else "",
+              f"<= {at_most:g}" if at_most is not None else ""]
     wanted = " and ".join(b for b in bounds if b)
     raise ValueError(f"{name} must be a finite number{' ' + wanted if wanted else ''}, "
                      f"got {value!r}")
@@ -47,9 +52,11 @@ def as_flag(value: Any, name: str) -> bool:
     raise ValueError(f"{name} must be True or False, got {value!r}")
 
 
-def as_seed(value: Any, name: str = "seed") -> int | None:
-    """``None`` or an int >= 0, else ``ValueError``."""
-    return None if value is None else as_int(value, name, minimum=0)
+def as_seed(value: Any, name: str = "seed", optional: bool = True) -> int | None:
+    """An int in ``[0, MAX_SEED]`` (or ``None`` where ``optional``), else ``ValueError``."""
+    if value is None and optional:
+        return None
+    return as_int(value, name, 0, MAX_SEED, "in [0, 2**62]")
 
 
 def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool = True

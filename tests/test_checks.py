@@ -38,9 +38,9 @@ def transition(policy, batch: int = 4) -> TensorDict:
     ({"cells": 2.5}, "cells must hold whole numbers"),
     ({"max_sensitive": 1.5}, r"max_sensitive must be an int in \[1, 2\]"),
     ({"complement": "no"}, "complement must be True or False"),
-    ({"activation": NAN}, "activation must be a finite number > 0.0 and < 1.0"),
-    ({"seed": 1.5}, "seed must be an int >= 0"),
-    ({"seed": -1}, "seed must be an int >= 0"),
+    ({"activation": NAN}, "activation must be a finite number > 0 and < 1"),
+    ({"seed": 1.5}, r"seed must be an int in \[0, 2\*\*62\], got 1.5"),
+    ({"seed": -1}, r"seed must be an int in \[0, 2\*\*62\]"),
 ])
 def test_coding_arguments_are_checked_not_truncated(bad, match) -> None:
     with pytest.raises(ValueError, match=match):
@@ -109,7 +109,7 @@ def test_warm_start_restarts_the_chains_when_the_batch_shape_changes(monkeypatch
 @pytest.mark.parametrize("cls,bad,match", [
     (NGACLoss, {"alpha": NAN}, "alpha must be a finite number > 0"),
     (NGACLoss, {"alpha": float("inf")}, "alpha must be a finite number > 0"),
-    (NGACLoss, {"gamma": NAN}, r"gamma must be a finite number >= 0.0 and <= 1.0"),
+    (NGACLoss, {"gamma": NAN}, "gamma must be a finite number >= 0 and <= 1"),
     (NGACLoss, {"v_init": NAN}, "v_init must be a finite number"),
     (QLearningLoss, {"n_max_starts": -1}, "n_max_starts must be an int >= 0"),
     (QLearningLoss, {"max_sweeps": 0}, "max_sweeps must be an int >= 1"),

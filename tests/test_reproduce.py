@@ -48,7 +48,7 @@ def test_sweep_writes_finished_runs_and_a_rerun_skips_them(tmp_path):
         (1500, ValueError, "steps must be a multiple of the curve's window of 1000 decision steps"),
         (999, ValueError, "got 999"),
         (0, ValueError, "steps must be an int >= 1, got 0"),
-        (2000.0, TypeError, "steps must be an int >= 1, got float 2000.0"),
+        (2000.0, ValueError, "steps must be an int >= 1, got 2000.0"),
     ],
 )
 def test_sweep_refuses_steps_that_are_not_whole_windows_before_running(steps, error, message,

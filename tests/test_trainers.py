@@ -82,7 +82,7 @@ def test_checkpoints_load_with_weights_only(tmp_path):
         (["train", "--steps", "0"], "must be >= 1, got 0"),
         (["reproduce", "fig7", "--workers", "-1"], "must be >= 1, got -1"),
         (["eval", "no-such-policy"], "neither a checkpoint file nor a pretrained name"),
-        (["eval", "crawler-3"], "no pretrained policy 'crawler-3'; shipped:"),
+        (["eval", "crawler-4"], "no pretrained policy 'crawler-4'; shipped:"),
         (["train", "--seed", "-1"], "must be an int in [0, 2**62], got -1"),
         (["train", "--seed", "0.5"], "invalid int value: '0.5'"),
         (["eval", "crawler-1", "--seed", "-1"], "must be an int in [0, 2**62], got -1"),
@@ -242,23 +242,23 @@ def _no_env(monkeypatch):
 @pytest.mark.parametrize(
     "field, value, error, message",
     [
-        ("steps", 20.5, TypeError, "steps must be an int >= 1, got float 20.5"),
-        ("steps", "20", TypeError, "steps must be an int >= 1, got str '20'"),
-        ("steps", True, TypeError, "steps must be an int >= 1, got bool True"),
+        ("steps", 20.5, ValueError, "steps must be an int >= 1, got 20.5"),
+        ("steps", "20", ValueError, "steps must be an int >= 1, got '20'"),
+        ("steps", True, ValueError, "steps must be an int >= 1, got True"),
         ("steps", 0, ValueError, "steps must be an int >= 1, got 0"),
-        ("window", 2.5, TypeError, "window must be an int >= 1, got float 2.5"),
+        ("window", 2.5, ValueError, "window must be an int >= 1, got 2.5"),
         ("window", -1, ValueError, "window must be an int >= 1, got -1"),
         ("checkpoint_every", 0, ValueError, "checkpoint_every must be an int >= 1, got 0"),
-        ("checkpoint_every", None, TypeError, "checkpoint_every must be an int >= 1"),
-        ("seed", None, TypeError, "seed must be an int in [0, 2**62], got NoneType None"),
-        ("seed", "0", TypeError, "seed must be an int in [0, 2**62], got str '0'"),
+        ("checkpoint_every", None, ValueError, "checkpoint_every must be an int >= 1"),
+        ("seed", None, ValueError, "seed must be an int in [0, 2**62], got None"),
+        ("seed", "0", ValueError, "seed must be an int in [0, 2**62], got '0'"),
         ("seed", -1, ValueError, "seed must be an int in [0, 2**62], got -1"),
         ("seed", 2**62 + 1, ValueError, "seed must be an int in [0, 2**62]"),
         ("alpha_p", float("nan"), ValueError, "alpha_p must be a finite number > 0, got nan"),
         ("alpha_p", float("inf"), ValueError, "alpha_p must be a finite number > 0, got inf"),
         ("alpha_p", -1, ValueError, "alpha_p must be a finite number > 0, got -1"),
         ("alpha_p", 0.0, ValueError, "alpha_p must be a finite number > 0, got 0.0"),
-        ("alpha_p", "0.001", TypeError, "alpha_p must be a finite number > 0, got str"),
+        ("alpha_p", "0.001", ValueError, "alpha_p must be a finite number > 0, got '0.001'"),
     ],
 )
 def test_train_refuses_bad_numbers_naming_the_field_before_building_an_env(
@@ -287,8 +287,8 @@ def test_resume_without_out_is_refused_instead_of_training_from_scratch(monkeypa
         train(task="target-2", steps=100, window=50, resume=True)
 
 
-@pytest.mark.parametrize("steps, error", [(0, ValueError), (-5, ValueError), (2.5, TypeError),
-                                          ("10", TypeError)])
+@pytest.mark.parametrize("steps, error", [(0, ValueError), (-5, ValueError), (2.5, ValueError),
+                                          ("10", ValueError)])
 def test_average_reward_needs_an_int_number_of_steps_of_at_least_one(steps, error):
     from rrcc_torch.trainers import average_reward, get_task
 

@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from rrcc_torch.trainers._checks import MAX_SEED
+from rrcc_torch._checks import MAX_SEED
 from rrcc_torch.trainers.online import ALGOS, LOGGERS, UPDATES
 from rrcc_torch.trainers.reproduce import DEFAULT_STEPS as SWEEP_STEPS
 from rrcc_torch.trainers.reproduce import WINDOW

@@ -9,9 +9,9 @@ import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
+from rrcc_torch._checks import as_int
 from rrcc_torch._threads import single_thread
 from rrcc_torch.policy import GibbsBoltzmannPolicy
-from rrcc_torch.trainers._checks import check_int
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
 from rrcc_torch.trainers.online import make_agent
 from rrcc_torch.trainers.tasks import TASKS, Task, get_task
@@ -79,7 +79,7 @@ def pretrained_manifest() -> dict:
 def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False) -> float:
     """Average reward per decision step over ``steps`` steps (``policy=None``: uniform random);
     ``steps`` must be an int >= 1."""
-    steps = check_int(steps, "steps")
+    steps = as_int(steps, "steps")
     policy = policy if policy is not None else RandomPolicy(env.action_spec)
     mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
     with torch.no_grad(), set_exploration_type(mode):

@@ -25,8 +25,8 @@ from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
+from rrcc_torch._checks import as_int, as_real, as_seed
 from rrcc_torch._threads import single_thread
-from rrcc_torch.trainers._checks import check_int, check_positive_real, check_seed
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
@@ -78,7 +78,7 @@ class TrainConfig:
     update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
 
     def check(self) -> None:
-        """Raise ``ValueError`` (``TypeError`` for a wrong type) naming the first bad field.
+        """Raise ``ValueError`` naming the first bad field.
 
         ``steps``, ``window`` and ``checkpoint_every``: ints >= 1; ``seed``: an int in
         ``[0, 2**62]``; ``alpha_p``: a finite number > 0. NumPy numbers are accepted and stored
@@ -89,7 +89,7 @@ class TrainConfig:
             >>> TrainConfig(window=2.5).check()
             Traceback (most recent call last):
             ...
-            TypeError: window must be an int >= 1, got float 2.5
+            ValueError: window must be an int >= 1, got 2.5
         """
         get_task(self.task)
         if self.algo not in ALGOS:
@@ -97,9 +97,9 @@ class TrainConfig:
         if self.update not in UPDATES:
             raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
         for name in ("steps", "window", "checkpoint_every"):
-            setattr(self, name, check_int(getattr(self, name), name))
-        self.seed = check_seed(self.seed)
-        self.alpha_p = check_positive_real(self.alpha_p, "alpha_p")
+            setattr(self, name, as_int(getattr(self, name), name))
+        self.seed = as_seed(self.seed, optional=False)
+        self.alpha_p = as_real(self.alpha_p, "alpha_p", above=0.0)
 
 
 @dataclass

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rrcc_torch.trainers._checks import check_int
+from rrcc_torch._checks import as_int
 
 __all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "WINDOW", "aggregate", "run_sweep"]
 
@@ -100,7 +100,7 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
         if fig not in FIGURES:
             raise ValueError(f"unknown figure {fig!r}; choose one of {sorted(FIGURES)}")
     if steps is not None:
-        steps = check_int(steps, "steps")
+        steps = as_int(steps, "steps")
         if steps % WINDOW:
             raise ValueError(f"steps must be a multiple of the curve's window of {WINDOW} "
                              f"decision steps (a run of {steps} would never finish its last "
