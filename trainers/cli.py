@@ -15,8 +15,7 @@ from pathlib import Path
 
 from rrcc_torch._checks import MAX_SEED
 from rrcc_torch.trainers.online import ALGOS, LOGGERS, UPDATES
-from rrcc_torch.trainers.reproduce import DEFAULT_STEPS as SWEEP_STEPS
-from rrcc_torch.trainers.reproduce import WINDOW
+from rrcc_torch.trainers.reproduce import WINDOW, describe_lengths
 from rrcc_torch.trainers.tasks import TASKS
 
 __all__ = ["main"]
@@ -72,13 +71,6 @@ REACH_FIGURES = {"fig11": "arm-4", "fig12": "arm-8"}  # a learned reach of the s
 SWEEP_OPTIONS = {"steps": None, "seeds": 10, "workers": 2}  # learning-curve figures only
 
 
-def _sweep_lengths() -> str:
-    """The sweep's default run lengths in words: '100000, fig9 300000'."""
-    common = max(set(SWEEP_STEPS.values()), key=list(SWEEP_STEPS.values()).count)
-    return ", ".join([str(common)] + [f"{fig} {n}" for fig, n in SWEEP_STEPS.items()
-                                      if n != common])
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rrcc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -120,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
                     help=f"seeds 0..N-1 (default {SWEEP_OPTIONS['seeds']}{only})")
     rp.add_argument("--steps", type=_whole_windows, default=None,
                     help=f"decision steps per run, a multiple of {WINDOW} (default: the "
-                    f"figure's, {_sweep_lengths()}{only})")
+                    f"figure's, {describe_lengths(sep='')}{only})")
     rp.add_argument("--workers", type=_positive, default=None,
                     help=f"processes (default {SWEEP_OPTIONS['workers']}{only})")
     rp.add_argument("--results", type=Path, default=Path("results"))

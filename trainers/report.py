@@ -16,7 +16,14 @@ from pathlib import Path
 
 from rrcc_torch.trainers.longer import read_long
 from rrcc_torch.trainers.pretrain import RANDOM_REWARD, beats_random
-from rrcc_torch.trainers.reproduce import DEFAULT_STEPS, FIGURES, LABELS, aggregate, tail_mean
+from rrcc_torch.trainers.reproduce import (
+    DEFAULT_STEPS,
+    FIGURES,
+    LABELS,
+    aggregate,
+    describe_lengths,
+    tail_mean,
+)
 
 __all__ = ["write_report"]
 
@@ -178,13 +185,6 @@ def _late_change(curve: list[tuple[float, float]]) -> float:
     return (sum(values[-LATE:]) - sum(values[-2 * LATE:-LATE])) / LATE
 
 
-def _lengths(lengths: Mapping[str, int]) -> str:
-    """The sweep's run lengths, e.g. "100,000 (300,000 for fig9)"."""
-    common = max(set(lengths.values()), key=list(lengths.values()).count)
-    other = [f"{steps:,} for {fig}" for fig, steps in lengths.items() if steps != common]
-    return f"{common:,}" + (f" ({', '.join(other)})" if other else "")
-
-
 def _extending(results: Path, lengths: Mapping[str, int]) -> str:
     """Figures with finished runs shorter than the figure's length: "fig9: 17 runs"."""
     parts = []
@@ -234,12 +234,13 @@ def _status(results: Path, lengths: Mapping[str, int]) -> list[str]:
         f"same time per step."
         if done else f"0 of {total} runs finished.",
         "",
-        f"Run length: {_lengths(lengths)} decision steps per run; why: docs/training.md (*Run "
-        f"length*). A figure's table counts only runs of its length (shorter ones are being "
-        f"extended: {_extending(results, lengths) or 'none'}). *Late change* in "
-        f"the tables below is the mean curve's average over its last {LATE} windows minus its "
-        f"average over the {LATE} before; curves whose late change exceeds their spread over "
-        f"runs (std at the end, 2+ runs) were still moving when training stopped: "
+        f"Run length: {describe_lengths(dict(lengths))} decision steps per run; why: "
+        "docs/training.md (*Run length*). A figure's table counts only runs of its length "
+        f"(shorter ones are being extended: {_extending(results, lengths) or 'none'}). "
+        f"*Late change* in the tables below is the mean curve's average over its last {LATE} "
+        f"windows minus its average over the {LATE} before; curves whose late change exceeds "
+        "their spread over runs (std at the end, 2+ runs) were still moving when training "
+        "stopped: "
         f"{', '.join(moving) if moving else 'none'}.",
         "",
     ]

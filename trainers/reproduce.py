@@ -31,6 +31,16 @@ DEFAULT_STEPS: dict[str, int] = {fig: 100_000 for fig in FIGURES}
 # the 3-legged crawler's learners leave their exploration phase only after ~100k steps (a run
 # extended to 300k rose from 0.05 to 1.8 cm/step between 100k and 170k, then flattened)
 DEFAULT_STEPS["fig9"] = 300_000
+def describe_lengths(lengths: dict[str, int] | None = None, sep: str = ",") -> str:
+    """Run lengths in words: the common one, then the others, e.g. "100,000 (300,000 for
+    fig9)" (``sep=""``: "100000 (300000 for fig9)")."""
+    lengths = DEFAULT_STEPS if lengths is None else lengths
+    values = list(lengths.values())
+    common = max(set(values), key=values.count)
+    other = [f"{steps:{sep}} for {fig}" for fig, steps in lengths.items() if steps != common]
+    return f"{common:{sep}}" + (f" ({', '.join(other)})" if other else "")
+
+
 WINDOW = 1000  # decision steps per curve point; a run's steps must be a multiple of it
 TAIL = 5  # windows averaged per run for the end-of-training numbers (5 x 1000 steps)
 # the paper's four learners: NGAC at three actor steps, and Q-learning (Sec. 5.1)
