@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
@@ -44,6 +45,24 @@ class Transition(NamedTuple):
         if inplace:
             return target.addmm_((f * coef[:, None]).T, g)
         return torch.addmm(target, (f * coef[:, None]).T, g)
+
+
+def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: TensorDictBase
+                       ) -> np.ndarray | None:
+    """The policy's observation as float32 ``[B, d_s]`` NumPy (a view for one entry), or None
+    where the plain path must read it (an entry missing, off the CPU, not float32, ...)."""
+    rows = tensordict.batch_size.numel()
+    if rows == 0:
+        return None
+    parts = []
+    for key in actor.in_keys:
+        value = tensordict.get(key, None)
+        if value is None or value.dtype != torch.float32 or value.device.type != "cpu" \
+                or value.requires_grad:
+            return None
+        parts.append(value.numpy().reshape(rows, -1))
+    obs = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+    return obs if obs.shape[1] == actor.state_coding.in_dim else None
 
 
 def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tensor:
@@ -102,6 +121,54 @@ class LinearTDLoss(LossModule):
         self.step_size = step_size
         self._in_keys: list[NestedKey] | None = None
 
+    def _transition_numpy(self, tensordict: TensorDictBase) -> Transition | None:
+        """:meth:`transition` in a few NumPy and compiled calls for CPU batches (small torch ops
+        cost ~5-20 µs each here, ~0.25 ms per one-frame batch on the plain path); the same
+        numbers. None when anything is off: the plain path then reads it and names the problem."""
+        keys, actor = self.tensor_keys, self.actor_network
+        nxt = tensordict.get("next", None)
+        cells = tensordict.get(keys.action_cells, None)
+        if nxt is None or cells is None or cells.dtype != torch.long or cells.device.type != "cpu":
+            return None
+        reward = nxt.get(keys.reward, None)
+        ended = nxt.get(keys.terminated, None)
+        if ended is None:
+            ended = nxt.get(keys.done, None)
+        obs, next_obs = _observation_numpy(actor, tensordict), _observation_numpy(actor, nxt)
+        if reward is None or ended is None or obs is None or next_obs is None:
+            return None
+        batch, dim = obs.shape[0], actor.action_dim
+        if not (batch > 0 and next_obs.shape[0] == batch and cells.ndim > 0
+                and cells.shape[-1] == dim and cells.numel() == batch * dim
+                and reward.numel() == batch and ended.numel() == batch
+                and reward.dtype in (torch.float32, torch.float64) and ended.dtype == torch.bool
+                and reward.device.type == "cpu" and ended.device.type == "cpu"
+                and not reward.requires_grad):
+            return None
+        c = cells.numpy().reshape(batch, dim)
+        n_cells = _kernels.views(actor.action_coding, "cells")[0]
+        if c.min() < 0 or (c >= n_cells).any():
+            return None
+        r = reward.numpy().reshape(batch).astype(np.float32)
+        if not math.isfinite(r.sum(dtype=np.float64)):
+            return None
+        coding = actor.state_coding
+        both = np.ascontiguousarray(np.concatenate([obs, next_obs]))
+        idx = np.empty((2 * batch, coding.n_features), dtype=np.int64)
+        if not _kernels.grid_indices(
+                both, *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"), idx):
+            return None  # NaN or inf: the plain path says which
+        c = np.ascontiguousarray(c)
+        a_idx = np.empty((batch, actor.action_coding.n_features), dtype=np.int64)
+        _kernels.cell_indices(c, *_kernels.views(actor.action_coding, "lower", "upper"), a_idx)
+        bootstrap = np.float32(1.0) - ended.numpy().reshape(batch).astype(np.float32)
+        state_idx = torch.from_numpy(idx)
+        return Transition(
+            state_idx=state_idx[:batch], action_idx=torch.from_numpy(a_idx),
+            action_cells=torch.from_numpy(c), next_state_idx=state_idx[batch:],
+            reward=torch.from_numpy(r), bootstrap=torch.from_numpy(bootstrap),
+        )
+
     def _set_in_keys(self) -> None:
         keys = self.tensor_keys
         obs = list(self.actor_network.in_keys)
@@ -125,6 +192,9 @@ class LinearTDLoss(LossModule):
 
     def transition(self, tensordict: TensorDictBase) -> Transition:
         """Read and check one batch of transitions."""
+        fast = self._transition_numpy(tensordict) if _kernels.AVAILABLE else None
+        if fast is not None:
+            return fast
         keys = self.tensor_keys
         actor = self.actor_network
         nxt = tensordict.get("next", None)

@@ -170,3 +170,28 @@ def test_advantage_takes_any_batch_shape() -> None:
     flat = loss.advantage(s.reshape(6, 20), a.reshape(6, 20))
     assert torch.allclose(loss.advantage(s, a), flat.reshape(2, 3))
     assert torch.allclose(loss.advantage(s[0, 0], a[0, 0]), flat[0])
+
+
+@pytest.mark.parametrize("cls", [NGACLoss, QLearningLoss])
+@pytest.mark.parametrize("shape", [[1], [5], [2, 3]])
+def test_the_numpy_transition_reads_what_the_plain_path_reads(cls, shape, monkeypatch) -> None:
+    from torchrl.data import Binary, Composite
+
+    spec = Composite(angles=Bounded(-1.0, 1.0, shape=(4,)), touch=Binary(n=2,
+                                                                       dtype=torch.float32))
+    policy_cls = QBoltzmannPolicy if cls is QLearningLoss else GibbsBoltzmannPolicy
+    policy = policy_cls.from_specs(spec, Bounded(-1.0, 1.0, shape=(3,)), cells=10, seed=0)
+    loss = cls(policy)
+    obs = {"angles": torch.rand(*shape, 4) * 2 - 1,
+           "touch": torch.randint(0, 2, (*shape, 2)).float()}
+    td = policy(TensorDict(obs, shape))
+    td["next"] = TensorDict({"angles": torch.rand(*shape, 4), "touch": torch.ones(*shape, 2),
+                             "reward": torch.randn(*shape, 1, dtype=torch.float64),
+                             "done": torch.zeros(*shape, 1, dtype=torch.bool),
+                             "terminated": torch.rand(*shape, 1) < 0.5}, shape)
+    fast = loss._transition_numpy(td)
+    assert fast is not None  # this batch takes the NumPy path
+    monkeypatch.setattr(loss, "_transition_numpy", lambda tensordict: None)
+    plain = loss.transition(td)
+    for name, a, b in zip(fast._fields, fast, plain, strict=True):
+        assert a.dtype == b.dtype and torch.equal(a, b), name
