@@ -78,26 +78,37 @@ def check_noise(init_noise: float, high: float = math.inf, bound: str = "") -> f
     return noise
 
 
-def check_seed(seed: int | None) -> int | None:
-    """``seed`` as an ``int`` >= 0 (Python or NumPy integer, not a bool) or None; ``ValueError``
-    naming it otherwise (before NumPy, TorchRL or gymnasium see it)."""
-    if seed is None:
+def _optional_int(value: Any, minimum: int, wanted: str) -> int | None:
+    """``value`` as an ``int`` >= ``minimum`` (Python or NumPy, not a bool) or None;
+    ``ValueError`` "``wanted``, got ``value``" otherwise."""
+    if value is None:
         return None
-    value = whole(seed)
-    if value is None or value < 0:
-        raise ValueError(f"seed must be None or an int >= 0, got {seed!r}")
-    return value
+    count = whole(value)
+    if count is None or count < minimum:
+        raise ValueError(f"{wanted}, got {value!r}")
+    return count
+
+
+def check_seed(seed: int | None) -> int | None:
+    """``seed`` as an ``int`` >= 0 or None (checked before NumPy, TorchRL or gymnasium see it)."""
+    return _optional_int(seed, 0, "seed must be None or an int >= 0")
 
 
 def check_max_steps(max_steps: int | None) -> int | None:
-    """``max_steps`` as a positive int (Python or NumPy, not a bool) or None; ``ValueError``
-    naming it otherwise."""
-    if max_steps is None:
-        return None
-    count = whole(max_steps)
-    if count is None or count < 1:
-        raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
-    return count
+    """``max_steps`` as a positive int or None."""
+    return _optional_int(max_steps, 1, "max_steps must be a positive int or None")
+
+
+def check_settings(value: Any, cls: type, name: str) -> Any:
+    """``value``, or a default ``cls()`` for None; ``TypeError`` naming ``cls`` for anything
+    else (a settings dataclass such as ``CrawlerPhysics``, checked before a client opens)."""
+    if value is None:
+        return cls()
+    if not isinstance(value, cls):
+        article = "an" if cls.__name__[0] in "AEIOU" else "a"
+        raise TypeError(f"{name} must be {article} {cls.__name__} or None, got "
+                        f"{type(value).__name__} {value!r}")
+    return value
 
 
 def control_specs(low: torch.Tensor, high: torch.Tensor, batch: tuple[int, ...],

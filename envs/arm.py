@@ -31,7 +31,15 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 
 from rrcc_torch._kernels import _jit
 
-from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, check_seed, whole
+from ._base import (
+    BulletEnvBase,
+    StepInfo,
+    check_max_steps,
+    check_noise,
+    check_seed,
+    check_settings,
+    whole,
+)
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import ARM
 
@@ -88,15 +96,8 @@ class ArmLayout:
 
 
 def check_layout(layout: Any) -> ArmLayout:
-    """``layout``, or the default ``ArmLayout()`` for None; ``TypeError`` naming the class for
-    anything else (checked before a PyBullet client opens)."""
-    if layout is None:
-        return ArmLayout()
-    if not isinstance(layout, ArmLayout):
-        raise TypeError(
-            f"layout must be an ArmLayout or None, got {type(layout).__name__} {layout!r}"
-        )
-    return layout
+    """``layout``, or the default ``ArmLayout()`` for None; ``TypeError`` otherwise."""
+    return check_settings(layout, ArmLayout, "layout")
 
 
 def check_arm_noise(init_noise: float) -> float:

@@ -14,7 +14,15 @@ import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
-from ._base import BulletEnvBase, StepInfo, check_max_steps, check_noise, check_seed, whole
+from ._base import (
+    BulletEnvBase,
+    StepInfo,
+    check_max_steps,
+    check_noise,
+    check_seed,
+    check_settings,
+    whole,
+)
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
 from ._urdf import CRAWLER
 
@@ -58,15 +66,8 @@ class CrawlerPhysics:
 
 
 def check_physics(physics: Any) -> CrawlerPhysics:
-    """``physics``, or the default ``CrawlerPhysics()`` for None; ``TypeError`` naming the class
-    for anything else (checked before a PyBullet client opens)."""
-    if physics is None:
-        return CrawlerPhysics()
-    if not isinstance(physics, CrawlerPhysics):
-        raise TypeError(
-            f"physics must be a CrawlerPhysics or None, got {type(physics).__name__} {physics!r}"
-        )
-    return physics
+    """``physics``, or the default ``CrawlerPhysics()`` for None; ``TypeError`` otherwise."""
+    return check_settings(physics, CrawlerPhysics, "physics")
 
 
 def check_crawler_noise(init_noise: float) -> float:
