@@ -53,19 +53,22 @@ def _score(curve: Path) -> float | None:
     return tail_mean(rows) if rows else None
 
 
-def _candidates(sweep: Path, algo: str, extra: Sequence[Path], task: str) -> list[Path]:
-    """Run folders with a checkpoint: the sweep's runs of ``algo`` for one figure, and those
-    of ``extra`` (any ``rrcc train --out`` folders) trained on ``task`` with ``algo``."""
-    runs = [run for label, (label_algo, _) in LABELS.items() if label_algo == algo
-            for run in sorted(sweep.glob(f"{label}_seed*"))]
-    for folder in extra:
-        for run in sorted(Path(folder).iterdir()):
-            ckpt = run / "checkpoint.pt"
-            if ckpt.is_file():
-                config = load_checkpoint(ckpt)["config"]
-                if config["task"] == task and config["algo"] == algo:
-                    runs.append(run)
-    return [run for run in runs if (run / "checkpoint.pt").is_file()]
+def _extra_runs(extra: Sequence[Path]) -> list[tuple[Path, dict]]:
+    """``(folder, checkpoint)`` of every run in the ``extra`` folders (any ``rrcc train --out``
+    folders), each checkpoint read once."""
+    return [(run, load_checkpoint(run / "checkpoint.pt")) for folder in extra
+            for run in sorted(Path(folder).iterdir()) if (run / "checkpoint.pt").is_file()]
+
+
+def _candidates(sweep: Path, task: str, algo: str, extra: list[tuple[Path, dict]]
+                ) -> list[tuple[Path, dict]]:
+    """``(folder, checkpoint)`` of the sweep's runs of ``algo`` for one figure, and of the extra
+    runs trained on ``task`` with ``algo``."""
+    runs = [(run, load_checkpoint(run / "checkpoint.pt", task=task, algo=algo))
+            for label, (label_algo, _) in LABELS.items() if label_algo == algo
+            for run in sorted(sweep.glob(f"{label}_seed*")) if (run / "checkpoint.pt").is_file()]
+    return runs + [(run, payload) for run, payload in extra
+                   if payload["config"]["task"] == task and payload["config"]["algo"] == algo]
 
 
 def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINED_DIR,
@@ -73,14 +76,14 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
                 extra: Sequence[str | Path] = ()) -> dict:
     """Export the best run per (task, algorithm) among the sweep's and those in the ``extra``
     folders (longer runs, say); returns the manifest."""
-    work, out, extra = Path(work), Path(out), [Path(folder) for folder in extra]
+    work, out = Path(work), Path(out)
+    extra_runs = _extra_runs([Path(folder) for folder in extra])
     out.mkdir(parents=True, exist_ok=True)
     manifest: dict = {"not_shipped": {}}
     for figure, task in FIGURES.items():
         for algo in ("ngac", "qlearning"):
             best = None
-            for run in _candidates(work / figure, algo, extra, task):
-                payload = load_checkpoint(run / "checkpoint.pt", task=task, algo=algo)
+            for run, payload in _candidates(work / figure, task, algo, extra_runs):
                 if payload["step"] < min_steps:
                     continue
                 score = _score(run / "curve.csv")

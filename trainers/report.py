@@ -22,6 +22,7 @@ from rrcc_torch.trainers.reproduce import (
     LABELS,
     aggregate,
     describe_lengths,
+    last_step,
     tail_mean,
 )
 
@@ -192,20 +193,15 @@ def _extending(results: Path, lengths: Mapping[str, int]) -> str:
         folder = results / figure / "runs"
         if folder.is_dir():
             short = sum(1 for path in folder.glob("*_seed*.csv")
-                        if _last_step(path) < steps)
+                        if last_step(path) < steps)
             if short:
                 parts.append(f"{figure}: {short} run(s) at fewer steps")
     return ", ".join(parts)
 
 
-def _last_step(path: Path) -> int:
-    with path.open() as fh:
-        rows = list(csv.DictReader(fh))
-    return int(float(rows[-1]["step"])) if rows else 0
-
-
-def _status(results: Path, lengths: Mapping[str, int]) -> list[str]:
-    """The sweep's progress, its run time, and which mean curves still moved at the end."""
+def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[str]:
+    """The sweep's progress, its run time, and which mean curves still moved at the end
+    (``extending``: what :func:`_extending` says of the shorter runs)."""
     done, seconds, steps_done, moving = 0, 0.0, 0.0, []
     for figure in FIGURES:
         data = _load(results, figure)
@@ -236,7 +232,7 @@ def _status(results: Path, lengths: Mapping[str, int]) -> list[str]:
         "",
         f"Run length: {describe_lengths(dict(lengths))} decision steps per run; why: "
         "docs/training.md (*Run length*). A figure's table counts only runs of its length "
-        f"(shorter ones are being extended: {_extending(results, lengths) or 'none'}). "
+        f"(shorter ones are being extended: {extending or 'none'}). "
         f"*Late change* in the tables below is the mean curve's average over its last {LATE} "
         f"windows minus its average over the {LATE} before; curves whose late change exceeds "
         "their spread over runs (std at the end, 2+ runs) were still moving when training "
@@ -324,7 +320,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
                       "see *Sweep status* below)")
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
-    lines += ["", *_status(results, lengths), *_longer(results, link)]
+    lines += ["", *_status(results, lengths, extending), *_longer(results, link)]
     lines += ["## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
     for fig, name in (("fig11", "arm-4"), ("fig12", "arm-8")):

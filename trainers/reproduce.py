@@ -70,13 +70,17 @@ class Job:
         return Path(self.work) / self.figure / f"{self.label}_seed{self.seed}"
 
 
-def _finished(job: Job) -> bool:
-    path = job.final_csv
+def last_step(path: Path) -> int:
+    """The last step a run's curve CSV reached (0 for a missing or empty file)."""
     if not path.is_file():
-        return False
+        return 0
     with path.open() as fh:
         rows = list(csv.DictReader(fh))
-    return bool(rows) and int(float(rows[-1]["step"])) >= job.steps
+    return int(float(rows[-1]["step"])) if rows else 0
+
+
+def _finished(job: Job) -> bool:
+    return last_step(job.final_csv) >= job.steps
 
 
 def _run(job: Job) -> str:
