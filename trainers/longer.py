@@ -16,11 +16,11 @@ run's own checkpoint), and plots them all in ``results/long.png``; the results p
 from __future__ import annotations
 
 import argparse
-import csv
 import shutil
 from pathlib import Path
 
 from rrcc_torch.trainers.checkpoint import load_checkpoint
+from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.plots import plot_curves
 
 __all__ = ["collect", "read_long"]
@@ -56,11 +56,7 @@ def read_long(results: str | Path = "results") -> dict[str, list[dict[str, float
     folder = Path(results) / "long"
     if not folder.is_dir():
         return {}
-    out = {}
-    for path in sorted(folder.glob("*.csv")):
-        with path.open() as fh:
-            out[path.stem] = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    return out
+    return {path.stem: read_curve(path) for path in sorted(folder.glob("*.csv"))}
 
 
 def main(argv: list[str] | None = None) -> None:

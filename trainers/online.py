@@ -187,12 +187,16 @@ def _replay(env: EnvBase, policy: GibbsBoltzmannPolicy, cells: torch.Tensor) -> 
     env.hold_next_reset()  # the collector's first reset returns this state
 
 
-def _read_curve(path: Path, upto: int) -> list[dict[str, float]]:
+def read_curve(path: Path) -> list[dict[str, float]]:
+    """The rows of a ``curve.csv`` as floats (``CURVE_FIELDS``); ``[]`` if the file is missing."""
     if not path.is_file():
         return []
     with path.open() as fh:
-        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    return [r for r in rows if r["step"] <= upto]
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _read_curve(path: Path, upto: int) -> list[dict[str, float]]:
+    return [r for r in read_curve(path) if r["step"] <= upto]
 
 
 def _write_curve(path: Path, rows: list[dict[str, float]]) -> None:

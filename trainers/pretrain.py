@@ -17,7 +17,6 @@ runs extended past the sweep's length with ``rrcc train ... --steps N --resume``
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +25,7 @@ import torch
 
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy
+from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
 
 __all__ = ["EVAL_SEED", "RANDOM_REWARD", "beats_random", "export_best"]
@@ -49,7 +49,7 @@ def beats_random(task: str, trained: float, random: float) -> bool:
 
 
 def _score(curve: Path) -> float | None:
-    rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(curve.open())]
+    rows = read_curve(curve)
     return tail_mean(rows) if rows else None
 
 

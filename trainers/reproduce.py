@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rrcc_torch._checks import as_int
+from rrcc_torch.trainers.online import read_curve
 
 __all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "WINDOW", "aggregate", "run_sweep"]
 
@@ -72,11 +73,8 @@ class Job:
 
 def last_step(path: Path) -> int:
     """The last step a run's curve CSV reached (0 for a missing or empty file)."""
-    if not path.is_file():
-        return 0
-    with path.open() as fh:
-        rows = list(csv.DictReader(fh))
-    return int(float(rows[-1]["step"])) if rows else 0
+    rows = read_curve(path)
+    return int(rows[-1]["step"]) if rows else 0
 
 
 def _finished(job: Job) -> bool:
@@ -149,8 +147,7 @@ def _read_runs(folder: Path) -> dict[str, list[list[dict[str, float]]]]:
     runs: dict[str, list[list[dict[str, float]]]] = {}
     for path in sorted(folder.glob("*_seed*.csv")):
         label = path.stem.rsplit("_seed", 1)[0]
-        with path.open() as fh:
-            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        rows = read_curve(path)
         if rows:
             runs.setdefault(label, []).append(rows)
     return runs
