@@ -11,6 +11,10 @@ steps/s counted over all arms. ``--arm-costs`` adds what one collision-checked s
 8-link arm costs in PyBullet (setting the pose; ``performCollisionDetection`` +
 ``getContactPoints``; ``getClosestPoints`` against the obstacle ring, what conservative
 advancement would need) and the decision steps/s that the substep count alone allows.
+``--against REV`` checks the arm core against ``envs/arm.py`` as it was at git revision ``REV``
+(loaded beside the current module): identical trajectories (random targets with noisy resets,
+4 and 8 links), then decision steps/s of the bare 8-link core and of ``ArmBatchEnv`` with 64
+arms, old and current in alternating rounds, so a change in the machine's load hits both.
 ``--shared-world N1 N2 ...`` measures the alternative to ``ArmBatchEnv``'s one PyBullet world
 per arm: ``N`` 8-link arms in one world around one obstacle ring (collision filters keep the
 arms from touching each other), one ``performCollisionDetection`` per substep for all of them;
@@ -21,13 +25,20 @@ that every arm's contacts agree with a lone ``ArmSim``'s at the same poses.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from rrcc_torch.envs import ArmBatchEnv, ArmEnv, CrawlerEnv
+from rrcc_torch.envs import ArmBatchEnv, ArmEnv, CrawlerEnv, arm_batch
+from rrcc_torch.envs import arm as arm_module
 
 VARIANTS = [("crawler", 1), ("crawler", 2), ("crawler", 3), ("crawler", 4), ("arm", 4), ("arm", 8)]
 
@@ -225,11 +236,96 @@ def shared_world(sizes: list[int], links: int = 8, rounds: int = 100) -> None:
     lone.close()
 
 
+def arm_sim_at(rev: str) -> type:
+    """``ArmSim`` of ``envs/arm.py`` at git revision ``rev``, imported beside the current one
+    (its relative imports resolve in ``rrcc_torch.envs``; it takes the current ``ArmLayout``)."""
+    root = Path(__file__).resolve().parents[1]
+    text = subprocess.run(["git", "show", f"{rev}:envs/arm.py"], cwd=root, check=True,
+                          capture_output=True, text=True).stdout
+    path = Path(tempfile.mkdtemp()) / "arm.py"
+    path.write_text(text)
+    spec = importlib.util.spec_from_file_location("rrcc_torch.envs._arm_at_rev", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    module.ArmLayout = arm_module.ArmLayout  # so that check_layout accepts the batch env's layout
+    return module.ArmSim
+
+
+@contextmanager
+def batch_sim(sim_cls: type):
+    """``ArmBatchEnv`` building its arms from ``sim_cls`` inside the block."""
+    current = arm_batch.ArmSim
+    arm_batch.ArmSim = sim_cls
+    try:
+        yield
+    finally:
+        arm_batch.ArmSim = current
+
+
+def trajectory(sim_cls: type, links: int, steps: int, seed: int) -> list[tuple]:
+    """Joint angles, reward and step info after each of ``steps`` random (partly clipped)
+    targets, with a noisy reset every 97 steps and after each goal."""
+    sim = sim_cls(links)
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(steps):
+        reward, info = sim.step(np.clip(rng.uniform(1.2 * sim.low, 1.2 * sim.high),
+                                        sim.low, sim.high))
+        out.append((sim.q.tolist(), reward, info.substeps, info.event, info.terminated))
+        if info.terminated or i % 97 == 0:
+            sim.reset_noisy(rng, 0.5)
+    sim.close()
+    return out
+
+
+def core_rate(sim_cls: type, links: int, steps: int) -> float:
+    sim = sim_cls(links)
+    acts = np.random.default_rng(0).uniform(sim.low, sim.high, size=(steps, links))
+    t0 = time.perf_counter()
+    for a in acts:
+        if sim.step(a)[1].terminated:
+            sim.reset()
+    dt = time.perf_counter() - t0
+    sim.close()
+    return steps / dt
+
+
+def against(rev: str, steps: int, rounds: int = 4) -> None:
+    """The arm core against its version at ``rev``: same trajectories, then speed."""
+    old = arm_sim_at(rev)
+    print()
+    print(f"| arm core at {rev} vs now | links | steps | steps that differ |")
+    print("| --- | ---: | ---: | ---: |")
+    for links in (4, 8):
+        for seed in range(2):
+            a = trajectory(old, links, 1000, seed)
+            b = trajectory(arm_module.ArmSim, links, 1000, seed)
+            differ = sum(x != y for x, y in zip(a, b, strict=True))
+            print(f"| seed {seed} | {links} | 1000 | {differ} |")
+    rates: dict[str, list[float]] = {}
+    for _ in range(rounds):
+        for name, sim_cls in ((rev, old), ("now", arm_module.ArmSim)):
+            rates.setdefault(f"core|{name}", []).append(core_rate(sim_cls, 8, steps))
+            with batch_sim(sim_cls):
+                rates.setdefault(f"batch|{name}", []).append(bench_batch(8, 64, steps)[0])
+    print()
+    print(f"| 8-link arm, decision steps/s | at {rev} ({rounds} rounds) | now | median ratio |")
+    print("| --- | --- | --- | ---: |")
+    for kind, label in (("core", "bare core"), ("batch", "ArmBatchEnv, 64 arms")):
+        was, now = rates[f"{kind}|{rev}"], rates[f"{kind}|now"]
+        ratio = float(np.median(now) / np.median(was))
+        print(f"| {label} | {', '.join(f'{x:,.0f}' for x in was)} | "
+              f"{', '.join(f'{x:,.0f}' for x in now)} | {ratio:.2f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--arm-costs", action="store_true", help="the 8-link arm's substep costs")
     ap.add_argument("--batch", type=int, nargs="*", default=[], help="ArmBatchEnv sizes")
+    ap.add_argument("--against", metavar="REV",
+                    help="compare the arm core with envs/arm.py at this git revision")
     ap.add_argument("--shared-world", type=int, nargs="*", default=[],
                     help="arms per PyBullet world to measure (8 links)")
     ap.add_argument("--only-extras", action="store_true",
@@ -260,6 +356,8 @@ def main() -> None:
         arm_costs()
     if args.shared_world:
         shared_world(args.shared_world)
+    if args.against:
+        against(args.against, args.steps)
 
 
 if __name__ == "__main__":

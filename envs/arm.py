@@ -79,6 +79,26 @@ def _largest_chord(q, targets, s, link):  # pragma: no cover - compiled
     return np.sqrt(best)
 
 
+@_jit
+def _substep_count(q, targets, s, link, max_travel):  # pragma: no cover - compiled
+    """Substeps of the interpolation from ``q`` to ``targets`` (see ``ArmSim.substeps_for``)."""
+    travel = _largest_chord(q, targets, s, link) * (s.shape[0] - 1) * 1.1  # chord-vs-arc gap
+    return max(1, int(np.ceil(travel / max_travel)))
+
+
+@_jit
+def _substep_poses(q, targets, s, link, max_travel):  # pragma: no cover - compiled
+    """Every substep's pose ``[n, K, 1]`` (``q + k delta`` with ``delta = (targets - q) / n``,
+    the last one ``targets``), shaped as ``resetJointStatesMultiDof`` takes them, and delta."""
+    n = _substep_count(q, targets, s, link, max_travel)
+    delta = (targets - q) / n
+    poses = np.empty((n, q.shape[0], 1))
+    for k in range(n - 1):
+        poses[k, :, 0] = q + (k + 1) * delta
+    poses[n - 1, :, 0] = targets
+    return poses, delta
+
+
 @dataclass(frozen=True)
 class ArmLayout:
     """Obstacle ring, slots and goal (angles in radians, lengths in units of the reach)."""
@@ -215,8 +235,12 @@ class ArmSim:
         """(collided with an obstacle, tip touches the goal) at the current pose."""
         cid = self.client.id
         p.performCollisionDetection(physicsClientId=cid)
+        return self._classify(p.getContactPoints(bodyA=self.arm, physicsClientId=cid))
+
+    def _classify(self, found: tuple) -> tuple[bool, bool]:
+        """(any contact with an obstacle, the tip among the goal's contacts) of ``found``."""
         hit = goal = False
-        for c in p.getContactPoints(bodyA=self.arm, physicsClientId=cid):
+        for c in found:
             if c[2] == self.obstacles:
                 hit = True
             elif c[2] == self.goal and c[3] == self.tip_link:
@@ -243,35 +267,37 @@ class ArmSim:
         The planar forward kinematics of ``_SAMPLES`` poses along the joint-space line give each
         joint's (and the tip's) largest chord between neighbouring samples; link points move
         affinely between their end joints, so the largest speed is at a joint or the tip.  The
-        path is cut so that the fastest point moves at most ``max_travel`` per substep.
+        path is cut so that the fastest point moves at most ``max_travel`` per substep (with
+        10 % for the gap between chord and arc).
         """
-        chord = _largest_chord(self.q, np.asarray(targets, dtype=np.float64), self._s,
-                               self._link)
-        travel = chord * (len(self._s) - 1) * 1.1  # 10 % for the chord-vs-arc gap
-        return max(1, math.ceil(travel / self.lay.max_travel))
+        return _substep_count(self.q, np.asarray(targets, dtype=np.float64), self._s,
+                              self._link, self.lay.max_travel)
 
     def step(self, targets: np.ndarray) -> tuple[float, StepInfo]:
         """One decision step (Sec. 5.2): move toward ``targets``; stop at a collision or goal."""
         q0 = self.q
-        n = self.substeps_for(targets)
-        delta = (targets - q0) / n
-        # every substep's pose at once (q0 + k delta, the last one the targets), as the nested
-        # lists resetJointStatesMultiDof takes
-        poses = q0[None, :] + np.arange(1, n + 1, dtype=np.float64)[:, None] * delta[None, :]
-        poses[-1] = targets
+        poses, delta = _substep_poses(q0, np.asarray(targets, dtype=np.float64), self._s,
+                                      self._link, self.lay.max_travel)
         cid, arm, joints = self.client.id, self.arm, self.joints
-        for k, pose in enumerate(poses[:, :, None].tolist(), start=1):
-            p.resetJointStatesMultiDof(arm, joints, pose, physicsClientId=cid)
-            hit, goal = self._contacts()
+        set_pose, detect, contacts = (p.resetJointStatesMultiDof, p.performCollisionDetection,
+                                      p.getContactPoints)
+        # the hot loop of the arm: three PyBullet calls per substep, _contacts() inlined
+        for k, pose in enumerate(poses.tolist(), start=1):
+            set_pose(arm, joints, pose, physicsClientId=cid)
+            detect(physicsClientId=cid)
+            found = contacts(bodyA=arm, physicsClientId=cid)
+            if not found:
+                continue
+            hit, goal = self._classify(found)
             if hit:  # back to the last contact-free pose
                 self.q = q0 + (k - 1) * delta
                 self._set(self.q)
                 return 0.0, StepInfo(substeps=k, event=True)
             if goal:
-                self.q = poses[k - 1].copy()
+                self.q = poses[k - 1, :, 0].copy()
                 return 1.0, StepInfo(substeps=k, event=False, terminated=True)
-        self.q = targets.copy()
-        return 0.0, StepInfo(substeps=n, event=False)
+        self.q = poses[-1, :, 0].copy()
+        return 0.0, StepInfo(substeps=len(poses), event=False)
 
     def tip_xy(self) -> np.ndarray:
         s = p.getLinkState(self.arm, self.tip_link, computeForwardKinematics=1,
