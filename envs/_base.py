@@ -64,14 +64,13 @@ def whole(value: Any) -> int | None:
 
 
 def check_noise(init_noise: float, high: float = math.inf, bound: str = "") -> float:
-    """``init_noise`` as a finite float in ``[0, high]``; ``ValueError`` naming it otherwise.
+    """``init_noise`` as a finite float in ``[0, high]`` (a Python or NumPy real: a string such
+    as ``'0.1'`` or a bool is refused); ``ValueError`` naming it otherwise.
 
     ``bound`` says in the message what ``high`` is (e.g. "the bend limit").
     """
-    try:
-        noise = float(init_noise)
-    except (TypeError, ValueError):
-        noise = float("nan")
+    real = isinstance(init_noise, numbers.Real) and not isinstance(init_noise, bool)
+    noise = float(init_noise) if real else math.nan
     if not (math.isfinite(noise) and 0.0 <= noise <= high):
         upper = "" if math.isinf(high) else f" and <= {float(high)!r}{bound}"
         raise ValueError(f"init_noise must be a finite number >= 0{upper}, got {init_noise!r}")

@@ -322,7 +322,7 @@ def test_gym_init_noise_follows_the_reset_seed_like_the_torchrl_env(kind: str) -
     env.close()
 
 
-@pytest.mark.parametrize("noise", [-0.1, float("inf"), float("nan"), "a lot"])
+@pytest.mark.parametrize("noise", [-0.1, float("inf"), float("nan"), "a lot", "0.1", True])
 def test_bad_init_noise_is_rejected_before_any_client_is_opened(noise) -> None:
     makers = [lambda: CrawlerEnv(legs=1, init_noise=noise),
               lambda: ArmEnv(links=4, init_noise=noise),
