@@ -9,7 +9,8 @@ from typing import Any
 
 import torch
 
-MAX_SEED = 2**62  # the policy seeds its codings with 3 * seed + k (torch takes seeds < 2**64)
+MAX_SEED = 2**62  # a user's seed: from_specs seeds its codings with 3 * seed + k, below 2**64
+TORCH_MAX_SEED = 2**64 - 1  # what torch.Generator.manual_seed takes: the codings' own seeds
 
 
 def as_int(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
@@ -52,11 +53,14 @@ def as_flag(value: Any, name: str) -> bool:
     raise ValueError(f"{name} must be True or False, got {value!r}")
 
 
-def as_seed(value: Any, name: str = "seed", optional: bool = True) -> int | None:
-    """An int in ``[0, MAX_SEED]`` (or ``None`` where ``optional``), else ``ValueError``."""
+def as_seed(value: Any, name: str = "seed", optional: bool = True,
+            maximum: int = MAX_SEED) -> int | None:
+    """An int in ``[0, maximum]`` (or ``None`` where ``optional``), else ``ValueError``;
+    ``maximum`` is ``MAX_SEED`` (2**62) or ``TORCH_MAX_SEED`` (2**64 - 1)."""
     if value is None and optional:
         return None
-    return as_int(value, name, 0, MAX_SEED, "in [0, 2**62]")
+    span = {MAX_SEED: "in [0, 2**62]", TORCH_MAX_SEED: "in [0, 2**64 - 1]"}.get(maximum)
+    return as_int(value, name, 0, maximum, span)
 
 
 def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool = True

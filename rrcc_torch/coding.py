@@ -15,6 +15,7 @@ from torch import nn
 
 from rrcc_torch import _kernels
 from rrcc_torch._checks import (
+    TORCH_MAX_SEED,
     as_cell_input,
     as_flag,
     as_float_input,
@@ -85,7 +86,7 @@ class _GridCoding(nn.Module):
 
 
 class RectangularCoarseCoding(_GridCoding):
-    """Sparse binary features from random hyper-rectangles (Sec. 3, Eq. 6/7; DESIGN D1, D2).
+    """Sparse binary features from random hyper-rectangles (Sec. 3, Eq. 6/7; D1, D2).
 
     Each of the ``n_features`` rectangles picks ``k`` sensitive dimensions (``k`` uniform in
     ``1..max_sensitive``) and on each an interval of whole grid cells, sized so that the expected
@@ -109,7 +110,8 @@ class RectangularCoarseCoding(_GridCoding):
         max_sensitive: the largest number of sensitive dimensions per rectangle
             (default ``min(d, 4)``).
         complement: add the complement features of Eq. 6/7.
-        seed: seed of the rectangles; ``None`` draws from torch's global generator.
+        seed: seed of the rectangles (an int in ``[0, 2**64 - 1]``, what torch's generators
+            take); ``None`` draws from torch's global generator.
 
     The rectangles (``lower``/``upper`` cell bounds, inclusive/exclusive) are buffers, so they
     travel in the ``state_dict``.
@@ -147,7 +149,7 @@ class RectangularCoarseCoding(_GridCoding):
         self.max_sensitive = as_int(min(dim, 4) if max_sensitive is None else max_sensitive,
                                     "max_sensitive", 1, dim)
         self.complement = as_flag(complement, "complement")
-        seed = as_seed(seed)
+        seed = as_seed(seed, maximum=TORCH_MAX_SEED)
         gen = torch.Generator().manual_seed(seed) if seed is not None else None
         lower, upper = self._draw_rectangles(gen)
         self.register_buffer("lower", lower)

@@ -4,7 +4,7 @@ The distribution is ``P(a) ∝ exp(scale · Σ_k g_k(a) v_k)`` where ``g_k`` are
 an action :class:`~rrcc_torch.coding.RectangularCoarseCoding` and ``v`` a per-state weight
 vector (for Eq. 8, ``v_k = (u_k - u_{T+k}) / (T_s T_a)`` with ``u = F(s)ᵀθ``; the complement
 features only add a constant). The joint grid is never enumerated on the sampling path
-(DESIGN D6): resampling axis ``n`` changes only the rectangles sensitive to ``n``, so a
+(D6): resampling axis ``n`` changes only the rectangles sensitive to ``n``, so a
 conditional costs O(rectangles touching ``n`` × cells on ``n``). For each rectangle the sampler
 keeps an *outside count*, the number of axes on which the current action lies outside it; the
 rectangle is active iff the count is 0, and moving one axis updates the counts incrementally.

@@ -27,13 +27,13 @@ class NGACLoss(LinearTDLoss):
     * ``loss_advantage``: its SGD step with lr ``alpha`` moves ``w`` so that ``Â`` moves by
       ``α (δ - Â)`` (step 4);
     * ``loss_actor = -Σ θ ⊙ w_new``, where ``w_new`` is ``w`` after that step: its SGD step with
-      lr ``alpha_p`` is ``θ ← θ + α_p w_new`` (step 5, with the *updated* ``w``, DESIGN D5).
+      lr ``alpha_p`` is ``θ ← θ + α_p w_new`` (step 5, with the *updated* ``w``, D5).
 
     So ``loss.make_optimizer(alpha_p)`` (plain SGD, lr ``alpha`` on the critic and ``w``,
     ``alpha_p`` on ``θ``) stepped on the sum of the ``loss_*`` entries is exactly Fig. 3.
     :meth:`step` does the same update in place without autograd, which is faster.
 
-    ``step_size="value"`` (default, DESIGN D4) reads ``α`` as a step in value space, as in tile
+    ``step_size="value"`` (default, D4) reads ``α`` as a step in value space, as in tile
     coding: each active critic weight moves by ``αδ``. ``step_size="literal"`` takes the
     gradient reading ``w ← w + α (δ - Â) ψ`` and ``V``'s weights by ``α δ F(s)/‖F(s)‖``, which is
     ``T_s`` (critic) and ``T_s T_a`` (advantage) times smaller.
@@ -76,7 +76,7 @@ class NGACLoss(LinearTDLoss):
         self.critic_weights = nn.Parameter(torch.full((2 * n_s,), as_real(v_init, "v_init")))
         self.advantage_weights = nn.Parameter(torch.zeros(2 * n_s, 2 * n_a))
         value_steps = step_size == "value"
-        # loss scales that make an SGD step of lr alpha the value-space step (DESIGN D4)
+        # loss scales that make an SGD step of lr alpha the value-space step (D4)
         self._critic_scale = float(n_s) if value_steps else 1.0
         self._advantage_scale = float(n_s * n_a) if value_steps else 1.0
 

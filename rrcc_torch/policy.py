@@ -17,7 +17,14 @@ from torch import nn
 from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
 
 from rrcc_torch import _kernels
-from rrcc_torch._checks import as_flag, as_float_input, as_int, as_real, as_seed
+from rrcc_torch._checks import (
+    TORCH_MAX_SEED,
+    as_flag,
+    as_float_input,
+    as_int,
+    as_real,
+    as_seed,
+)
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 
@@ -84,7 +91,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
     ``π(a|s) ∝ exp Θ(s, a)`` (Eq. 4) with ``Θ(s, a) = 1/(T_s T_a) Σ_jk F_j(s) G_k(a) θ_jk``
     (Eq. 8), ``F``/``G`` the complemented state/action codings (Eq. 6/7) and ``θ`` the dense
     ``[2T_s, 2T_a]`` parameter ``theta``. The action grid has ``cells`` cells per axis; the action
-    written is the chosen cell's centre inside the action bounds (DESIGN D8).
+    written is the chosen cell's centre inside the action bounds (D8).
 
     Sampling never enumerates the joint grid (D6): ``sweeps`` systematic Gibbs scans of Eq. 9
     from a uniformly random cell (or from the previous action with ``warm_start=True``).
@@ -142,7 +149,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         self.sampler = sampler
         self.warm_start = as_flag(warm_start, "warm_start")
         mode_starts = as_int(mode_starts, "mode_starts")
-        seed = as_seed(seed)
+        seed = as_seed(seed, maximum=TORCH_MAX_SEED)  # from_specs passes 3 * seed + 2
         n_s, n_a = state_coding.n_features, action_coding.n_features
         self.theta = nn.Parameter(torch.full((2 * n_s, 2 * n_a),
                                              as_real(theta_init, "theta_init")))
@@ -405,7 +412,7 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
     ``Q(s, a)`` has the form of Eq. 8 over the same codings, with ``theta`` as its weights
     (initialised so that ``Q = q_init`` everywhere). ``P(a) ∝ exp((Q(s, a) - offset(s)) /
     (T · width(s)))`` where offset and width are the mean and standard deviation of ``Q(s, ·)``
-    over ``n_width_actions`` uniformly drawn actions (DESIGN D7); ``width`` is floored at
+    over ``n_width_actions`` uniformly drawn actions (D7); ``width`` is floored at
     ``min_width``. Sampling uses the same Gibbs sampler (the offset cancels in Eq. 9).
 
     Example:

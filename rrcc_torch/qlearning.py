@@ -13,7 +13,7 @@ __all__ = ["QLearningLoss"]
 
 
 class QLearningLoss(LinearTDLoss):
-    """One-step Q-learning over the same coding and sampler as the actor-critic (DESIGN D7).
+    """One-step Q-learning over the same coding and sampler as the actor-critic (D7).
 
     ``Q(s, a)`` is the actor's Θ (Eq. 8 form, weights ``actor_network.theta``); the target is
     ``r + γ max_a' Q(s', a')`` (no bootstrap when terminated). The max is taken over the local
@@ -21,7 +21,7 @@ class QLearningLoss(LinearTDLoss):
     taken and ``n_max_starts`` uniformly drawn actions: the grid is never enumerated.
 
     ``loss_qvalue``, stepped by SGD with lr ``alpha`` (``loss.make_optimizer()``), moves
-    ``Q(s, a)`` by ``α (target - Q)`` (``step_size="value"``, DESIGN D4), i.e. each active weight
+    ``Q(s, a)`` by ``α (target - Q)`` (``step_size="value"``, D4), i.e. each active weight
     by ``α (target - Q)``; ``step_size="literal"`` is the plain gradient step, ``T_s T_a`` times
     smaller. :meth:`step` does the same in place without autograd.
 

@@ -39,8 +39,8 @@ def transition(policy, batch: int = 4) -> TensorDict:
     ({"max_sensitive": 1.5}, r"max_sensitive must be an int in \[1, 2\]"),
     ({"complement": "no"}, "complement must be True or False"),
     ({"activation": NAN}, "activation must be a finite number > 0 and < 1"),
-    ({"seed": 1.5}, r"seed must be an int in \[0, 2\*\*62\], got 1.5"),
-    ({"seed": -1}, r"seed must be an int in \[0, 2\*\*62\]"),
+    ({"seed": 1.5}, r"seed must be an int in \[0, 2\*\*64 - 1\], got 1.5"),
+    ({"seed": -1}, r"seed must be an int in \[0, 2\*\*64 - 1\]"),
 ])
 def test_coding_arguments_are_checked_not_truncated(bad, match) -> None:
     with pytest.raises(ValueError, match=match):
@@ -195,3 +195,16 @@ def test_the_numpy_transition_reads_what_the_plain_path_reads(cls, shape, monkey
     plain = loss.transition(td)
     for name, a, b in zip(fast._fields, fast, plain, strict=True):
         assert a.dtype == b.dtype and torch.equal(a, b), name
+
+
+def test_codings_and_policy_take_any_torch_seed_and_from_specs_any_documented_one() -> None:
+    RectangularCoarseCoding(**{**CODING, "seed": 2**64 - 1})
+    with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*64 - 1\]"):
+        RectangularCoarseCoding(**{**CODING, "seed": 2**64})
+    policy = GibbsBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(3,)),
+                                             Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+                                             seed=2**62)  # codings seeded 3 * 2**62 + k
+    assert policy(TensorDict({"observation": torch.rand(3)}, []))["action_cells"].shape == (2,)
+    with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*62\]"):
+        GibbsBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(3,)),
+                                        Bounded(-1.0, 1.0, shape=(2,)), seed=2**62 + 1)

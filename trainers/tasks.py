@@ -12,7 +12,7 @@ __all__ = ["TASKS", "Task", "get_task"]
 
 @dataclass(frozen=True)
 class Task:
-    """A named environment with the paper's grid resolution for it (DESIGN D9).
+    """A named environment with the paper's grid resolution for it (D9).
 
     Example:
         >>> from rrcc_torch.trainers import get_task
