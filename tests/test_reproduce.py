@@ -156,6 +156,17 @@ def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(
     assert f"| target-2-ngac-0.0005_seed3 | {sum(map(float, rows)) / 3:.3f} (300) |" in section
 
 
+def test_collecting_longer_runs_from_a_missing_folder_names_it_and_writes_nothing(tmp_path,
+                                                                                  capsys):
+    from rrcc_torch.trainers.longer import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--runs", str(tmp_path / "no-runs"), "--results", str(tmp_path / "results")])
+    assert exit_info.value.code == 2
+    assert f"no folder {tmp_path / 'no-runs'} of longer runs" in capsys.readouterr().err
+    assert not (tmp_path / "results").exists()
+
+
 def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_path):
     runs = tmp_path / "fig9" / "runs"
     _write_run(runs, "qlearning", 0, [1.0] * 10)

@@ -50,12 +50,17 @@ def test_corrupt_truncated_and_foreign_checkpoints_give_clear_errors(tmp_path):
     good = tmp_path / "run" / "checkpoint.pt"
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"\x00not a checkpoint" * 10)
-    with pytest.raises(CheckpointError, match="corrupt"):
+    with pytest.raises(CheckpointError, match="corrupt") as caught:
         load_checkpoint(corrupt)
+    assert "weights_only set to False" not in str(caught.value)  # torch's advice is not ours
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good.read_bytes()[:2000])
-    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+    with pytest.raises(CheckpointError, match="corrupt, truncated"):
         load_checkpoint(truncated)
+    text = tmp_path / "notes.txt"
+    text.write_text("not a checkpoint\n")
+    with pytest.raises(CheckpointError, match="not a readable rrcc checkpoint"):
+        load_checkpoint(text)
     with pytest.raises(CheckpointError, match="task 'target-2', not 'crawler-2'"):
         load_checkpoint(good, task="crawler-2")
     other = tmp_path / "other.pt"
@@ -199,13 +204,40 @@ def test_resume_refuses_changed_settings_and_a_shorter_run_but_extends_a_longer_
     assert torch.equal(longer.policy.theta, straight.policy.theta)
 
 
-def test_cli_resume_without_steps_keeps_the_runs_length(tmp_path):
+def test_cli_resume_without_steps_keeps_the_runs_length_and_checkpoint_interval(tmp_path):
     out = tmp_path / "cli"
     base = ["train", "--task", "target-2", "--window", "100", "--out", str(out), "--no-progress",
             "--logger", "none"]
-    cli_main(base + ["--steps", "200"])
+    cli_main(base + ["--steps", "200", "--checkpoint-every", "100"])
     cli_main(base + ["--resume"])  # the default 15,000 would be a different run; it keeps 200
+    config = load_checkpoint(out / "checkpoint.pt")["config"]
     assert load_checkpoint(out / "checkpoint.pt")["step"] == 200
+    assert config["checkpoint_every"] == 100  # not the default 10,000
+    cli_main(base + ["--resume", "--steps", "300", "--checkpoint-every", "50"])
+    assert load_checkpoint(out / "checkpoint.pt")["config"]["checkpoint_every"] == 50
+
+
+def test_cli_eval_seeds_the_random_baseline_too(capsys):
+    argv = ["eval", "crawler-1", "--steps", "200", "--seed", "7"]
+    cli_main(argv)
+    first = capsys.readouterr().out
+    cli_main(argv)
+    assert capsys.readouterr().out == first  # policy and uniform random both repeat
+    state = torch.get_rng_state()
+    from rrcc_torch.trainers.evaluate import average_reward
+    from rrcc_torch.trainers.tasks import get_task
+
+    env = get_task("target-2").env(0)
+    average_reward(env, None, 20, seed=3)
+    env.close()
+    assert torch.equal(torch.get_rng_state(), state)  # the global generator is left as it was
+
+
+def test_the_largest_documented_seed_trains(tmp_path):
+    result = train(task="target-2", steps=50, window=50, seed=2**62, out=tmp_path / "big")
+    assert result.config.seed == 2**62 and len(result.curve) == 1
+    with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*62\]"):
+        train(task="target-2", steps=50, window=50, seed=2**62 + 1)
 
 
 def test_cli_reproduce_fig11_draws_a_reach_of_the_shipped_arm_policy(tmp_path, capsys):

@@ -53,8 +53,10 @@ def load_checkpoint(path: str | Path, task: str | None = None, algo: str | None 
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # corrupt, truncated, or not a torch file at all
+        # torch's own text (chained, not repeated) suggests weights_only=False: never here
         raise CheckpointError(
-            f"{path} is not a readable rrcc checkpoint (corrupt or truncated file): {err}"
+            f"{path} is not a readable rrcc checkpoint: corrupt, truncated, or not a checkpoint "
+            f"(torch.load(weights_only=True) failed with {type(err).__name__})"
         ) from err
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an rrcc checkpoint (expected format {FORMAT!r})")

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from rrcc_torch._checks import MAX_SEED
-from rrcc_torch.trainers.online import ALGOS, LOGGERS, UPDATES
+from rrcc_torch.trainers.online import ALGOS, CHECKPOINT_EVERY, LOGGERS, UPDATES
 from rrcc_torch.trainers.reproduce import WINDOW, describe_lengths
 from rrcc_torch.trainers.tasks import TASKS
 
@@ -84,7 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--alpha-p", type=_positive_real, default=0.001,
                     help="the actor's step (NGAC)")
     tr.add_argument("--window", type=_positive, default=1000)
-    tr.add_argument("--checkpoint-every", type=_positive, default=10_000)
+    tr.add_argument("--checkpoint-every", type=_positive, default=None,
+                    help=f"steps between checkpoints (default {CHECKPOINT_EVERY}; with --resume, "
+                         "the run's own)")
     tr.add_argument("--update", choices=UPDATES, default="step")
     tr.add_argument("--out", type=Path, default=None, help="default: runs/<task>-<algo>-s<seed>")
     tr.add_argument("--resume", action="store_true", help="continue the run found in --out")
@@ -168,12 +170,15 @@ def _train(args: argparse.Namespace) -> None:
         raise UsageError("--logger tensorboard needs the tensorboard package: "
                          "pip install tensorboard (or use --logger csv)")
     out = args.out or Path("runs") / f"{args.task}-{args.algo}-s{args.seed}"
-    if args.steps is None:  # a resumed run keeps its length unless --steps says otherwise
-        args.steps = DEFAULT_STEPS
-        if args.resume and (out / "checkpoint.pt").is_file():
-            from rrcc_torch.trainers.checkpoint import load_checkpoint
+    saved = {}  # a resumed run keeps its length and checkpoint interval unless told otherwise
+    if args.resume and (out / "checkpoint.pt").is_file():
+        from rrcc_torch.trainers.checkpoint import load_checkpoint
 
-            args.steps = int(load_checkpoint(out / "checkpoint.pt")["config"]["steps"])
+        saved = load_checkpoint(out / "checkpoint.pt")["config"]
+    if args.steps is None:
+        args.steps = int(saved.get("steps", DEFAULT_STEPS))
+    if args.checkpoint_every is None:
+        args.checkpoint_every = int(saved.get("checkpoint_every", CHECKPOINT_EVERY))
     result = train(task=args.task, algo=args.algo, steps=args.steps, seed=args.seed,
                    alpha_p=args.alpha_p, window=args.window,
                    checkpoint_every=args.checkpoint_every, update=args.update, out=out,
@@ -195,7 +200,7 @@ def _eval(args: argparse.Namespace) -> None:
     trained = average_reward(env, policy, args.steps, greedy=args.greedy)
     env.close()
     env = task.env(args.seed)
-    random = average_reward(env, None, args.steps)
+    random = average_reward(env, None, args.steps, seed=args.seed)
     env.close()
     print(f"{task.name}: average reward per step over {args.steps} steps: policy {trained:.4f}, "
           f"uniform random {random:.4f}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
-from rrcc_torch._checks import as_int
+from rrcc_torch._checks import as_int, as_seed
 from rrcc_torch._threads import single_thread
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
@@ -51,8 +52,9 @@ def task_of(name: str) -> str:
 
 
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
-    """A shipped policy by task (``"crawler-4"``: the algorithm that trained best) or by
-    ``"<task>-<algo>"``.
+    """A shipped policy by task (``"crawler-2"``: the algorithm that trained best) or by
+    ``"<task>-<algo>"`` (``"crawler-2-ngac"``); :func:`pretrained_names` lists what ships
+    (not every task: crawler-4 has no policy that beats random by the margin).
 
     Example:
         >>> from rrcc_torch.trainers import load_pretrained, pretrained_names
@@ -76,12 +78,19 @@ def pretrained_manifest() -> dict:
 
 
 @single_thread()
-def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False) -> float:
+def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False,
+                   seed: int | None = None) -> float:
     """Average reward per decision step over ``steps`` steps (``policy=None``: uniform random);
-    ``steps`` must be an int >= 1."""
+    ``steps`` must be an int >= 1. ``seed`` seeds the draws of the uniform random policy
+    (TorchRL's ``RandomPolicy`` draws from torch's global generator, which is restored
+    afterwards); without it they continue the global generator."""
     steps = as_int(steps, "steps")
+    seed = as_seed(seed)
     policy = policy if policy is not None else RandomPolicy(env.action_spec)
     mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
-    with torch.no_grad(), set_exploration_type(mode):
+    own_draws = torch.random.fork_rng() if seed is not None else contextlib.nullcontext()
+    with own_draws, torch.no_grad(), set_exploration_type(mode):
+        if seed is not None:
+            torch.manual_seed(seed)
         rollout = env.rollout(steps, policy, break_when_any_done=False)
     return rollout["next", "reward"].sum().item() / steps

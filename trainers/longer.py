@@ -34,6 +34,10 @@ def _name(config: dict) -> str:
 def collect(runs: str | Path = "runs/long", results: str | Path = "results") -> list[Path]:
     """Copy the curve of every run folder under ``runs`` into ``results/long/`` and plot."""
     runs, target = Path(runs), Path(results) / "long"
+    if not runs.is_dir():
+        raise FileNotFoundError(
+            f"no folder {runs} of longer runs: train one there first (a copy of a sweep run's "
+            f"folder, then rrcc train ... --steps N --resume --out {runs}/NAME)")
     target.mkdir(parents=True, exist_ok=True)
     written = []
     for run in sorted(runs.iterdir()):
@@ -64,7 +68,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--runs", type=Path, default=Path("runs/long"))
     parser.add_argument("--results", type=Path, default=Path("results"))
     args = parser.parse_args(argv)
-    for path in collect(args.runs, args.results):
+    try:
+        written = collect(args.runs, args.results)
+    except FileNotFoundError as err:
+        parser.error(str(err))
+    for path in written:
         print(f"wrote {path}")
 
 

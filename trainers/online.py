@@ -57,6 +57,9 @@ class ResumeError(ValueError):
     """
 
 
+CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
+
+
 @dataclass
 class TrainConfig:
     """Everything that defines a run (saved in its checkpoints).
@@ -74,7 +77,7 @@ class TrainConfig:
     seed: int = 0
     alpha_p: float = 0.001  # the actor's step (Sec. 5.1: 0.001, 0.0005 or 0.00025)
     window: int = 1000  # decision steps per point of the learning curve (Fig. 7-14)
-    checkpoint_every: int = 10_000
+    checkpoint_every: int = CHECKPOINT_EVERY
     update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
 
     def check(self) -> None:

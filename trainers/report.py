@@ -1,5 +1,7 @@
-"""Write docs/results.md from the committed results: our figures beside the paper's statements,
-and each claim of DESIGN.md answered yes or no with the numbers.
+"""Write docs/results.md (and each figure's aggregate in results/) from the committed runs.
+
+The page puts our figures beside the paper's statements and answers each of the paper's claims
+(as the project's design notes list them) yes or no with the numbers.
 
 Run ``python -m rrcc_torch.trainers.report`` after a sweep; every number on the page comes from
 ``results/`` (and ``results/bench_selection.json`` for the sampling-cost claim).
@@ -296,7 +298,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         "",
         "## Claims",
         "",
-        "| claim (DESIGN.md) | reproduced? | numbers |",
+        "| claim (paper) | reproduced? | numbers |",
         "| --- | --- | --- |",
     ]
     claims = [
