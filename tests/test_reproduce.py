@@ -181,3 +181,8 @@ def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_
     text = write_report(tmp_path, tmp_path / "results.md", lengths=lengths).read_text()
     assert "No run has reached 10,000 steps yet (2 shorter run(s) are being extended)." in text
     assert not (tmp_path / "fig9.png").exists()
+    claims = {row.split(" | ")[0].lstrip("| "): row for row in text.splitlines()
+              if row.startswith("| ") and " | **" in row}
+    assert "fig9: 2 run(s) at fewer steps" in claims["NGAC wins with 3 legs (Fig. 9)"]
+    assert "fig9" not in claims["Q-learning wins with 1 leg (Fig. 7)"]  # only its own figure
+    assert "fig9: 2 run(s)" not in claims["NGAC wins with 8 links (Fig. 14)"]

@@ -301,25 +301,28 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         "| claim (paper) | reproduced? | numbers |",
         "| --- | --- | --- |",
     ]
-    claims = [
+    crawlers = ("fig7", "fig8", "fig9", "fig10")
+    claims = [  # (claim, (answer, numbers), the sweep figures it reads)
         ("random coding distinguishes nearby inputs better than a grid (Fig. 2)",
-         _fig2_claim(results)),
-        ("Q-learning wins with 1 leg (Fig. 7)", _wins(_load(results, "fig7"), False)),
-        ("NGAC wins with 3 legs (Fig. 9)", _wins(_load(results, "fig9"), True)),
-        ("NGAC wins with 4 legs (Fig. 10)", _wins(_load(results, "fig10"), True)),
-        ("NGAC wins with 8 links (Fig. 14)", _wins(_load(results, "fig14"), True)),
+         _fig2_claim(results), ()),
+        ("Q-learning wins with 1 leg (Fig. 7)", _wins(_load(results, "fig7"), False), ("fig7",)),
+        ("NGAC wins with 3 legs (Fig. 9)", _wins(_load(results, "fig9"), True), ("fig9",)),
+        ("NGAC wins with 4 legs (Fig. 10)", _wins(_load(results, "fig10"), True), ("fig10",)),
+        ("NGAC wins with 8 links (Fig. 14)", _wins(_load(results, "fig14"), True), ("fig14",)),
         ("NGAC improves with dimension while Q-learning does not (Fig. 7-10)",
-         _dimension_claim(results)),
-        ("NGAC's spread is larger", _spread_claim(results)),
+         _dimension_claim(results), crawlers),
+        ("NGAC's spread is larger", _spread_claim(results), tuple(FIGURES)),
         ("Gibbs sampling costs ≥ 10⁴ × less than flat selection at 8-D × 10 cells",
-         _selection_claim(results)),
+         _selection_claim(results), ()),
     ]
     extending = _extending(results, lengths)
-    for claim, (answer, detail) in claims:
-        if answer == "not run yet" and extending:
+    for claim, (answer, detail), figures in claims:
+        waiting = _extending(results, {f: lengths[f] for f in figures})
+        if answer == "not run yet" and waiting:
             answer = "in progress"
-            detail = (f"waits for runs of the full length ({extending}; "
-                      "see *Sweep status* below)")
+            detail = f"waits for runs of the full length ({waiting}; see *Sweep status* below)"
+        elif waiting:
+            detail += f"; still to come at the full length: {waiting}"
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
     lines += ["", *_status(results, lengths, extending), *_longer(results, link)]

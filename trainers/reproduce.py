@@ -27,14 +27,15 @@ FIGURES: dict[str, str] = {
     "fig7": "crawler-1", "fig8": "crawler-2", "fig9": "crawler-3", "fig10": "crawler-4",
     "fig13": "arm-4", "fig14": "arm-8",
 }
-# decision steps per run (see docs/results.md for why these lengths)
-DEFAULT_STEPS: dict[str, int] = {fig: 100_000 for fig in FIGURES}
-# the 3-legged crawler's learners leave their exploration phase only after ~100k steps (a run
-# extended to 300k rose from 0.05 to 1.8 cm/step between 100k and 170k, then flattened)
-DEFAULT_STEPS["fig9"] = 300_000
+# decision steps per run (docs/training.md, *Run length*, says why): 300k where single runs
+# extended past 100k took off or kept rising there and flattened by 200k-300k (crawler-2, -3,
+# arm-4; arm-8 still rising at 300k); 100k where the curves are flat by then (crawler-1) or
+# show no take-off even at 500k (crawler-4)
+DEFAULT_STEPS: dict[str, int] = {"fig7": 100_000, "fig8": 300_000, "fig9": 300_000,
+                                 "fig10": 100_000, "fig13": 300_000, "fig14": 300_000}
 def describe_lengths(lengths: dict[str, int] | None = None, sep: str = ",") -> str:
-    """Run lengths in words: the common one, then the others, e.g. "100,000 (300,000 for
-    fig9)" (``sep=""``: "100000 (300000 for fig9)")."""
+    """Run lengths in words: the common one, then the others, e.g. "300,000 (100,000 for
+    fig7, 100,000 for fig10)" (``sep=""``: the numbers without thousands separators)."""
     lengths = DEFAULT_STEPS if lengths is None else lengths
     values = list(lengths.values())
     common = max(set(values), key=values.count)
