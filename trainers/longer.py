@@ -1,4 +1,4 @@
-"""Runs trained past the sweep's length: does a curve still rise after 100,000 steps?
+"""Runs trained past 100,000 steps: where does a curve flatten, or does it still rise?
 
 The sweep stops every run at ``DEFAULT_STEPS``. A longer run is an ordinary ``rrcc train`` run
 (extending a finished sweep run with ``--resume`` and a larger ``--steps`` gives exactly the
@@ -51,7 +51,7 @@ def collect(runs: str | Path = "runs/long", results: str | Path = "results") -> 
         series = {name: ([r["step"] for r in rows], [r["avg_reward"] for r in rows],
                          [0.0] * len(rows)) for name, rows in curves.items()}
         plot_curves(series, Path(results) / "long.png",
-                    title="single runs trained past the sweep's 100,000 steps")
+                    title="single runs trained past 100,000 steps")
     return written
 
 

@@ -254,10 +254,11 @@ def _longer(results: Path, link: str) -> list[str]:
     marks = sorted({int(r["step"]) for rows in curves.values() for r in rows
                     if int(r["step"]) % length == 0})
     lines = ["## Longer runs", "",
-             "Single runs trained past the sweep's length (`python -m "
+             "Single runs trained past 100,000 steps, the sweep's first length (`python -m "
              "rrcc_torch.trainers.longer`: each is `rrcc train ... --steps N` with a sweep run's "
-             "settings, extended exactly from the sweep's checkpoint). Each cell: the run's "
-             "average over its 5 windows before that step.", "",
+             "settings, extended exactly from the sweep's 100,000-step checkpoint; they decided "
+             "the run lengths, docs/training.md *Run length*). Each cell: the run's average over "
+             "its 5 windows before that step.", "",
              f"![longer runs]({link}/long.png)", "",
              "| run | " + " | ".join(f"{m:,} steps" for m in marks) + " | last (at step) |",
              "| --- | " + " | ".join("---:" for _ in marks) + " | ---: |"]
