@@ -1,10 +1,10 @@
 """Decision steps per second of the PyBullet envs under a uniform random policy (issue 3).
 
-Usage: ``python benchmarks/bench_envs.py [--steps N] [--batch N ...] [--arm-costs]``. Runs on
-one core (torch threads = 1). For each variant it prints: decision steps/s through the TorchRL
-env (``step_and_maybe_reset`` with ``action_spec.rand()``), decision steps/s of the bare
-PyBullet core (numpy actions, no TensorDicts), mean substeps per decision step, and the mean
-reward.
+Usage: ``python benchmarks/bench_envs.py [--steps N] [--batch N ...] [--arm-costs]
+[--against REV]``. Runs on one core (torch threads = 1). For each variant it prints: decision
+steps/s through the TorchRL env (``step_and_maybe_reset`` with ``action_spec.rand()``),
+decision steps/s of the bare PyBullet core (numpy actions, no TensorDicts), mean substeps per
+decision step, and the mean reward.
 
 ``--batch N1 N2 ...`` adds the arms as ``ArmBatchEnv`` (``N`` arms per TorchRL step), decision
 steps/s counted over all arms. ``--arm-costs`` adds what one collision-checked substep of the
