@@ -87,7 +87,7 @@ def test_checkpoints_load_with_weights_only(tmp_path):
         (["train", "--steps", "0"], "must be >= 1, got 0"),
         (["reproduce", "fig7", "--workers", "-1"], "must be >= 1, got -1"),
         (["eval", "no-such-policy"], "neither a checkpoint file nor a pretrained name"),
-        (["eval", "crawler-4"], "no pretrained policy 'crawler-4'; shipped:"),
+        (["eval", "crawler-4-qlearning"], "no pretrained policy 'crawler-4-qlearning'; shipped:"),
         (["train", "--seed", "-1"], "must be an int in [0, 2**62], got -1"),
         (["train", "--seed", "0.5"], "invalid int value: '0.5'"),
         (["eval", "crawler-1", "--seed", "-1"], "must be an int in [0, 2**62], got -1"),

@@ -54,7 +54,7 @@ def task_of(name: str) -> str:
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
     """A shipped policy by task (``"crawler-2"``: the algorithm that trained best) or by
     ``"<task>-<algo>"`` (``"crawler-2-ngac"``); :func:`pretrained_names` lists what ships
-    (not every task: crawler-4 has no policy that beats random by the margin).
+    (NGAC for every paper task; no Q-learning policy trained better than NGAC's).
 
     Example:
         >>> from rrcc_torch.trainers import load_pretrained, pretrained_names

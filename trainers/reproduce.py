@@ -28,11 +28,12 @@ FIGURES: dict[str, str] = {
     "fig13": "arm-4", "fig14": "arm-8",
 }
 # decision steps per run (docs/training.md, *Run length*, says why): 300k where single runs
-# extended past 100k took off or kept rising there and flattened by 200k-300k (crawler-2, -3,
-# arm-4; arm-8 still rising at 300k); 100k where the curves are flat by then (crawler-1) or
-# show no take-off even at 500k (crawler-4)
-DEFAULT_STEPS: dict[str, int] = {"fig7": 100_000, "fig8": 300_000, "fig9": 300_000,
-                                 "fig10": 100_000, "fig13": 300_000, "fig14": 300_000}
+# extended past 100k took off there or kept rising and flattened by 200k-300k (crawler-2, -3,
+# -4, arm-4; arm-8 still rising at 300k); 100k for crawler-1, whose curves are flat by 60k
+DEFAULT_STEPS: dict[str, int] = {fig: 300_000 for fig in FIGURES}
+DEFAULT_STEPS["fig7"] = 100_000
+
+
 def describe_lengths(lengths: dict[str, int] | None = None, sep: str = ",") -> str:
     """Run lengths in words: the common one, then the others, e.g. "300,000 (100,000 for
     fig7, 100,000 for fig10)" (``sep=""``: the numbers without thousands separators)."""
