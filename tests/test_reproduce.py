@@ -186,3 +186,14 @@ def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_
     assert "fig9: 2 run(s) at fewer steps" in claims["NGAC wins with 3 legs (Fig. 9)"]
     assert "fig9" not in claims["Q-learning wins with 1 leg (Fig. 7)"]  # only its own figure
     assert "fig9: 2 run(s)" not in claims["NGAC wins with 8 links (Fig. 14)"]
+
+
+def test_a_win_judged_on_a_single_run_says_whose_run_is_single(tmp_path):
+    runs = tmp_path / "fig10" / "runs"
+    _write_run(runs, "ngac-0.001", 0, [2.0] * 5)
+    _write_run(runs, "ngac-0.001", 1, [1.0] * 5)
+    _write_run(runs, "qlearning", 0, [0.0] * 5)
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=_lengths(5)).read_text()
+    row = next(r for r in text.splitlines() if r.startswith("| NGAC wins with 4 legs"))
+    assert "**yes (tentative)**" in row
+    assert "one run of Q-learning, no spread yet" in row

@@ -86,7 +86,9 @@ def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
     gap = abs(ngac["final_mean"] - q["final_mean"])
     spread = max(ngac["final_std"], q["final_std"])
     if min(ngac["runs"], q["runs"]) < 2:
-        answer, clear = f"{answer} (tentative)", "one run each, no spread yet"
+        single = [who for who, e in (("NGAC", ngac), ("Q-learning", q)) if e["runs"] < 2]
+        answer = f"{answer} (tentative)"
+        clear = f"one run of {' and of '.join(single)}, no spread yet"
     else:
         clear = "gap larger than the std" if gap > spread else "gap within one std"
     detail = (f"best NGAC ({name}) {_fmt(ngac)} vs Q-learning {_fmt(q)} "
