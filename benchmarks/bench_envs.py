@@ -39,6 +39,7 @@ import torch
 
 from rrcc_torch.envs import ArmBatchEnv, ArmEnv, CrawlerEnv, arm_batch
 from rrcc_torch.envs import arm as arm_module
+from rrcc_torch.envs.crawler import CrawlerSim
 
 VARIANTS = [("crawler", 1), ("crawler", 2), ("crawler", 3), ("crawler", 4), ("arm", 4), ("arm", 8)]
 
@@ -62,18 +63,17 @@ def bench_env(kind: str, n: int, steps: int) -> tuple[float, float, float]:
     return steps / dt, sub / steps, rew / steps
 
 
-def bench_core(kind: str, n: int, steps: int) -> float:
-    env = CrawlerEnv(legs=n) if kind == "crawler" else ArmEnv(links=n)
-    sim = env.sim
-    rng = np.random.default_rng(0)
-    acts = rng.uniform(sim.low, sim.high, size=(steps, sim.low.size))
+def core_rate(sim_cls: type, n: int, steps: int) -> float:
+    """Decision steps/s of a bare PyBullet core ``sim_cls(n)`` (numpy actions, uniform random
+    targets, a reset after each goal)."""
+    sim = sim_cls(n)
+    acts = np.random.default_rng(0).uniform(sim.low, sim.high, size=(steps, sim.low.size))
     t0 = time.perf_counter()
     for a in acts:
-        _, info = sim.step(a)
-        if info.terminated:
+        if sim.step(a)[1].terminated:
             sim.reset()
     dt = time.perf_counter() - t0
-    env.close()
+    sim.close()
     return steps / dt
 
 
@@ -279,18 +279,6 @@ def trajectory(sim_cls: type, links: int, steps: int, seed: int) -> list[tuple]:
     return out
 
 
-def core_rate(sim_cls: type, links: int, steps: int) -> float:
-    sim = sim_cls(links)
-    acts = np.random.default_rng(0).uniform(sim.low, sim.high, size=(steps, links))
-    t0 = time.perf_counter()
-    for a in acts:
-        if sim.step(a)[1].terminated:
-            sim.reset()
-    dt = time.perf_counter() - t0
-    sim.close()
-    return steps / dt
-
-
 def against(rev: str, steps: int, rounds: int = 4) -> None:
     """The arm core against its version at ``rev``: same trajectories, then speed."""
     old = arm_sim_at(rev)
@@ -340,7 +328,8 @@ def main() -> None:
         print("| --- | ---: | ---: | ---: | ---: |")
     for kind, n in [] if args.only_extras else VARIANTS:
         rate, sub, rew = bench_env(kind, n, args.steps)
-        core = bench_core(kind, n, args.steps)
+        core = core_rate(CrawlerSim if kind == "crawler" else arm_module.ArmSim, n,
+                         args.steps)
         name = f"crawler, {n} leg{'s' if n > 1 else ''}" if kind == "crawler" else f"arm, {n} links"
         print(f"| {name} | {rate:,.0f} | {core:,.0f} | {sub:.1f} | {rew:+.4f} |")
     if args.batch:

@@ -13,6 +13,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from rrcc_torch._checks import as_real
+
 
 @dataclass
 class StepInfo:
@@ -69,12 +71,13 @@ def check_noise(init_noise: float, high: float = math.inf, bound: str = "") -> f
 
     ``bound`` says in the message what ``high`` is (e.g. "the bend limit").
     """
-    real = isinstance(init_noise, numbers.Real) and not isinstance(init_noise, bool)
-    noise = float(init_noise) if real else math.nan
-    if not (math.isfinite(noise) and 0.0 <= noise <= high):
+    try:  # as_real decides what a number is; this message also says what ``high`` is
+        return as_real(init_noise, "init_noise", at_least=0.0,
+                       at_most=None if math.isinf(high) else high)
+    except ValueError:
         upper = "" if math.isinf(high) else f" and <= {float(high)!r}{bound}"
-        raise ValueError(f"init_noise must be a finite number >= 0{upper}, got {init_noise!r}")
-    return noise
+        raise ValueError(f"init_noise must be a finite number >= 0{upper}, "
+                         f"got {init_noise!r}") from None
 
 
 def _optional_int(value: Any, minimum: int, wanted: str) -> int | None:

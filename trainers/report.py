@@ -13,7 +13,7 @@ import argparse
 import csv
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from rrcc_torch.trainers.longer import read_long
@@ -190,17 +190,22 @@ def _late_change(curve: list[tuple[float, float]]) -> float:
     return (sum(values[-LATE:]) - sum(values[-2 * LATE:-LATE])) / LATE
 
 
-def _extending(results: Path, lengths: Mapping[str, int]) -> str:
-    """Figures with finished runs shorter than the figure's length: "fig9: 17 runs"."""
-    parts = []
+def _short_runs(results: Path, lengths: Mapping[str, int]) -> dict[str, int]:
+    """Per figure, its finished runs shorter than the figure's length (being extended)."""
+    short = {}
     for figure, steps in lengths.items():
         folder = results / figure / "runs"
         if folder.is_dir():
-            short = sum(1 for path in folder.glob("*_seed*.csv")
-                        if last_step(path) < steps)
-            if short:
-                parts.append(f"{figure}: {short} run(s) at fewer steps")
-    return ", ".join(parts)
+            short[figure] = sum(1 for path in folder.glob("*_seed*.csv")
+                                if last_step(path) < steps)
+    return short
+
+
+def _extending(short: Mapping[str, int], figures: Iterable[str]) -> str:
+    """What :func:`_short_runs` found for ``figures``, in words: "fig9: 17 run(s) at fewer
+    steps"."""
+    return ", ".join(f"{figure}: {short[figure]} run(s) at fewer steps" for figure in figures
+                     if short.get(figure))
 
 
 def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[str]:
@@ -318,9 +323,10 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         ("Gibbs sampling costs ≥ 10⁴ × less than flat selection at 8-D × 10 cells",
          _selection_claim(results), ()),
     ]
-    extending = _extending(results, lengths)
+    short = _short_runs(results, lengths)  # read once, named per claim
+    extending = _extending(short, lengths)
     for claim, (answer, detail), figures in claims:
-        waiting = _extending(results, {f: lengths[f] for f in figures})
+        waiting = _extending(short, figures)
         if answer == "not run yet" and waiting:
             answer = "in progress"
             detail = f"waits for runs of the full length ({waiting}; see *Sweep status* below)"

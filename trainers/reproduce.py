@@ -36,7 +36,7 @@ DEFAULT_STEPS["fig7"] = 100_000
 
 def describe_lengths(lengths: dict[str, int] | None = None, sep: str = ",") -> str:
     """Run lengths in words: the common one, then the others, e.g. "300,000 (100,000 for
-    fig7, 100,000 for fig10)" (``sep=""``: the numbers without thousands separators)."""
+    fig7)" (``sep=""``: the numbers without thousands separators)."""
     lengths = DEFAULT_STEPS if lengths is None else lengths
     values = list(lengths.values())
     common = max(set(values), key=values.count)
