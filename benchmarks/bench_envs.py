@@ -20,6 +20,10 @@ per arm: ``N`` 8-link arms in one world around one obstacle ring (collision filt
 arms from touching each other), one ``performCollisionDetection`` per substep for all of them;
 it prints the cost per arm-substep of setting the poses and of the whole substep, and checks
 that every arm's contacts agree with a lone ``ArmSim``'s at the same poses.
+``--torchrl-floor N1 N2 ...`` measures what TorchRL's step machinery alone allows: the same
+``step_and_maybe_reset`` loop on the 8-link ``ArmEnv`` and on ``ArmBatchEnv`` with ``N`` arms,
+each beside a twin env with the same specs whose ``_step`` costs nothing (it returns a copy of a
+prebuilt output), in alternating rounds; decision steps/s counted over all arms.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
 
 from rrcc_torch.envs import ArmBatchEnv, ArmEnv, CrawlerEnv, arm_batch
 from rrcc_torch.envs import arm as arm_module
@@ -94,6 +100,67 @@ def bench_batch(links: int, num_envs: int, decisions: int) -> tuple[float, float
     dt = time.perf_counter() - t0
     env.close()
     return steps * num_envs / dt, sub / (steps * num_envs)
+
+
+class ZeroCostTwin(EnvBase):
+    """An env with ``env``'s specs whose reset and step return copies of a prebuilt output: what
+    a TorchRL step costs when the simulation costs nothing."""
+
+    def __init__(self, env: EnvBase) -> None:
+        super().__init__(device=env.device, batch_size=env.batch_size)
+        self.observation_spec = env.observation_spec.clone()
+        self.action_spec = env.action_spec.clone()
+        self.reward_spec = env.reward_spec.clone()
+        self.done_spec = env.done_spec.clone()
+        self._out = self.full_observation_spec.zero().update(self.full_done_spec.zero())
+        self._out["reward"] = self.full_reward_spec.zero()["reward"]
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        return self._out.exclude("reward").clone()
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self._out.clone()
+
+    def _set_seed(self, seed: int | None) -> None:
+        pass
+
+
+def loop_rate(env: EnvBase, decisions: int) -> float:
+    """Decision steps/s (over all of ``env``'s arms) of a ``step_and_maybe_reset`` loop with
+    ``action_spec.rand()``."""
+    td = env.reset()
+    for _ in range(10):  # warm-up
+        td["action"] = env.action_spec.rand()
+        _, td = env.step_and_maybe_reset(td)
+    arms = max(1, env.batch_size.numel())
+    steps = max(20, decisions // arms)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        td["action"] = env.action_spec.rand()
+        _, td = env.step_and_maybe_reset(td)
+    return steps * arms / (time.perf_counter() - t0)
+
+
+def torchrl_floor(sizes: list[int], decisions: int, links: int = 8, rounds: int = 4) -> None:
+    """The real arm env beside its zero-cost twin, per batch size, in alternating rounds."""
+    envs = [("ArmEnv", ArmEnv(links=links, seed=0))]
+    envs += [(f"ArmBatchEnv × {n}", ArmBatchEnv(links=links, num_envs=n, seed=0))
+             for n in sizes]
+    rates: dict[str, tuple[list[float], list[float]]] = {name: ([], []) for name, _ in envs}
+    twins = {name: ZeroCostTwin(env) for name, env in envs}
+    for _ in range(rounds):
+        for name, env in envs:
+            rates[name][0].append(loop_rate(env, decisions))
+            rates[name][1].append(loop_rate(twins[name], decisions))
+    print()
+    print(f"| {links}-link arm, decision steps/s | real env (median; range) "
+          "| same specs, zero-cost step (median; range) |")
+    print("| --- | ---: | ---: |")
+    for name, env in envs:
+        real, zero = rates[name]
+        print(f"| {name} | {np.median(real):,.0f} ({min(real):,.0f}–{max(real):,.0f}) "
+              f"| {np.median(zero):,.0f} ({min(zero):,.0f}–{max(zero):,.0f}) |")
+        env.close()
 
 
 def per_call_us(fn, n: int = 2000) -> float:
@@ -316,6 +383,8 @@ def main() -> None:
                     help="compare the arm core with envs/arm.py at this git revision")
     ap.add_argument("--shared-world", type=int, nargs="*", default=[],
                     help="arms per PyBullet world to measure (8 links)")
+    ap.add_argument("--torchrl-floor", type=int, nargs="*", default=None, metavar="N",
+                    help="the 8-link ArmEnv and ArmBatchEnv of N arms beside zero-cost twins")
     ap.add_argument("--only-extras", action="store_true",
                     help="skip the per-variant table (print only --batch/--arm-costs/...)")
     args = ap.parse_args()
@@ -345,6 +414,8 @@ def main() -> None:
         arm_costs()
     if args.shared_world:
         shared_world(args.shared_world)
+    if args.torchrl_floor is not None:
+        torchrl_floor(args.torchrl_floor, args.steps)
     if args.against:
         against(args.against, args.steps)
 
