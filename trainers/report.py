@@ -191,7 +191,7 @@ def _late_change(curve: list[tuple[float, float]]) -> float:
 
 
 def _short_runs(results: Path, lengths: Mapping[str, int]) -> dict[str, int]:
-    """Per figure, its finished runs shorter than the figure's length (being extended)."""
+    """Per figure, its finished runs shorter than the figure's length (still to reach it)."""
     short = {}
     for figure, steps in lengths.items():
         folder = results / figure / "runs"
@@ -241,7 +241,7 @@ def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[s
         "",
         f"Run length: {describe_lengths(dict(lengths))} decision steps per run; why: "
         "docs/training.md (*Run length*). A figure's table counts only runs of its length "
-        f"(shorter ones are being extended: {extending or 'none'}). "
+        f"(shorter ones, still to be extended or rerun: {extending or 'none'}). "
         f"*Late change* in the tables below is the mean curve's average over its last {LATE} "
         f"windows minus its average over the {LATE} before; curves whose late change exceeds "
         "their spread over runs (std at the end, 2+ runs) were still moving when training "
@@ -352,7 +352,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
             folder = results / figure / "runs"
             short = sum(1 for path in folder.glob("*_seed*.csv")) if folder.is_dir() else 0
             lines += [f"No run has reached {lengths[figure]:,} steps yet ({short} shorter "
-                      "run(s) are being extended)." if short else "Not run yet.", ""]
+                      "run(s) still to be extended or rerun)." if short else "Not run yet.", ""]
             continue
         lines += [f"![{figure}]({link}/{figure}.png)", "",
                   "| learner | runs | steps | end of training | whole-run mean "
