@@ -179,7 +179,8 @@ def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_
     assert "fig9: 1 run(s) at fewer steps" in text
     _write_run(runs, "qlearning", 0, [1.0] * 5)  # now no run has the figure's length
     text = write_report(tmp_path, tmp_path / "results.md", lengths=lengths).read_text()
-    assert "No run has reached 10,000 steps yet (2 shorter run(s) still to be extended or rerun)." in text
+    assert ("No run has reached 10,000 steps yet (2 shorter run(s) still to be extended or "
+            "rerun).") in text
     assert not (tmp_path / "fig9.png").exists()
     claims = {row.split(" | ")[0].lstrip("| "): row for row in text.splitlines()
               if row.startswith("| ") and " | **" in row}
