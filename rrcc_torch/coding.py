@@ -8,7 +8,9 @@ integer cell indices.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn
@@ -28,6 +30,23 @@ from rrcc_torch._checks import (
 __all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
 
 Bounds = float | Sequence[float] | torch.Tensor
+MAX_INT64 = 2**63 - 1  # the largest feature count whose indices fit a LongTensor
+
+
+def _entries(value: Any, name: str) -> int:
+    """Number of entries of a bound or cell count: a number or a 1-D sequence/tensor of numbers,
+    else ``ValueError`` naming ``name`` (a 2-D ``low`` is refused, not flattened)."""
+    try:
+        t = torch.as_tensor(value)
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise ValueError(f"{name} must be a number or a 1-D sequence of numbers, got "
+                         f"{value!r}") from err
+    if t.ndim > 1:
+        raise ValueError(f"{name} must be a number or a 1-D sequence of numbers, got shape "
+                         f"{tuple(t.shape)}")
+    if t.is_complex():
+        raise ValueError(f"{name} must hold real numbers, got {value!r}")
+    return t.numel()
 
 
 class _GridCoding(nn.Module):
@@ -39,7 +58,8 @@ class _GridCoding(nn.Module):
 
     def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor):
         super().__init__()
-        dim = max(torch.as_tensor(b).numel() for b in (low, high, cells))
+        dim = max(_entries(b, name) for b, name in ((low, "low"), (high, "high"),
+                                                    (cells, "cells")))
         if dim == 0:
             raise ValueError("low, high and cells must have at least one entry")
         low_t = per_dim(low, dim, "low", torch.float32)
@@ -51,10 +71,18 @@ class _GridCoding(nn.Module):
             raise ValueError("high must be greater than low on every dimension")
         if (cells_t < 1).any():
             raise ValueError("cells must be >= 1 on every dimension")
+        width = high_t - low_t
+        if not torch.isfinite(width).all():  # the scale would be 0: every input in one cell
+            raise ValueError(f"high - low overflows float32 on some dimension (got "
+                             f"{width.tolist()}); the input box must be narrower")
+        scale = cells_t / width  # cells per input unit
+        if not torch.isfinite(scale).all():
+            raise ValueError(f"cells / (high - low) overflows float32 on some dimension "
+                             f"(high - low = {width.tolist()}); the input box must be wider")
         self.register_buffer("low", low_t)
         self.register_buffer("high", high_t)
         self.register_buffer("cells", cells_t)
-        self.register_buffer("scale", cells_t / (high_t - low_t))  # cells per input unit
+        self.register_buffer("scale", scale)
         self._in_dim = dim  # a plain int: read on every call
 
     @property
@@ -197,8 +225,14 @@ class RectangularCoarseCoding(_GridCoding):
         """``[T, d]`` bool: which dimensions each rectangle is sensitive to."""
         return (self.lower > 0) | (self.upper < self.cells)
 
-    def active_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
-        """``f_j`` for inputs given as grid cells ``[*B, d]`` (long): ``[*B, T]`` bool."""
+    def active_from_cells(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
+        """``f_j`` for inputs given as grid cells ``[*B, d]`` (integer): ``[*B, T]`` bool.
+
+        Cells must lie on the grid (``0 <= cell < cells`` per axis), else ``ValueError``;
+        ``check=False`` skips that check for cells known to be valid.
+        """
+        if check:
+            cells = as_cell_input(cells, self.cells)
         if _kernels.AVAILABLE and cells.device.type == "cpu":
             return self._per_rectangle(_kernels.active_cells, cells, torch.bool)
         return self._active_from_cells_torch(cells)
@@ -216,7 +250,7 @@ class RectangularCoarseCoding(_GridCoding):
 
     def active(self, x: torch.Tensor) -> torch.Tensor:
         """``f_j(x)`` for all rectangles: ``[*B, T]`` bool."""
-        return self.active_from_cells(self.cell_index(x))
+        return self.active_from_cells(self.cell_index(x), check=False)  # on the grid
 
     def indices_from_active(self, active: torch.Tensor) -> torch.Tensor:
         """Active feature indices of Eq. 6/7 from the rectangle activity ``[*B, T]``."""
@@ -238,16 +272,25 @@ class RectangularCoarseCoding(_GridCoding):
         ok = _kernels.grid_indices(
             flat.numpy(), *_kernels.views(self, "low", "scale", "cells", "lower", "upper"),
             out.numpy())
-        if not ok:  # raises, naming NaN or inf (also a finite float64 beyond float32's range)
-            as_float_input(flat, self.in_dim)
-            raise ValueError("input contains NaN or inf")
+        if not ok:  # NaN or inf: raises, naming which
+            as_float_input(x, self.in_dim)
+            # finite, but a float64 beyond float32's range became inf in the cast: clamp it to
+            # the boundary cell as active() and dense() do
+            return self.indices_from_active(self.active(x))
         return out.reshape(*x.shape[:-1], self.n_features)
 
-    def indices_from_cells(self, cells: torch.Tensor) -> torch.Tensor:
-        """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``."""
+    def indices_from_cells(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
+        """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``
+        (integer), ``[*B, T]`` long.
+
+        Cells must lie on the grid (``0 <= cell < cells`` per axis), else ``ValueError``;
+        ``check=False`` skips that check for cells known to be valid.
+        """
+        if check:
+            cells = as_cell_input(cells, self.cells)
         if _kernels.AVAILABLE and cells.device.type == "cpu":
             return self._per_rectangle(_kernels.cell_indices, cells, torch.long)
-        return self.indices_from_active(self.active_from_cells(cells))
+        return self.indices_from_active(self.active_from_cells(cells, check=False))
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:
         """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32."""
@@ -282,6 +325,10 @@ class RegularGridCoding(_GridCoding):
 
     def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor):
         super().__init__(low, high, cells)
+        total = math.prod(self.cells.tolist())
+        if total > MAX_INT64:  # the cell indices (and out_features) would wrap in int64
+            raise ValueError(f"the grid has prod(cells) = {total} cells, more than a LongTensor "
+                             f"index holds (2**63 - 1); use fewer cells")
         strides = torch.ones_like(self.cells)
         for i in range(self.in_dim - 2, -1, -1):
             strides[i] = strides[i + 1] * self.cells[i + 1]
@@ -290,7 +337,10 @@ class RegularGridCoding(_GridCoding):
     @classmethod
     def with_features(cls, low: Bounds, high: Bounds, n_features: int, dim: int
                       ) -> RegularGridCoding:
-        """A grid of ``m**dim`` cells with ``m = round(n_features ** (1/dim))`` (at least 1)."""
+        """A grid of ``m**dim`` cells with ``m = round(n_features ** (1/dim))`` (at least 1);
+        ``n_features`` and ``dim`` must be ints >= 1."""
+        n_features = as_int(n_features, "n_features")
+        dim = as_int(dim, "dim")
         m = max(1, round(n_features ** (1.0 / dim)))
         return cls(per_dim(low, dim, "low", torch.float32),
                    per_dim(high, dim, "high", torch.float32), m)

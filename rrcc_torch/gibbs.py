@@ -12,10 +12,15 @@ rectangle is active iff the count is 0, and moving one axis updates the counts i
 
 from __future__ import annotations
 
+import math
+import numbers
+
+import numpy as np
 import torch
 from torch import nn
 
 from rrcc_torch import _kernels
+from rrcc_torch._checks import as_int, as_real
 from rrcc_torch._threads import single_thread
 from rrcc_torch.coding import RectangularCoarseCoding
 
@@ -23,6 +28,24 @@ __all__ = ["GibbsSampler"]
 
 BACKENDS = ("auto", "numba", "torch")
 _NO_NOISE = torch.zeros(0, 1, 1, 1)  # the compiled scan's noise argument when greedy
+_WEIGHT_DTYPES = (torch.float32, torch.float64)  # what both backends compute in
+
+
+def _all_finite(t: torch.Tensor) -> bool:
+    """Whether every entry of the real tensor ``t`` is finite: one float64 sum on CPU (finite
+    only if every entry is; NaN and inf propagate), ~1.5 µs for a few hundred entries against
+    ~8 µs for ``torch.isfinite(t).all()``; only a non-finite sum is looked at entry by entry
+    (a float64 sum of huge finite values can overflow)."""
+    if t.is_cpu and not t.requires_grad and t.dtype in _WEIGHT_DTYPES:
+        a = t.numpy()
+        return math.isfinite(a.sum(dtype=np.float64)) or bool(np.isfinite(a).all())
+    return bool(torch.isfinite(t).all())
+
+
+def _refuse_non_finite(t: torch.Tensor, name: str) -> None:
+    """``ValueError`` naming NaN or inf in ``t`` (called once ``_all_finite`` failed)."""
+    bad = "NaN" if bool(torch.isnan(t).any()) else "inf"
+    raise ValueError(f"{name} contains {bad} values; {name} must be finite")
 
 
 class GibbsSampler(nn.Module):
@@ -30,13 +53,16 @@ class GibbsSampler(nn.Module):
 
     Args:
         coding: the action coding whose grid (``coding.cells``) defines the discrete actions.
-        max_exact_cells: the largest joint grid the exact (flat) methods will enumerate.
+        max_exact_cells: the largest joint grid the exact (flat) methods will enumerate (an
+            int >= 0).
         backend: ``"numba"`` runs the scan as a compiled loop (fast at small batches),
             ``"torch"`` as batched tensor operations; ``"auto"`` picks numba when it imports.
             Both draw the same noise from the same generator and give the same samples.
 
-    All methods take a flat batch: ``v`` is ``[B, T]`` and ``scale`` is ``[B]``; actions are
-    cell indices ``[B, D]`` (long). Batched chains are independent.
+    The methods take any batch shape ``*B``: ``v`` is ``[*B, T]`` (float32 or float64, finite),
+    ``scale`` is ``[*B]``, a one-element tensor or a Python number (broadcast to every row);
+    actions are cell indices ``[*B, D]`` (long). Batched chains are independent. Bad input
+    (a wrong shape or dtype, NaN or inf weights, cells off the grid) raises ``ValueError``.
 
     Example:
         >>> import torch
@@ -60,6 +86,9 @@ class GibbsSampler(nn.Module):
     def __init__(self, coding: RectangularCoarseCoding, max_exact_cells: int = 100_000,
                  backend: str = "auto"):
         super().__init__()
+        if not isinstance(coding, RectangularCoarseCoding):
+            raise TypeError(f"coding must be a RectangularCoarseCoding, got "
+                            f"{type(coding).__name__}")
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
         if backend == "numba" and not _kernels.AVAILABLE:
@@ -68,7 +97,7 @@ class GibbsSampler(nn.Module):
             backend = "numba" if _kernels.AVAILABLE else "torch"
         self.backend = backend
         self.coding = coding
-        self.max_exact_cells = int(max_exact_cells)
+        self.max_exact_cells = as_int(max_exact_cells, "max_exact_cells", minimum=0)
         self._build_tables()
         # the tables derive from the coding's buffers: rebuild them after a state_dict load
         self.register_load_state_dict_post_hook(GibbsSampler._rebuild_after_load)
@@ -132,13 +161,14 @@ class GibbsSampler(nn.Module):
             return out
         return torch.minimum((u * self.coding.cells).long(), self.coding.cells - 1)
 
-    def active(self, cells: torch.Tensor) -> torch.Tensor:
-        """``g_k(a)`` for actions given as cells ``[*B, D]``: ``[*B, T]`` bool."""
-        return self.coding.active_from_cells(cells)
+    def active(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
+        """``g_k(a)`` for actions given as cells ``[*B, D]``: ``[*B, T]`` bool (``check=False``:
+        the cells are known to lie on the grid)."""
+        return self.coding.active_from_cells(cells, check=check)
 
-    def energy(self, v: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+    def energy(self, v: torch.Tensor, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
         """``Σ_k g_k(a) v_k`` for ``v [*B, T]`` and cells ``[*B, D]`` (or ``[*B, S, D]``)."""
-        g = self.active(cells).to(v.dtype)
+        g = self.active(cells, check).to(v.dtype)
         if g.ndim == v.ndim + 1:
             v = v.unsqueeze(-2)
         return (g * v).sum(-1)
@@ -156,29 +186,82 @@ class GibbsSampler(nn.Module):
         return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)  # + dummy
 
     # ------------------------------------------------------------------ the scan
-    def _check_weights(self, v: torch.Tensor, batch: int) -> torch.Tensor:
-        if v.shape != (batch, self.n_features):
-            raise ValueError(f"v must have shape [batch, T_a] = [{batch}, {self.n_features}], "
-                             f"got {tuple(v.shape)}")
-        return v
+    def _check_weights(self, v: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
+        """``v [*B, T]`` as a flat ``[B, T]`` view and its batch shape ``*B``; ``ValueError`` on
+        a non-tensor, a dtype other than float32/float64, a wrong last dimension, NaN or inf."""
+        if not isinstance(v, torch.Tensor):
+            raise ValueError(f"v must be a torch.Tensor, got {type(v).__name__}")
+        if v.dtype not in _WEIGHT_DTYPES:
+            raise ValueError(f"v has dtype {v.dtype}; float32 or float64 is needed (cast with "
+                             ".float())")
+        n_features = self.n_features
+        if v.ndim == 0 or v.shape[-1] != n_features:
+            expected = [*v.shape[:-1], n_features]
+            raise ValueError(f"v must have shape [batch, T_a] = {expected}, got "
+                             f"{tuple(v.shape)}")
+        flat = v if v.ndim == 2 else v.reshape(-1, n_features)
+        if not _all_finite(flat):
+            _refuse_non_finite(flat, "v")
+        return flat, v.shape[:-1]
+
+    @staticmethod
+    def _check_scale(scale: torch.Tensor | float, batch_shape: torch.Size, batch: int,
+                     dtype: torch.dtype) -> torch.Tensor:
+        """``scale`` ``[*B]``, one element or a Python number, as a flat ``[B]`` tensor of
+        ``dtype``; ``ValueError`` on anything else or on NaN or inf."""
+        if isinstance(scale, torch.Tensor):
+            if scale.dtype == torch.bool or scale.is_complex():
+                raise ValueError(f"scale must be a real tensor or number, got {scale.dtype}")
+        elif isinstance(scale, numbers.Real) and not isinstance(scale, bool):
+            scale = torch.tensor(as_real(scale, "scale"), dtype=dtype)  # rounded to dtype
+        else:
+            raise ValueError(f"scale must be a real tensor [*batch] or a number, got {scale!r}")
+        if scale.shape == batch_shape:
+            scale = scale if scale.ndim == 1 else scale.reshape(-1)
+        elif scale.ndim > 1 or scale.numel() != 1:
+            raise ValueError(f"scale must have shape {list(batch_shape)} (v's batch), [1] or [], "
+                             f"got {tuple(scale.shape)}")
+        scale = scale.to(dtype).expand(batch).contiguous()  # a scalar [1] broadcasts
+        if not _all_finite(scale):
+            _refuse_non_finite(scale, "scale")
+        return scale
 
     def _tables(self) -> tuple:
         """The compiled scan's tables: rectangles, per-axis bit sets, cells per axis."""
         lower, upper, cells = _kernels.views(self.coding, "lower", "upper", "cells")
         return (lower, upper, *_kernels.views(self, "inside_bits", "sensitive_bits"), cells)
 
-    def _check_cells(self, cells: torch.Tensor, name: str) -> torch.Tensor:
-        """Start cells as a contiguous int64 copy; they must lie on the grid (the compiled scan
-        reads its tables at them)."""
-        if cells.is_floating_point() or cells.shape[-1] != self.action_dim:
-            raise ValueError(f"{name} must be integer cells [..., {self.action_dim}], got "
+    def _check_cells(self, cells: torch.Tensor, name: str, batch_shape: torch.Size,
+                     per_row: bool = False) -> torch.Tensor:
+        """Start cells ``[*B, D]`` (``[*B, S, D]`` with ``per_row``) as a contiguous int64 copy
+        ``[B, D]`` (``[B, S, D]``); they must lie on the grid (the compiled scan reads its
+        tables at them)."""
+        if not isinstance(cells, torch.Tensor):
+            raise ValueError(f"{name} must be a torch.Tensor of integer cells, got "
+                             f"{type(cells).__name__}")
+        dim = self.action_dim
+        if cells.is_floating_point() or cells.is_complex() or cells.dtype == torch.bool or \
+                cells.ndim == 0 or cells.shape[-1] != dim:
+            raise ValueError(f"{name} must be integer cells {self._cells_shape(per_row)}, got "
                              f"{cells.dtype} {tuple(cells.shape)}")
+        lead = cells.shape[:-2] if per_row else cells.shape[:-1]
+        if (per_row and cells.ndim < 2) or lead != batch_shape:
+            raise ValueError(f"{name} must have shape {self._cells_shape(per_row)} with v's "
+                             f"batch {list(batch_shape)}, got {tuple(cells.shape)}")
+        if per_row and cells.shape[-2] == 0:
+            raise ValueError(f"{name} must hold at least one start per row, got "
+                             f"{tuple(cells.shape)}")
+        if len(batch_shape) != 1:  # [*B] flattened
+            cells = cells.reshape((-1, cells.shape[-2], dim) if per_row else (-1, dim))
         cells = cells.to(torch.long).contiguous().clone()
         if self.backend != "numba":  # the compiled scan checks the grid itself (_off_grid)
-            flat = cells.reshape(-1, self.action_dim)
+            flat = cells.reshape(-1, dim)
             if not bool(((flat >= 0) & (flat < self.coding.cells)).all()):
                 self._off_grid(name)
         return cells
+
+    def _cells_shape(self, per_row: bool) -> str:
+        return f"[*batch, {'S, ' if per_row else ''}{self.action_dim}]"
 
     def _off_grid(self, name: str) -> None:
         raise ValueError(f"{name} must lie on the grid: 0 <= cell < "
@@ -202,12 +285,11 @@ class GibbsSampler(nn.Module):
         sweeps: int,
         generator: torch.Generator | None,
         greedy: bool,
-        checked: bool = False,
     ) -> torch.Tensor:
+        """``sweeps`` scans of checked, flat input: ``v [B, T]`` (float32/float64), ``scale
+        [B]`` of ``v``'s dtype, a fresh copy of ``cells [B, D]`` on the grid (updated in place
+        and returned)."""
         batch, dim = cells.shape
-        v = self._check_weights(v, batch)
-        scale = scale.to(v.dtype).expand(batch).contiguous()  # a scalar [1] broadcasts
-        cells = cells.clone() if checked else self._check_cells(cells, "start")
         noise = None if greedy else self.gumbel_noise(sweeps, batch, generator)
         if self.backend == "numba":
             if not _kernels.scan(
@@ -226,7 +308,8 @@ class GibbsSampler(nn.Module):
                 outside_n = self.outside_table[n]
                 others = counts[:, feats] - outside_n[cells[:, n]]  # [B, M]
                 free = (others == 0).to(v.dtype) * v_axis[:, n]
-                logits = free @ self.inside_table[n].T + self.cell_mask[n]  # [B, N]
+                inside = self.inside_table[n].to(v.dtype)  # float32: itself, no copy
+                logits = free @ inside.T + self.cell_mask[n]  # [B, N]
                 if noise is not None:
                     logits = logits + noise[sweep, n]
                 new = logits.argmax(-1)
@@ -246,28 +329,44 @@ class GibbsSampler(nn.Module):
         start: torch.Tensor | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """Gibbs samples ``[B, D]`` after ``sweeps`` systematic scans (D6).
+        """Gibbs samples ``[*B, D]`` after ``sweeps`` (an int >= 1) systematic scans (D6).
 
-        One sweep resamples every axis once from its conditional (Eq. 9). ``start`` defaults to
-        uniformly random cells.
+        One sweep resamples every axis once from its conditional (Eq. 9). ``start`` (cells
+        ``[*B, D]`` on the grid) defaults to uniformly random cells.
         """
-        checked = start is None  # uniform cells lie on the grid
-        if start is None:
-            start = self.uniform_cells(v.shape[0], generator)
-        return self._scan(v, scale, start, sweeps, generator, greedy=False, checked=checked)
+        flat, batch_shape = self._check_weights(v)
+        scale = self._check_scale(scale, batch_shape, flat.shape[0], flat.dtype)
+        sweeps = as_int(sweeps, "sweeps")
+        if start is None:  # uniform cells lie on the grid; a fresh tensor, updated in place
+            cells = self.uniform_cells(flat.shape[0], generator)
+        else:
+            cells = self._check_cells(start, "start", batch_shape)
+        cells = self._scan(flat, scale, cells, sweeps, generator, greedy=False)
+        return cells if len(batch_shape) == 1 else cells.reshape(*batch_shape, self.action_dim)
 
     def ascend(
         self, v: torch.Tensor, starts: torch.Tensor, max_sweeps: int = 50
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Coordinate-wise ascent of ``Σ g v`` from several starts ``[B, S, D]``.
+        """Coordinate-wise ascent of ``Σ g v`` (``v [*B, T]``) from several starts ``[*B, S, D]``
+        (``S >= 1``).
 
         Each start moves one axis at a time to its conditional maximiser until a sweep changes
-        nothing (or ``max_sweeps``). Returns the best local maximiser per row ``[B, D]`` and its
-        energy ``[B]``.
+        nothing (or ``max_sweeps``, an int >= 1). Returns the best local maximiser per row
+        ``[*B, D]`` and its energy ``[*B]``.
         """
+        v, batch_shape = self._check_weights(v)
+        starts = self._check_cells(starts, "starts", batch_shape, per_row=True)
+        max_sweeps = as_int(max_sweeps, "max_sweeps")
+        cells, energy = self._ascend(v, starts, max_sweeps)
+        if len(batch_shape) != 1:  # [*B] restored
+            return cells.reshape(*batch_shape, self.action_dim), energy.reshape(batch_shape)
+        return cells, energy
+
+    def _ascend(self, v: torch.Tensor, starts: torch.Tensor, max_sweeps: int
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`ascend` of checked, flat input: ``v [B, T]``, a fresh copy of ``starts [B, S,
+        D]``."""
         batch, n_starts, dim = starts.shape
-        v = self._check_weights(v, batch)
-        starts = self._check_cells(starts, "starts")
         if self.backend == "numba":
             cells = torch.empty(batch, dim, dtype=torch.long)
             best = torch.empty(batch, dtype=torch.float64)
@@ -277,10 +376,9 @@ class GibbsSampler(nn.Module):
             return cells, best.to(v.dtype)
         flat_v = v.repeat_interleave(n_starts, dim=0)
         ones = torch.ones(batch * n_starts, dtype=v.dtype)
-        ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True,
-                          checked=True)  # checked above
+        ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True)
         ends = ends.reshape(batch, n_starts, dim)
-        energy = self.energy(v, ends)  # [B, S]
+        energy = self.energy(v, ends, check=False)  # [B, S], on the grid
         best = energy.argmax(-1)
         rows = torch.arange(batch)
         return ends[rows, best], energy[rows, best]
@@ -289,7 +387,7 @@ class GibbsSampler(nn.Module):
     def grid(self) -> torch.Tensor:
         """Every cell of the joint grid ``[C, D]`` (row-major), for grids up to
         ``max_exact_cells``."""
-        total = int(self.coding.cells.prod())
+        total = math.prod(self.coding.cells.tolist())  # Python ints: no int64 wrap
         if total > self.max_exact_cells:
             raise ValueError(
                 f"the joint action grid has {total} cells, more than max_exact_cells="
@@ -298,25 +396,40 @@ class GibbsSampler(nn.Module):
         axes = [torch.arange(int(n)) for n in self.coding.cells]
         return torch.cartesian_prod(*axes).reshape(total, self.action_dim)
 
-    def exact_logits(self, v: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-        """Unnormalised log-probabilities of every grid cell, ``[B, C]`` (Eq. 4)."""
-        if self._grid_features is None:
-            self._grid_features = self.active(self.grid()).to(torch.float32)  # [C, T], cached
-        return (v @ self._grid_features.to(v.dtype).T) * scale[:, None]
+    def _exact_logits(self, v: torch.Tensor, scale: torch.Tensor | float | None
+                      ) -> tuple[torch.Tensor, torch.Size]:
+        """Checked :meth:`exact_logits` as a flat ``[B, C]`` and the batch shape ``*B``
+        (``scale=None``: 1)."""
+        v, batch_shape = self._check_weights(v)
+        if scale is None:
+            scale = torch.ones(v.shape[0], dtype=v.dtype)
+        else:  # a tensor keeps its dtype (the product promotes), a number takes v's
+            dtype = scale.dtype if isinstance(scale, torch.Tensor) else v.dtype
+            scale = self._check_scale(scale, batch_shape, v.shape[0], dtype)
+        if self._grid_features is None:  # [C, T], cached
+            self._grid_features = self.active(self.grid(), check=False).to(torch.float32)
+        return (v @ self._grid_features.to(v.dtype).T) * scale[:, None], batch_shape
 
-    def exact_probs(self, v: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-        """The exact Boltzmann distribution over the flat grid, ``[B, C]`` (Eq. 4)."""
+    def exact_logits(self, v: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
+        """Unnormalised log-probabilities of every grid cell, ``[*B, C]`` (Eq. 4)."""
+        logits, batch_shape = self._exact_logits(v, scale)
+        return logits.reshape(*batch_shape, -1)
+
+    def exact_probs(self, v: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
+        """The exact Boltzmann distribution over the flat grid, ``[*B, C]`` (Eq. 4)."""
         return torch.softmax(self.exact_logits(v, scale), dim=-1)
 
     def exact_sample(
-        self, v: torch.Tensor, scale: torch.Tensor, generator: torch.Generator | None = None
+        self, v: torch.Tensor, scale: torch.Tensor | float,
+        generator: torch.Generator | None = None
     ) -> torch.Tensor:
-        """Exact samples ``[B, D]`` by flat enumeration (Eq. 4)."""
-        probs = self.exact_probs(v, scale)
+        """Exact samples ``[*B, D]`` by flat enumeration (Eq. 4)."""
+        logits, batch_shape = self._exact_logits(v, scale)
+        probs = torch.softmax(logits, dim=-1)
         flat = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
-        return self.grid()[flat]
+        return self.grid()[flat].reshape(*batch_shape, self.action_dim)
 
     def exact_mode(self, v: torch.Tensor) -> torch.Tensor:
-        """The most probable cell ``[B, D]`` by flat enumeration."""
-        flat = self.exact_logits(v, torch.ones(v.shape[0], dtype=v.dtype)).argmax(-1)
-        return self.grid()[flat]
+        """The most probable cell ``[*B, D]`` by flat enumeration."""
+        logits, batch_shape = self._exact_logits(v, None)
+        return self.grid()[logits.argmax(-1)].reshape(*batch_shape, self.action_dim)
