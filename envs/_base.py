@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import pybullet as p
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
@@ -34,7 +35,15 @@ class Sim(Protocol):
 
 
 def check_action(action: Any, dim: int, batch: tuple[int, ...] = ()) -> np.ndarray:
-    """Validate actions (shape ``[*batch, dim]``, floating dtype, finite); raise ``ValueError``."""
+    """Validate actions (shape ``[*batch, dim]``, floating dtype, finite); raise ``ValueError``.
+
+    ``None`` (what ``tensordict.get("action")`` gives when the entry is missing) is refused as a
+    missing action, not as an array of dtype object."""
+    if action is None:
+        raise ValueError(
+            'no action: the "action" entry is missing (a TorchRL env steps on a tensordict with '
+            f'td["action"] set to the target angles, shape {(*batch, dim)})'
+        )
     if isinstance(action, torch.Tensor):
         if action.is_floating_point():
             arr = action.detach().to("cpu", torch.float64).numpy()
@@ -89,6 +98,26 @@ def _optional_int(value: Any, minimum: int, wanted: str) -> int | None:
     if count is None or count < minimum:
         raise ValueError(f"{wanted}, got {value!r}")
     return count
+
+
+def check_image_size(width: Any, height: Any) -> tuple[int, int]:
+    """``(width, height)`` of a rendered image as ints >= 1 (Python or NumPy integers; a bool, a
+    float such as 32.5 or a string such as '32' is refused); ``ValueError`` naming the bad one.
+
+    Checked before PyBullet sees them: a negative size aborts the interpreter inside
+    ``getCameraImage`` and a zero one gives an empty image.
+    """
+    for name, value in (("width", width), ("height", height)):
+        count = whole(value)
+        if count is None or count < 1:
+            raise ValueError(f"{name} must be an int >= 1 (pixels), got {value!r}")
+    return int(width), int(height)
+
+
+def closed_error(name: str) -> RuntimeError:
+    """The error for stepping, resetting or rendering env ``name`` after ``close()``."""
+    return RuntimeError(f"{name} is closed (close() released its PyBullet client): make a new "
+                        "env to step, reset or render")
 
 
 def check_seed(seed: int | None) -> int | None:
@@ -196,7 +225,13 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
         """
         self._hold = True
 
+    def _closed(self) -> bool:
+        """Whether ``close()`` ran (or the sim's client is gone): PyBullet calls would fail."""
+        return self.__dict__.get("is_closed", False) or self.sim.client.id < 0
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        if self._closed():
+            raise closed_error(type(self).__name__)
         if self.__dict__.get("_hold", False):
             self._hold = False
             return TensorDict(self._pack(0, False, False, False), batch_size=(),
@@ -208,7 +243,12 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         targets = check_action(tensordict.get("action"), self._dim)
         targets = np.clip(targets, self.sim.low, self.sim.high)  # documented: clip to limits
-        reward, info = self.sim.step(targets)
+        try:
+            reward, info = self.sim.step(targets)
+        except p.error:  # checked here only: the open env's step pays nothing for it
+            if self._closed():
+                raise closed_error(type(self).__name__) from None
+            raise
         self._count += 1
         truncated = self.max_steps is not None and self._count >= self.max_steps
         out = self._pack(info.substeps, info.event, info.terminated, truncated)
@@ -222,8 +262,13 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
 
     # -- extras ---------------------------------------------------------------------------------
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:
-        """An ``rgb_array`` image ``uint8 [height, width, 3]`` (PyBullet TinyRenderer)."""
-        raise NotImplementedError
+        """An ``rgb_array`` image ``uint8 [height, width, 3]`` (PyBullet TinyRenderer);
+        ``width`` and ``height`` must be ints >= 1 (``ValueError``), the env open
+        (``RuntimeError`` once closed)."""
+        width, height = check_image_size(width, height)
+        if self._closed():
+            raise closed_error(type(self).__name__)
+        return self.sim.render(width, height)
 
     @property
     def client_id(self) -> int:

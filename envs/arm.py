@@ -34,10 +34,12 @@ from rrcc_torch._kernels import _jit
 from ._base import (
     BulletEnvBase,
     StepInfo,
+    check_image_size,
     check_max_steps,
     check_noise,
     check_seed,
     check_settings,
+    closed_error,
     whole,
 )
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
@@ -317,6 +319,11 @@ class ArmSim:
         self._drawn = True
 
     def render(self, width: int = 320, height: int = 320) -> np.ndarray:
+        """An RGB image ``uint8 [height, width, 3]`` from above; ``ValueError`` for a size that
+        is not an int >= 1, ``RuntimeError`` once closed."""
+        width, height = check_image_size(width, height)
+        if self.client.id < 0:
+            raise closed_error(type(self).__name__)
         if not self._drawn:
             self._draw_ring()
         return tiny_render(self.client.id, (0.0, 0.0, 0.0), 3.0, 0.0, -89.0, width, height)
@@ -412,4 +419,4 @@ class ArmEnv(BulletEnvBase):
         self.sim.reset_noisy(self._rng, self.init_noise)
 
     def render(self, width: int = 320, height: int = 320) -> np.ndarray:  # noqa: D102
-        return self.sim.render(width, height)
+        return super().render(width, height)

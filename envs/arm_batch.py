@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pybullet as p
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
@@ -18,8 +19,10 @@ from torchrl.envs import EnvBase
 from ._base import (
     ClosesOnCollection,
     check_action,
+    check_image_size,
     check_max_steps,
     check_seed,
+    closed_error,
     control_specs,
     whole,
 )
@@ -107,7 +110,14 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
             "done": col(terminated | truncated)[:, None],
         }
 
+    def _closed(self) -> bool:
+        """Whether ``close()`` ran (or an arm's client is gone): PyBullet calls would fail."""
+        return self.__dict__.get("is_closed", False) or any(
+            sim.client.id < 0 for sim in self.__dict__.get("sims", []))
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        if self._closed():
+            raise closed_error(type(self).__name__)
         mask = None if tensordict is None else tensordict.get("_reset", None)
         which = (range(self.num_envs) if mask is None
                  else np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
@@ -125,9 +135,15 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         reward = np.zeros(n, dtype=np.float32)
         substeps = np.zeros(n, dtype=np.int64)
         collision, terminated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        for i, sim in enumerate(self.sims):
-            reward[i], info = sim.step(targets[i])
-            substeps[i], collision[i], terminated[i] = info.substeps, info.event, info.terminated
+        try:
+            for i, sim in enumerate(self.sims):
+                reward[i], info = sim.step(targets[i])
+                substeps[i], collision[i], terminated[i] = (info.substeps, info.event,
+                                                            info.terminated)
+        except p.error:  # checked here only: the open env's step pays nothing for it
+            if self._closed():
+                raise closed_error(type(self).__name__) from None
+            raise
         self._count += 1
         truncated = (self._count >= self.max_steps if self.max_steps is not None
                      else np.zeros(n, dtype=bool))
@@ -144,7 +160,12 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
                       for i in range(self.num_envs)]
 
     def render(self, index: int = 0, width: int = 320, height: int = 320) -> np.ndarray:
-        """An ``rgb_array`` image of arm ``index`` (PyBullet TinyRenderer)."""
+        """An ``rgb_array`` image of arm ``index`` (PyBullet TinyRenderer); ``width`` and
+        ``height`` must be ints >= 1 (``ValueError``), the env open (``RuntimeError`` once
+        closed)."""
+        width, height = check_image_size(width, height)
+        if self._closed():
+            raise closed_error(type(self).__name__)
         return self.sims[index].render(width, height)
 
     def close(self, *, raise_if_closed: bool = True) -> None:

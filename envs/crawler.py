@@ -17,10 +17,12 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from ._base import (
     BulletEnvBase,
     StepInfo,
+    check_image_size,
     check_max_steps,
     check_noise,
     check_seed,
     check_settings,
+    closed_error,
     whole,
 )
 from ._bullet import BulletClient, load_plane, tiny_render, urdf_path
@@ -218,6 +220,11 @@ class CrawlerSim:
         return reward, StepInfo(substeps=n, event=event)
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        """An RGB image ``uint8 [height, width, 3]`` following the body; ``ValueError`` for a
+        size that is not an int >= 1, ``RuntimeError`` once closed."""
+        width, height = check_image_size(width, height)
+        if self.client.id < 0:
+            raise closed_error(type(self).__name__)
         x, z, _ = self.body_pose()
         return tiny_render(self.client.id, (x, 0.0, 0.05), 0.5, 15.0, -12.0, width, height)
 
@@ -296,5 +303,5 @@ class CrawlerEnv(BulletEnvBase):
         self.sim.reset_noisy(self._rng, self.init_noise)
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:  # noqa: D102
-        return self.sim.render(width, height)
+        return super().render(width, height)
 

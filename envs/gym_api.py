@@ -17,9 +17,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pybullet as p
 from gymnasium import spaces
 
-from ._base import check_action, check_seed
+from ._base import check_action, check_seed, closed_error
 from .arm import ArmLayout, ArmSim, check_arm_noise, check_layout, check_links
 from .crawler import CrawlerPhysics, CrawlerSim, check_crawler_noise, check_legs, check_physics
 
@@ -49,9 +50,15 @@ class _BulletGym(gym.Env):
     def _obs(self) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
+    def _check_open(self) -> None:
+        """``RuntimeError`` once ``close()`` released the sim's PyBullet client."""
+        if self.sim.client.id < 0:
+            raise closed_error(type(self).__name__)
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        self._check_open()
         super().reset(seed=check_seed(seed))
         self.sim.reset_noisy(self.np_random, self.init_noise)  # seeded by reset(seed=...)
         return self._obs(), {"substeps": 0, self.event_key: False}
@@ -61,12 +68,20 @@ class _BulletGym(gym.Env):
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         targets = check_action(action, self.action_space.shape[0])
         targets = np.clip(targets, self.sim.low, self.sim.high)
-        reward, info = self.sim.step(targets)
+        try:
+            reward, info = self.sim.step(targets)
+        except p.error:  # checked here only: the open env's step pays nothing for it
+            if self.sim.client.id < 0:
+                raise closed_error(type(self).__name__) from None
+            raise
         out = {"substeps": info.substeps, self.event_key: info.event}
         return self._obs(), float(reward), bool(info.terminated), False, out
 
     def render(self) -> np.ndarray | None:
-        return self.sim.render() if self.render_mode == "rgb_array" else None
+        if self.render_mode != "rgb_array":
+            return None
+        self._check_open()
+        return self.sim.render()
 
     def close(self) -> None:
         sim = self.__dict__.get("sim")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +14,7 @@ __all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "policy_state", "save
 
 FORMAT = "rrcc-checkpoint/1"
 _REQUIRED = ("format", "config", "step", "loss")
+_RUN = ("task", "algo", "seed")  # what a checkpoint's config must name to rebuild its agent
 
 
 class CheckpointError(ValueError):
@@ -63,6 +66,7 @@ def load_checkpoint(path: str | Path, task: str | None = None, algo: str | None 
     missing = [k for k in _REQUIRED if k not in payload]
     if missing:
         raise CheckpointError(f"{path} lacks the entries {missing}")
+    _check_contents(path, payload)
     config = payload["config"]
     for name, wanted in (("task", task), ("algo", algo)):
         if wanted is not None and config.get(name) != wanted:
@@ -70,6 +74,41 @@ def load_checkpoint(path: str | Path, task: str | None = None, algo: str | None 
                 f"{path} is a checkpoint for {name} {config.get(name)!r}, not {wanted!r}"
             )
     return payload
+
+
+def _check_contents(path: Path, payload: dict[str, Any]) -> None:
+    """``CheckpointError`` for a checkpoint whose entries have the wrong kind: a config that is
+    not a dict of a known task, algorithm and seed (or holds a setting ``TrainConfig.check``
+    refuses), a ``step`` that is not an int >= 0, or a ``loss`` that is not a state dict of
+    tensors. Cheap: no tensor is read."""
+    from rrcc_torch.trainers.online import TrainConfig  # online imports this module
+
+    config = payload["config"]
+    if not isinstance(config, Mapping):
+        raise CheckpointError(f"{path} has a config of type {type(config).__name__}, not a "
+                              "dict of the run's settings")
+    missing = [k for k in _RUN if k not in config]
+    if missing:
+        raise CheckpointError(f"{path} has a config without {missing}: it does not say which "
+                              "agent it holds")
+    names = [k for k in ("task", "algo", "update") if k in config and
+             not isinstance(config[k], str)]
+    if names:
+        raise CheckpointError(f"{path} has a config whose {names[0]} is {config[names[0]]!r}, "
+                              "not a name")
+    known = {f.name for f in fields(TrainConfig)}
+    try:  # the settings it has, checked as train() checks them (missing ones are defaults)
+        TrainConfig(**{k: v for k, v in config.items() if k in known}).check()
+    except (ValueError, TypeError) as err:
+        raise CheckpointError(f"{path} has a bad config: {err}") from None
+    step = payload["step"]
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise CheckpointError(f"{path} has step {step!r}, not an int >= 0")
+    loss = payload["loss"]
+    if not isinstance(loss, Mapping) or not all(
+            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in loss.items()):
+        raise CheckpointError(f"{path} has a loss of type {type(loss).__name__} that is not a "
+                              "state dict (names to tensors)")
 
 
 def policy_state(payload: dict[str, Any]) -> dict[str, torch.Tensor]:

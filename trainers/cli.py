@@ -2,7 +2,7 @@
 
     rrcc train [--task crawler-1] [--algo ngac] [--steps N] [--seed S] [--out DIR] [--resume]
     rrcc eval CHECKPOINT_OR_NAME [--steps 1000] [--seed S] [--greedy]
-    rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40]
+    rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40] [--seed S]
     rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2] [--results results]
 """
 
@@ -55,6 +55,36 @@ def _positive_real(text: str) -> float:
     return value
 
 
+def _not_a_folder_problem(path: Path) -> str | None:
+    """Why no folder can be written at ``path``: it, or a folder above it, is a file."""
+    for part in (path, *path.parents):
+        if part.exists() and not part.is_dir():
+            return f"{part} is a file, not a folder"
+    return None
+
+
+def _out_dir(text: str) -> Path:
+    """argparse type: a folder to write a run into (new, or an existing folder; not a file)."""
+    path = Path(text)
+    problem = _not_a_folder_problem(path)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
+    return path
+
+
+def _gif_path(text: str) -> Path:
+    """argparse type: a ``.gif`` file to write (checked before any frame is rendered)."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a .gif file to write")
+    if path.suffix.lower() != ".gif":
+        raise argparse.ArgumentTypeError(f"must be a file name ending in .gif, got {text!r}")
+    problem = _not_a_folder_problem(path.parent)
+    if problem:
+        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {problem}")
+    return path
+
+
 def _whole_windows(text: str) -> int:
     """argparse type: decision steps of a sweep run, a positive multiple of the curve's window."""
     value = _positive(text)
@@ -88,7 +118,8 @@ def _parser() -> argparse.ArgumentParser:
                     help=f"steps between checkpoints (default {CHECKPOINT_EVERY}; with --resume, "
                          "the run's own)")
     tr.add_argument("--update", choices=UPDATES, default="step")
-    tr.add_argument("--out", type=Path, default=None, help="default: runs/<task>-<algo>-s<seed>")
+    tr.add_argument("--out", type=_out_dir, default=None,
+                    help="a folder (default: runs/<task>-<algo>-s<seed>)")
     tr.add_argument("--resume", action="store_true", help="continue the run found in --out")
     tr.add_argument("--logger", choices=LOGGERS, default="csv")
     tr.add_argument("--no-progress", action="store_true")
@@ -96,14 +127,17 @@ def _parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="average reward of a trained policy against random")
     ev.add_argument("policy", help="a checkpoint file or a pretrained name")
     ev.add_argument("--steps", type=_positive, default=1000)
-    ev.add_argument("--seed", type=_seed, default=12345)
+    ev.add_argument("--seed", type=_seed, default=12345,
+                    help="seeds the env, the policy's own draws and the random baseline's, each "
+                         "from its own stream (rrcc_torch.trainers.evaluate.eval_seed)")
     ev.add_argument("--greedy", action="store_true", help="coordinate-ascent maximiser of Θ")
 
     rd = sub.add_parser("render", help="render a rollout of a trained policy to a GIF")
     rd.add_argument("policy", help="a checkpoint file or a pretrained name")
-    rd.add_argument("--gif", type=Path, required=True)
+    rd.add_argument("--gif", type=_gif_path, required=True, help="the .gif file to write")
     rd.add_argument("--steps", type=_positive, default=40)
-    rd.add_argument("--seed", type=_seed, default=0)
+    rd.add_argument("--seed", type=_seed, default=0,
+                    help="seeds the env and the policy's own draws (as rrcc eval does)")
 
     rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments "
                         "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed; fig11/12:"
@@ -170,6 +204,9 @@ def _train(args: argparse.Namespace) -> None:
         raise UsageError("--logger tensorboard needs the tensorboard package: "
                          "pip install tensorboard (or use --logger csv)")
     out = args.out or Path("runs") / f"{args.task}-{args.algo}-s{args.seed}"
+    problem = _not_a_folder_problem(out)  # --out was checked by argparse, the default not yet
+    if problem:
+        raise UsageError(problem)
     saved = {}  # a resumed run keeps its length and checkpoint interval unless told otherwise
     if args.resume and (out / "checkpoint.pt").is_file():
         from rrcc_torch.trainers.checkpoint import load_checkpoint
@@ -193,9 +230,10 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _eval(args: argparse.Namespace) -> None:
-    from rrcc_torch.trainers.evaluate import average_reward
+    from rrcc_torch.trainers.evaluate import POLICY_STREAM, average_reward, eval_seed
 
     policy, task = _policy_and_task(args.policy)
+    policy.generator.manual_seed(eval_seed(args.seed, POLICY_STREAM))  # not the checkpoint's
     env = task.env(args.seed)
     trained = average_reward(env, policy, args.steps, greedy=args.greedy)
     env.close()
@@ -210,7 +248,10 @@ def _render(args: argparse.Namespace) -> None:
     import torch
     from PIL import Image
 
+    from rrcc_torch.trainers.evaluate import POLICY_STREAM, eval_seed
+
     policy, task = _policy_and_task(args.policy, render=True)
+    policy.generator.manual_seed(eval_seed(args.seed, POLICY_STREAM))  # as rrcc eval does
     env = task.env(args.seed)
     frames = [env.render()]
     td = env.reset()

@@ -12,8 +12,10 @@ same physical state), then the collector starts from that state.
 from __future__ import annotations
 
 import csv
+import math
+import numbers
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -25,9 +27,9 @@ from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
-from rrcc_torch._checks import as_int, as_real, as_seed
+from rrcc_torch._checks import as_flag, as_int, as_real, as_seed
 from rrcc_torch._threads import single_thread
-from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
+from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.tasks import Task, get_task
 
 __all__ = ["ALGOS", "LOGGERS", "ResumeError", "TrainConfig", "TrainResult", "has_tensorboard",
@@ -190,6 +192,56 @@ def _replay(env: EnvBase, policy: GibbsBoltzmannPolicy, cells: torch.Tensor) -> 
     env.hold_next_reset()  # the collector's first reset returns this state
 
 
+_RESUME = ("seconds", "rng", "actions")  # what a resume needs beyond what load_checkpoint checks
+
+
+def _check_resumable(path: Path, state: dict[str, Any], policy: GibbsBoltzmannPolicy) -> None:
+    """``CheckpointError`` unless ``state`` holds what a resume replays and restores: the
+    elapsed ``seconds``, RNG states that generators take, the ``step`` action cells taken so far
+    (integers on the policy's grid) and, if present, the open window's sums.
+
+    Cheap beside ``torch.load``: one pass of min and max over the logged cells (per axis only
+    where the largest cell is off the smallest axis).
+    """
+    missing = [k for k in _RESUME if k not in state]
+    if missing:
+        raise CheckpointError(f"{path} lacks the entries {missing} that a resume needs (a "
+                              "pretrained policy file holds only the policy: train into another "
+                              "--out)")
+    seconds = state["seconds"]
+    if (isinstance(seconds, bool) or not isinstance(seconds, numbers.Real)
+            or not math.isfinite(seconds) or seconds < 0):
+        raise CheckpointError(f"{path} has seconds {seconds!r}, not a finite number >= 0")
+    rng = state["rng"]
+    if not isinstance(rng, Mapping) or not {"torch", "policy"} <= set(rng):
+        raise CheckpointError(f"{path} has no 'torch' and 'policy' RNG states under 'rng'")
+    for name in ("torch", "policy"):
+        try:  # a scratch CPU generator takes exactly what torch's and the policy's take
+            torch.Generator().set_state(rng[name])
+        except (TypeError, RuntimeError, ValueError) as err:
+            raise CheckpointError(f"{path} has a bad {name!r} RNG state: {err}") from None
+    window = state.get("window", {})
+    if not isinstance(window, Mapping) or not all(
+            k in ("reward", "td_error") and isinstance(v, numbers.Real)
+            and not isinstance(v, bool) for k, v in window.items()):
+        raise CheckpointError(f"{path} has a window {window!r} that is not a dict of the "
+                              "open window's 'reward' and 'td_error' sums")
+    cells, step = state["actions"], state["step"]
+    shape = (step, policy.action_dim)
+    if (not isinstance(cells, torch.Tensor) or cells.is_floating_point()
+            or cells.is_complex() or cells.dtype == torch.bool or tuple(cells.shape) != shape):
+        got = (f"{cells.dtype} {tuple(cells.shape)}" if isinstance(cells, torch.Tensor)
+               else type(cells).__name__)
+        raise CheckpointError(f"{path} has actions {got}, not the integer cells {shape} of its "
+                              f"{step} steps (truncated or damaged)")
+    n_cells = policy.action_coding.cells
+    flat = cells.numpy()  # NumPy's integer min/max: ~50x faster than torch's on int16
+    low, high = (int(flat.min()), int(flat.max())) if step else (0, 0)
+    if low < 0 or (high >= int(n_cells.min()) and bool((cells >= n_cells).any())):
+        raise CheckpointError(f"{path} has actions off the grid of {n_cells.tolist()} cells per "
+                              "axis: a replay would not retrace the run")
+
+
 def read_curve(path: Path) -> list[dict[str, float]]:
     """The rows of a ``curve.csv`` as floats (``CURVE_FIELDS``); ``[]`` if the file is missing."""
     if not path.is_file():
@@ -234,7 +286,10 @@ def train(
     finished run can be extended). ``stop_after``
     ends this call after that many steps of this call, as an interruption would (tests). The
     run uses one intra-op thread (its tensors are small) and restores the caller's setting.
-    Bad settings (see :meth:`TrainConfig.check`) raise before any env is built.
+    Bad settings (see :meth:`TrainConfig.check`) raise before any env is built, as do a
+    ``resume`` or ``progress`` that is not True or False, an ``on_window`` that is not callable
+    (or None) and a ``stop_after`` that is not an int >= 1 (or None). A checkpoint that cannot
+    be resumed (damaged, truncated, a shipped pretrained file) raises ``CheckpointError``.
 
     Example:
         >>> from rrcc_torch.trainers import train
@@ -244,6 +299,12 @@ def train(
     """
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
+    resume, progress = as_flag(resume, "resume"), as_flag(progress, "progress")
+    if on_window is not None and not callable(on_window):
+        raise ValueError(f"on_window must be a callable taking each window's row, or None, got "
+                         f"{on_window!r}")
+    if stop_after is not None:
+        stop_after = as_int(stop_after, "stop_after")
     if resume and out is None:
         raise ValueError("resume needs out=<the run's folder> (the checkpoint.pt to continue); "
                          "without out= there is nothing to resume")
@@ -267,6 +328,7 @@ def train(
 
     if resume and ckpt_path is not None and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
+        _check_resumable(ckpt_path, state, policy)
         saved = state["config"]
         changed = [f"{key} {saved.get(key)!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
                    if saved.get(key) != getattr(config, key)]
@@ -276,9 +338,13 @@ def train(
         if int(state["step"]) > config.steps:
             raise ResumeError(f"{ckpt_path} is already at step {int(state['step'])}, past "
                              f"steps={config.steps}; resume with steps >= {int(state['step'])}")
-        loss.load_state_dict(state["loss"])
-        if optimizer is not None and state.get("optimizer") is not None:
-            optimizer.load_state_dict(state["optimizer"])
+        try:
+            loss.load_state_dict(state["loss"])
+            if optimizer is not None and state.get("optimizer") is not None:
+                optimizer.load_state_dict(state["optimizer"])
+        except (RuntimeError, ValueError, KeyError, TypeError) as err:
+            raise CheckpointError(f"{ckpt_path} does not fit the {config.task} {config.algo} "
+                                  f"learner: {err}") from err
         rng_states = state["rng"]
         step, elapsed = int(state["step"]), float(state["seconds"])
         actions[:step] = state["actions"][:step]
