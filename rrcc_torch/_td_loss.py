@@ -40,8 +40,8 @@ class Transition(NamedTuple):
                               self.action_idx.contiguous().numpy(),
                               coef.to(target.dtype).contiguous().numpy(), target.detach().numpy())
             return target
-        f = _indicator(self.state_idx, target.shape[0])
-        g = _indicator(self.action_idx, target.shape[1])
+        f = _indicator(self.state_idx, target.shape[0], target.dtype)
+        g = _indicator(self.action_idx, target.shape[1], target.dtype)
         if inplace:
             return target.addmm_((f * coef[:, None]).T, g)
         return torch.addmm(target, (f * coef[:, None]).T, g)
@@ -75,9 +75,16 @@ def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tens
     return value.reshape(batch)
 
 
-def _indicator(idx: torch.Tensor, size: int) -> torch.Tensor:
+def _indicator(idx: torch.Tensor, size: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """Dense 0/1 rows ``[B, size]`` with ones at ``idx [B, T]``."""
-    return torch.zeros(idx.shape[0], size).scatter_(1, idx, 1.0)
+    return torch.zeros(idx.shape[0], size, dtype=dtype).scatter_(1, idx, 1.0)
+
+
+def check_finite_update(td_error: float) -> None:
+    """``ValueError`` when an update's (mean) TD error is NaN or inf: the weights diverged."""
+    if not math.isfinite(td_error):
+        raise ValueError(f"the update diverged: its TD error is {td_error} (the weights hold NaN "
+                         "or inf; a smaller step size alpha/alpha_p keeps them finite)")
 
 
 class LinearTDLoss(LossModule):
@@ -113,6 +120,9 @@ class LinearTDLoss(LossModule):
     def __init__(self, actor_network: GibbsBoltzmannPolicy, *, gamma: float, alpha: float,
                  step_size: str):
         super().__init__()
+        if not isinstance(actor_network, GibbsBoltzmannPolicy):
+            raise TypeError(f"actor_network must be a GibbsBoltzmannPolicy (or a subclass such "
+                            f"as QBoltzmannPolicy), got {type(actor_network).__name__}")
         if step_size not in STEP_SIZES:
             raise ValueError(f"unknown step_size {step_size!r}; choose one of {STEP_SIZES}")
         self.actor_network = actor_network
@@ -189,6 +199,11 @@ class LinearTDLoss(LossModule):
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         self._set_in_keys()
+
+    def make_value_estimator(self, value_type=None, **hyperparams) -> None:
+        raise NotImplementedError(
+            f"{type(self).__name__} computes its own one-step TD target from its linear "
+            "weights (the paper's online update); it takes no TorchRL value estimator")
 
     def transition(self, tensordict: TensorDictBase) -> Transition:
         """Read and check one batch of transitions."""

@@ -8,7 +8,7 @@ from torch import nn
 
 from rrcc_torch import _kernels
 from rrcc_torch._checks import as_real
-from rrcc_torch._td_loss import LinearTDLoss, Transition
+from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
 __all__ = ["NGACLoss"]
@@ -158,11 +158,13 @@ class NGACLoss(LinearTDLoss):
                 self.gamma, self.alpha * self._critic_scale / n_s,
                 self.alpha * self._advantage_scale / (n_s * n_a), float(alpha_p), diag.numpy(),
             )
+            check_finite_update(float(diag[:, 0].sum()))
             td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
             return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
                               batch_size=[])
         value, target, adv = self._terms(tr)
         td_error = target - value
+        check_finite_update(float(td_error.sum()))
         critic_step = self.alpha * self._critic_scale / n_s * td_error / batch
         self.critic_weights.index_put_(
             (tr.state_idx.flatten(),), critic_step.repeat_interleave(n_s), accumulate=True

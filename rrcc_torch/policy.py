@@ -7,14 +7,16 @@ exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning bas
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
 from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Binary, Bounded, Categorical, Composite, TensorSpec
+from torchrl.data import Binary, Bounded, Categorical, Composite, MultiCategorical, TensorSpec
 
 from rrcc_torch import _kernels
 from rrcc_torch._checks import (
@@ -28,26 +30,45 @@ from rrcc_torch._checks import (
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 
-__all__ = ["GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
+__all__ = ["BOOKKEEPING_KEYS", "GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
 
 SAMPLERS = ("gibbs", "exact")
 
 
-def _leaf_bounds(key: NestedKey, spec: TensorSpec, cells: int
+# entries that TorchRL's transforms add to an observation spec (StepCounter, InitTracker,
+# RewardSum): bookkeeping, not state, so the default keys leave them out
+BOOKKEEPING_KEYS = ("step_count", "is_init", "episode_reward")
+
+
+def _element(key: NestedKey, values: torch.Tensor, batch: torch.Size, n: int) -> torch.Tensor:
+    """One batch element's ``n`` values of a spec tensor ``[*batch, *shape]``; ``ValueError``
+    if the elements of the batch differ (one policy serves them all)."""
+    rows = values.reshape(-1, n)
+    if rows.shape[0] > 1 and not bool((rows == rows[:1]).all()):
+        raise ValueError(f"{key!r}: its bounds differ across the spec's batch {tuple(batch)}; "
+                         "build the policy from one env's specs")
+    return rows[0]
+
+
+def _leaf_bounds(key: NestedKey, spec: TensorSpec, cells: int, batch: torch.Size
                  ) -> tuple[list[float], list[float], list[int]]:
-    n = int(torch.Size(spec.shape).numel())
+    n = int(torch.Size(spec.shape[len(batch):]).numel())  # one element of the batch
     if isinstance(spec, Binary):  # 0/1 entries: two cells
         return [-0.5] * n, [1.5] * n, [2] * n
+    if isinstance(spec, MultiCategorical):  # integer entries 0..k_i-1: one cell each
+        ks = _element(key, spec.nvec.expand(spec.shape), batch, n).tolist()
+        return [-0.5] * n, [k - 0.5 for k in ks], ks
     if isinstance(spec, Categorical):  # integer entries 0..k-1: one cell each
         k = int(spec.space.n)
         return [-0.5] * n, [k - 0.5] * n, [k] * n
     if isinstance(spec, Bounded):
-        low = spec.space.low.flatten().float().tolist()
-        high = spec.space.high.flatten().float().tolist()
+        low = _element(key, spec.space.low, batch, n).float().tolist()
+        high = _element(key, spec.space.high, batch, n).float().tolist()
         return low, high, [cells] * n
     raise ValueError(
         f"observation entry {key!r} has spec {type(spec).__name__}; the coarse coding needs "
-        f"a bounded box: use Bounded, Binary or Categorical specs"
+        f"a bounded box: use Bounded, Binary or Categorical specs, or leave the entry out "
+        f"with observation_keys="
     )
 
 
@@ -57,17 +78,23 @@ def bounds_from_spec(
     """Keys, per-dimension ``low``/``high`` and ``cells`` of a (Composite) observation spec.
 
     The entries named by ``keys`` (default: every leaf of a ``Composite`` in its key order,
-    except those under ``"info"``, which hold per-step diagnostics rather than state; the key
+    except those under ``"info"``, which hold per-step diagnostics rather than state, and the
+    bookkeeping entries of TorchRL's transforms, :data:`BOOKKEEPING_KEYS`; the key
     ``"observation"`` for a plain spec) are flattened and concatenated in that order.
     ``Bounded`` entries get ``cells`` cells per dimension; ``Binary`` entries 2 cells;
-    ``Categorical`` entries one cell per category.
+    ``Categorical`` and ``MultiCategorical`` entries one cell per category. A ``Composite``'s
+    own shape is a batch (a batched env's spec): the bounds are one element's (they must agree
+    across the batch); a plain spec is one element's.
     """
     if not isinstance(spec, Composite):
         leaves = {"observation": spec}
+        batch = torch.Size()
     else:
+        batch = spec.shape
         if keys is None:
             keys = [k for k in spec.keys(True, True)
-                    if not (isinstance(k, tuple) and k[0] == "info")]
+                    if not (isinstance(k, tuple) and k[0] == "info")
+                    and k not in BOOKKEEPING_KEYS]
         leaves = {}
         for k in keys:
             if k not in spec.keys(True, True):
@@ -78,7 +105,7 @@ def bounds_from_spec(
     high: list[float] = []
     n_cells: list[int] = []
     for k, leaf in leaves.items():
-        lo, hi, c = _leaf_bounds(k, leaf, cells)
+        lo, hi, c = _leaf_bounds(k, leaf, cells, batch)
         low += lo
         high += hi
         n_cells += c
@@ -102,7 +129,19 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
 
     It reads the ``in_keys`` (concatenated along the last dimension, in order) and writes
     ``out_keys``: the action and the per-axis cell indices (``"action_cells"``, long).
-    Batched observations ``[*B, d]`` run independent chains.
+    Batched observations ``[*B, d]`` run independent chains; an empty batch writes empty
+    outputs. ``action_dtype`` (``from_specs``: the action spec's) is the dtype of the action
+    written (None: the action coding's, float32 at least).
+
+    The policy draws from its own ``generator`` (seeded by ``seed``, saved by the trainers'
+    checkpoints), not from torch's global one. It can be sent to other processes (TorchRL's
+    ``MultiSyncCollector`` and friends, spawned or forked): in a process other than the one
+    that built it, it reseeds ``generator`` from torch's global seed (``torch.initial_seed()``,
+    which ``collector.set_seed(...)`` sets per worker) and its own seed, and again whenever the
+    global seed changes, so the workers draw different streams, the same ones on a rerun (as
+    TorchRL's own policies, which draw from the global generator, do). A whole pickled policy
+    loaded in a new process does the same; ``state_dict`` carries no generator state (the
+    trainers' checkpoints save it themselves).
 
     Example:
         >>> import torch
@@ -131,16 +170,23 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         mode_starts: int = 20,
         theta_init: float = 0.0,
         seed: int | None = None,
+        action_dtype: torch.dtype | None = None,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
             raise ValueError("the policy needs complemented codings (Eq. 6/7): complement=True")
         if sampler not in SAMPLERS:
             raise ValueError(f"unknown sampler {sampler!r}; choose one of {SAMPLERS}")
-        if len(out_keys) != 2:
-            raise ValueError("out_keys must name the action and the action cells")
-        self.in_keys = list(in_keys)
+        if isinstance(out_keys, str) or len(out_keys) != 2:
+            raise ValueError(f"out_keys must name the action and the action cells (two keys), "
+                             f"got {out_keys!r}")
+        if action_dtype is not None and not (isinstance(action_dtype, torch.dtype)
+                                             and action_dtype.is_floating_point):
+            raise ValueError(f"action_dtype must be None or a floating-point torch dtype (the "
+                             f"policy writes cell centres), got {action_dtype!r}")
+        self.in_keys = [in_keys] if isinstance(in_keys, str) else list(in_keys)
         self.out_keys = list(out_keys)
+        self.action_dtype = action_dtype
         self.state_coding = state_coding
         self.action_coding = action_coding
         self.gibbs = GibbsSampler(action_coding)
@@ -155,6 +201,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
                                              as_real(theta_init, "theta_init")))
         self.generator = torch.Generator()
         self.generator.manual_seed(seed if seed is not None else int(torch.randint(2**62, ())))
+        self._own_seed = self.generator.initial_seed()
+        self._home = os.getpid()  # the process whose stream the generator is (forward)
         starts = self.gibbs.uniform_cells(mode_starts, self.generator)
         self.register_buffer("mode_starts", starts)
         self._last_cells: torch.Tensor | None = None
@@ -184,25 +232,38 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         ``observation_spec`` may be a ``Composite``: its leaves (or ``observation_keys``) are
         flattened and concatenated in key order (entries under ``"info"`` are skipped),
         ``Bounded`` entries coded on ``state_cells`` cells per dimension (default ``cells``),
-        ``Binary`` ones on 2 cells. ``action_spec`` (a ``Bounded`` spec, or a ``Composite``
-        holding ``action_key``) gives the action box, cut into ``cells`` cells per axis.
-        ``seed`` fixes both codings and the sampler.
+        ``Binary`` ones on 2 cells. ``action_spec`` (a floating-point ``Bounded`` spec, or a
+        ``Composite`` holding ``action_key``) gives the action box, cut into ``cells`` cells per
+        axis; the action is written in its dtype. The specs of a batched env (``ArmBatchEnv``,
+        ``SerialEnv``, ...) give the same policy as one env's: the ``Composite``'s shape is the
+        batch. ``seed`` fixes both codings and the sampler.
         """
         cells = as_int(cells, "cells")
         state_cells = None if state_cells is None else as_int(state_cells, "state_cells")
         seed = as_seed(seed)
+        batch = observation_spec.shape if isinstance(observation_spec, Composite) else ()
         if isinstance(action_spec, Composite):
-            action_spec = action_spec[action_key]
+            batch, action_spec = action_spec.shape, action_spec[action_key]
+        batch = torch.Size(batch)
         if not isinstance(action_spec, Bounded):
             raise ValueError(
                 f"action_spec must be Bounded (a box of target values), got "
                 f"{type(action_spec).__name__}"
             )
+        if not action_spec.dtype.is_floating_point:
+            raise ValueError(f"action_spec must hold floating-point target values (the policy "
+                             f"writes cell centres), got dtype {action_spec.dtype}")
+        shape = action_spec.shape
+        if shape[:len(batch)] != batch or len(shape) != len(batch) + 1:
+            raise ValueError(
+                f"action_spec must hold one vector of target values per element of the batch "
+                f"{tuple(batch)} (shape [*batch, d]), got shape {tuple(shape)}")
         keys, s_low, s_high, s_cells = bounds_from_spec(
             observation_spec, state_cells or cells, observation_keys
         )
-        a_low = action_spec.space.low.flatten().float()
-        a_high = action_spec.space.high.flatten().float()
+        a_low = _element(action_key, action_spec.space.low, batch, shape[-1]).float()
+        a_high = _element(action_key, action_spec.space.high, batch, shape[-1]).float()
+        kwargs.setdefault("action_dtype", action_spec.dtype)
 
         def sub_seed(offset: int) -> int | None:
             return None if seed is None else seed * 3 + offset
@@ -387,9 +448,47 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         self._last_cells = cells
         return cells, action
 
+    # ------------------------------------------------------------------ processes
+    def __getstate__(self) -> dict:
+        # torch cannot send a Generator to a spawned process (a collector's worker): its state
+        # travels as bytes (a temporary tensor would travel as shared memory freed before the
+        # worker maps it); the NumPy views of the buffers are rebuilt where they land
+        state = self.__dict__.copy()
+        state["generator"] = self.generator.get_state().numpy().tobytes()
+        state.pop("_numpy_views", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        generator = torch.Generator()
+        generator.set_state(torch.frombuffer(bytearray(state["generator"]), dtype=torch.uint8))
+        super().__setstate__({**state, "generator": generator})
+
+    def _follow_global_seed(self) -> None:
+        """Away from the process that built the policy (a collector's worker, forked or
+        unpickled there), seed ``generator`` from torch's global seed (``torch.initial_seed()``,
+        which ``collector.set_seed(...)`` sets per worker) mixed with the policy's own seed, and
+        again whenever that global seed changes: the workers draw different streams, and the
+        same ones on a rerun."""
+        seed = torch.initial_seed()
+        if self.__dict__.get("_followed_seed") != seed:
+            own = self.__dict__.setdefault("_own_seed", self.generator.initial_seed())
+            mixed = np.random.SeedSequence([seed, own]).generate_state(1, np.uint64)[0]
+            self.generator.manual_seed(int(mixed) % 2**63)
+            self._followed_seed = seed
+
+    # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.__dict__.get("_home") != os.getpid():
+            self._follow_global_seed()
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]
+        dim = self.action_dim
+        if batch_shape.numel() == 0:  # nothing to act on: empty outputs of the right shapes
+            dtype = self.action_dtype or torch.promote_types(self.action_coding.low.dtype,
+                                                             torch.float32)
+            tensordict.set(self.out_keys[0], torch.empty(*batch_shape, dim, dtype=dtype))
+            tensordict.set(self.out_keys[1], torch.empty(*batch_shape, dim, dtype=torch.long))
+            return tensordict
         if batch_shape != self._last_shape:  # warm starts only continue the same chains
             self._last_cells, self._last_shape = None, batch_shape
         mode = interaction_type()
@@ -400,7 +499,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
             cells = self.select_cells(state_idx, greedy=greedy)
             action = self.action_coding.cell_centres(cells, check=False)
-        dim = self.action_dim
+        if self.action_dtype is not None and action.dtype != self.action_dtype:
+            action = action.to(self.action_dtype)
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, dim))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, dim))
         return tensordict

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from rrcc_torch._checks import as_int
-from rrcc_torch._td_loss import LinearTDLoss, Transition
+from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
 from rrcc_torch.policy import QBoltzmannPolicy
 
 __all__ = ["QLearningLoss"]
@@ -102,6 +102,7 @@ class QLearningLoss(LinearTDLoss):
         q, target = self._terms(tr)
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]
+        check_finite_update(float((target - q).sum()))
         per_pair = self.alpha * self._scale / (n_s * n_a) * (target - q) / batch
         tr.outer_update(self.actor_network.theta, per_pair, inplace=True)
         return TensorDict({"td_error": (target - q).mean(), "q_value": q.mean()}, batch_size=[])

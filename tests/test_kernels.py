@@ -163,10 +163,9 @@ def test_bad_sampler_arguments_raise_instead_of_reading_past_the_arrays():
     assert torch.equal(a, b)  # a scalar scale broadcasts on both backends
     starts = ref.uniform_cells(8).reshape(2, 4, 3)
     nan = torch.full((2, 50), float("nan"))
-    cells, energy = fast.ascend(nan, starts)
-    ref_cells, _ = ref.ascend(nan, starts)
-    assert torch.equal(cells, ref_cells)  # written, not left as uninitialised memory
-    assert torch.isnan(energy).all()
+    for sampler in (fast, ref):  # refused by both backends, not coded as garbage
+        with pytest.raises(ValueError, match="NaN"):
+            sampler.ascend(nan, starts)
     policy = _policy()
     s_idx = policy.state_indices(_batch(policy, 2))
     with torch.no_grad(), pytest.raises(IndexError, match="feature indices"):
@@ -270,10 +269,12 @@ def test_one_call_action_skips_subclasses_and_checks_theta_and_draws_nothing_on_
                                     cells=10, seed=0, n_width_actions=0)
 
 
-def test_float64_inputs_beyond_float32_are_named_not_coded_as_garbage():
+def test_float64_inputs_beyond_float32_are_clamped_like_inputs_outside_the_box():
     coding = RectangularCoarseCoding([0.0, 0.0], [1.0, 1.0], 50, cells=10, seed=0)
+    big = coding(torch.tensor([[1e39, 0.5]], dtype=torch.float64))
+    assert torch.equal(big, coding(torch.tensor([[1.0, 0.5]])))
     with pytest.raises(ValueError, match="inf"):
-        coding(torch.tensor([[1e39, 0.5]], dtype=torch.float64))
+        coding(torch.tensor([[float("inf"), 0.5]], dtype=torch.float64))
 
 
 def test_policies_and_losses_pickle():
