@@ -160,13 +160,17 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
                       for i in range(self.num_envs)]
 
     def render(self, index: int = 0, width: int = 320, height: int = 320) -> np.ndarray:
-        """An ``rgb_array`` image of arm ``index`` (PyBullet TinyRenderer); ``width`` and
-        ``height`` must be ints >= 1 (``ValueError``), the env open (``RuntimeError`` once
-        closed)."""
+        """An ``rgb_array`` image of arm ``index`` (an int in ``[0, num_envs)``; PyBullet
+        TinyRenderer); ``width`` and ``height`` must be ints >= 1 (``ValueError``), the env open
+        (``RuntimeError`` once closed)."""
+        arm = whole(index)
+        if arm is None or not 0 <= arm < self.num_envs:
+            raise ValueError(f"index must be an int in [0, {self.num_envs}) (which arm to "
+                             f"render), got {index!r}")
         width, height = check_image_size(width, height)
         if self._closed():
             raise closed_error(type(self).__name__)
-        return self.sims[index].render(width, height)
+        return self.sims[arm].render(width, height)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for sim in self.__dict__.get("sims", []):

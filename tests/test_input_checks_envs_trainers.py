@@ -70,6 +70,17 @@ def test_render_refuses_sizes_that_are_not_ints_of_at_least_one_before_pybullet_
         env.close()
 
 
+@pytest.mark.parametrize("index", [3, -1, 1.0, "0", True])
+def test_arm_batch_render_refuses_an_index_that_names_no_arm(index):
+    env = ArmBatchEnv(links=4, num_envs=3)
+    try:
+        with pytest.raises(ValueError, match=r"index must be an int in \[0, 3\)"):
+            env.render(index, 8, 6)
+        assert env.render(2, 8, 6).shape == (6, 8, 3)
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize("kind", sorted(ENVS))
 def test_step_reset_and_render_of_a_closed_env_say_it_is_closed(kind):
     env = ENVS[kind]()
