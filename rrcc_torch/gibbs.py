@@ -153,7 +153,8 @@ class GibbsSampler(nn.Module):
 
     # ------------------------------------------------------------------ helpers
     def uniform_cells(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Uniformly random cells ``[batch, D]``."""
+        """Uniformly random cells ``[batch, D]`` (``batch`` an int >= 0)."""
+        batch = as_int(batch, "batch", minimum=0)
         u = torch.rand(batch, self.action_dim, generator=generator)
         if self.backend == "numba":
             out = torch.empty(batch, self.action_dim, dtype=torch.long)
@@ -200,6 +201,8 @@ class GibbsSampler(nn.Module):
             raise ValueError(f"v must have shape [batch, T_a] = {expected}, got "
                              f"{tuple(v.shape)}")
         flat = v if v.ndim == 2 else v.reshape(-1, n_features)
+        if flat.requires_grad:  # sampling has no gradient: read the values only
+            flat = flat.detach()
         if not _all_finite(flat):
             _refuse_non_finite(flat, "v")
         return flat, v.shape[:-1]

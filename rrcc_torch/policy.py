@@ -426,7 +426,11 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         the same random draws, in the same order, and the same numbers as ``select_cells``."""
         coding, gibbs = self.state_coding, self.gibbs
         self._check_theta()
-        # checked before any draw, as the step-by-step path rejects it before sampling
+        # checked before any draw, as the step-by-step path rejects it before sampling; a
+        # finite float64 beyond float32's range is clamped (as the coding clamps it), not inf
+        if obs.dtype == torch.float64:
+            big = torch.finfo(torch.float32).max
+            obs = torch.where(torch.isfinite(obs), obs.clamp(-big, big), obs)
         obs = as_float_input(obs.to(torch.float32), coding.in_dim).contiguous()
         batch, dim = obs.shape[0], self.action_dim
         u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws

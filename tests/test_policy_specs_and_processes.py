@@ -204,3 +204,24 @@ def test_an_update_that_diverges_stops_with_a_clear_error(algo):
     td = _transition(policy) if algo == "ngac" else td
     with pytest.raises(ValueError, match="diverged|NaN"):
         loss.step(td)
+
+
+def test_a_finite_float64_observation_beyond_float32_acts_like_one_on_the_boxs_edge():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    edge = copy.deepcopy(policy)
+    far = policy(TensorDict({"observation": torch.tensor([[1e300, 0.5, 0.5]],
+                                                         dtype=torch.float64)}, [1]))
+    near = edge(TensorDict({"observation": torch.tensor([[1.0, 0.5, 0.5]])}, [1]))
+    assert torch.equal(far["action_cells"], near["action_cells"])
+    with pytest.raises(ValueError, match="inf"):
+        policy(TensorDict({"observation": torch.tensor([[float("inf"), 0.5, 0.5]],
+                                                       dtype=torch.float64)}, [1]))
+
+
+def test_the_sampler_reads_weights_that_require_grad_and_checks_its_batch():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    v = torch.randn(3, policy.n_action_features, requires_grad=True)
+    cells = policy.gibbs.sample(v, torch.ones(3), 2, generator=torch.Generator().manual_seed(0))
+    assert cells.shape == (3, 2)
+    with pytest.raises(ValueError, match="batch must be an int >= 0"):
+        policy.gibbs.uniform_cells(2.5)
