@@ -8,6 +8,7 @@ exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning bas
 from __future__ import annotations
 
 import os
+import uuid
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,6 +30,13 @@ from rrcc_torch._checks import (
 )
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
+
+# this process's token: a policy acts "at home" in the process that built it (or last seeded
+# it); a fork draws a new token in the child, a new process has its own (pids can repeat:
+# every container's entry point is pid 1)
+_PROCESS = [uuid.uuid4().int]
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, uuid.uuid4().int))
 
 __all__ = ["BOOKKEEPING_KEYS", "GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
 
@@ -139,8 +147,11 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
     that built it, it reseeds ``generator`` from torch's global seed (``torch.initial_seed()``,
     which ``collector.set_seed(...)`` sets per worker) and its own seed, and again whenever the
     global seed changes, so the workers draw different streams, the same ones on a rerun (as
-    TorchRL's own policies, which draw from the global generator, do). A whole pickled policy
-    loaded in a new process does the same; ``state_dict`` carries no generator state (the
+    TorchRL's own policies, which draw from the global generator, do; forked workers that are
+    never seeded share torch's global state, and so draw alike, as theirs do). A whole pickled
+    policy loaded in a new process does the same. ``manual_seed(s)`` (or seeding ``generator``
+    by hand to a new seed) seeds the draws and makes the current process the policy's home,
+    where torch's global seed plays no part. ``state_dict`` carries no generator state (the
     trainers' checkpoints save it themselves).
 
     Example:
@@ -201,8 +212,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
                                              as_real(theta_init, "theta_init")))
         self.generator = torch.Generator()
         self.generator.manual_seed(seed if seed is not None else int(torch.randint(2**62, ())))
-        self._own_seed = self.generator.initial_seed()
-        self._home = os.getpid()  # the process whose stream the generator is (forward)
+        self._own_seed = self._last_seed = self.generator.initial_seed()
+        self._home = _PROCESS[0]  # the process whose stream the generator is (forward)
         starts = self.gibbs.uniform_cells(mode_starts, self.generator)
         self.register_buffer("mode_starts", starts)
         self._last_cells: torch.Tensor | None = None
@@ -467,22 +478,36 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         generator.set_state(torch.frombuffer(bytearray(state["generator"]), dtype=torch.uint8))
         super().__setstate__({**state, "generator": generator})
 
+    def manual_seed(self, seed: int) -> GibbsBoltzmannPolicy:
+        """Seed the policy's own draws (``generator``) with ``seed`` and make this process its
+        home: it stops following torch's global seed here (see the class docstring)."""
+        self.generator.manual_seed(as_seed(seed, maximum=TORCH_MAX_SEED, optional=False))
+        self._own_seed = self._last_seed = self.generator.initial_seed()
+        self._home = _PROCESS[0]
+        return self
+
     def _follow_global_seed(self) -> None:
         """Away from the process that built the policy (a collector's worker, forked or
         unpickled there), seed ``generator`` from torch's global seed (``torch.initial_seed()``,
         which ``collector.set_seed(...)`` sets per worker) mixed with the policy's own seed, and
         again whenever that global seed changes: the workers draw different streams, and the
-        same ones on a rerun."""
+        same ones on a rerun. A generator seeded here by hand (its seed is not the last one set
+        by the policy) makes this process the policy's home instead."""
+        if self.generator.initial_seed() != self.__dict__.get("_last_seed"):
+            self._own_seed = self._last_seed = self.generator.initial_seed()
+            self._home = _PROCESS[0]
+            return
         seed = torch.initial_seed()
         if self.__dict__.get("_followed_seed") != seed:
             own = self.__dict__.setdefault("_own_seed", self.generator.initial_seed())
             mixed = np.random.SeedSequence([seed, own]).generate_state(1, np.uint64)[0]
             self.generator.manual_seed(int(mixed) % 2**63)
+            self._last_seed = self.generator.initial_seed()
             self._followed_seed = seed
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if self.__dict__.get("_home") != os.getpid():
+        if self.__dict__.get("_home") != _PROCESS[0]:
             self._follow_global_seed()
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]

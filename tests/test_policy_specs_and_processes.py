@@ -2,7 +2,6 @@
 input: what a TorchRL user plugs them into beyond one plain env."""
 
 import copy
-import os
 
 import pytest
 import torch
@@ -125,16 +124,49 @@ def test_in_another_process_the_stream_follows_torchs_global_seed():
     policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
     home = _draws(copy.deepcopy(policy))
     moved = copy.deepcopy(policy)
-    moved._home = os.getpid() + 1  # as if unpickled in a collector's worker
+    moved._home = 0  # as if unpickled in a collector's worker
     torch.manual_seed(1)
     first = _draws(moved)
     assert not torch.equal(first, home)
     torch.manual_seed(2)  # a worker seeded differently draws another stream
     second = _draws(moved)
     again = copy.deepcopy(policy)
-    again._home = os.getpid() + 1
+    again._home = 0
     torch.manual_seed(1)
     assert torch.equal(_draws(again), first) and not torch.equal(second, first)
+
+
+@pytest.mark.parametrize("how", ["manual_seed", "generator"])
+def test_seeding_the_policy_in_another_process_wins_over_the_global_seed(how):
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    draws = []
+    for global_seed in (1, 2):
+        moved = copy.deepcopy(policy)
+        moved._home = 0  # as if unpickled in another process
+        torch.manual_seed(global_seed)
+        if how == "manual_seed":
+            moved.manual_seed(123)
+        else:
+            moved.generator.manual_seed(123)
+        draws.append(_draws(moved))
+    at_home = copy.deepcopy(policy).manual_seed(123)
+    assert torch.equal(draws[0], draws[1]) and torch.equal(draws[0], _draws(at_home))
+
+
+def _process_token(_) -> int:
+    from rrcc_torch import policy
+
+    return policy._PROCESS[0]
+
+
+def test_a_forked_child_is_another_process_even_where_pids_repeat():
+    import multiprocessing as mp
+
+    from rrcc_torch import policy
+
+    with mp.get_context("fork").Pool(1) as pool:
+        child = pool.map(_process_token, [0])[0]
+    assert child != policy._PROCESS[0]
 
 
 def _target_env() -> TargetEnv:
