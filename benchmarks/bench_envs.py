@@ -1,7 +1,8 @@
 """Decision steps per second of the PyBullet envs under a uniform random policy (issue 3).
 
 Usage: ``python benchmarks/bench_envs.py [--steps N] [--batch N ...] [--arm-costs]
-[--against REV]``. Runs on one core (torch threads = 1). For each variant it prints: decision
+[--against REV] [--shared-world N ...] [--torchrl-floor N ...] [--only-extras]``.
+Runs on one core (torch threads = 1). For each variant it prints: decision
 steps/s through the TorchRL env (``step_and_maybe_reset`` with ``action_spec.rand()``),
 decision steps/s of the bare PyBullet core (numpy actions, no TensorDicts), mean substeps per
 decision step, and the mean reward.
