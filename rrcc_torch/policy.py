@@ -11,7 +11,6 @@ import os
 import uuid
 from collections.abc import Sequence
 
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
@@ -144,15 +143,15 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
     The policy draws from its own ``generator`` (seeded by ``seed``, saved by the trainers'
     checkpoints), not from torch's global one. It can be sent to other processes (TorchRL's
     ``MultiSyncCollector`` and friends, spawned or forked): in a process other than the one
-    that built it, it reseeds ``generator`` from torch's global seed (``torch.initial_seed()``,
-    which ``collector.set_seed(...)`` sets per worker) and its own seed, and again whenever the
-    global seed changes, so the workers draw different streams, the same ones on a rerun (as
-    TorchRL's own policies, which draw from the global generator, do; forked workers that are
-    never seeded share torch's global state, and so draw alike, as theirs do). A whole pickled
-    policy loaded in a new process does the same. ``manual_seed(s)`` (or seeding ``generator``
-    by hand to a new seed) seeds the draws and makes the current process the policy's home,
-    where torch's global seed plays no part. ``state_dict`` carries no generator state (the
-    trainers' checkpoints save it themselves).
+    that built it, it seeds ``generator`` from torch's global generator before each call, so
+    its draws there follow torch's global RNG as TorchRL's own policies' do:
+    ``collector.set_seed(...)`` gives the workers different streams, the same ones on a rerun
+    (forked workers that are never seeded share torch's global state, and so draw alike, as
+    theirs do). A whole pickled policy loaded in a new process does the same.
+    ``manual_seed(s)`` seeds the draws and makes the current process the policy's home, where
+    torch's global RNG plays no part (seeding ``generator`` itself there is overridden at the
+    next call).
+    ``state_dict`` carries no generator state (the trainers' checkpoints save it themselves).
 
     Example:
         >>> import torch
@@ -212,7 +211,6 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
                                              as_real(theta_init, "theta_init")))
         self.generator = torch.Generator()
         self.generator.manual_seed(seed if seed is not None else int(torch.randint(2**62, ())))
-        self._own_seed = self._last_seed = self.generator.initial_seed()
         self._home = _PROCESS[0]  # the process whose stream the generator is (forward)
         starts = self.gibbs.uniform_cells(mode_starts, self.generator)
         self.register_buffer("mode_starts", starts)
@@ -480,35 +478,22 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
 
     def manual_seed(self, seed: int) -> GibbsBoltzmannPolicy:
         """Seed the policy's own draws (``generator``) with ``seed`` and make this process its
-        home: it stops following torch's global seed here (see the class docstring)."""
+        home, where torch's global RNG plays no part (see the class docstring)."""
         self.generator.manual_seed(as_seed(seed, maximum=TORCH_MAX_SEED, optional=False))
-        self._own_seed = self._last_seed = self.generator.initial_seed()
         self._home = _PROCESS[0]
         return self
 
-    def _follow_global_seed(self) -> None:
+    def _draw_from_global(self) -> None:
         """Away from the process that built the policy (a collector's worker, forked or
-        unpickled there), seed ``generator`` from torch's global seed (``torch.initial_seed()``,
-        which ``collector.set_seed(...)`` sets per worker) mixed with the policy's own seed, and
-        again whenever that global seed changes: the workers draw different streams, and the
-        same ones on a rerun. A generator seeded here by hand (its seed is not the last one set
-        by the policy) makes this process the policy's home instead."""
-        if self.generator.initial_seed() != self.__dict__.get("_last_seed"):
-            self._own_seed = self._last_seed = self.generator.initial_seed()
-            self._home = _PROCESS[0]
-            return
-        seed = torch.initial_seed()
-        if self.__dict__.get("_followed_seed") != seed:
-            own = self.__dict__.setdefault("_own_seed", self.generator.initial_seed())
-            mixed = np.random.SeedSequence([seed, own]).generate_state(1, np.uint64)[0]
-            self.generator.manual_seed(int(mixed) % 2**63)
-            self._last_seed = self.generator.initial_seed()
-            self._followed_seed = seed
+        unpickled there), seed ``generator`` from torch's global generator before each call, so
+        the policy's draws follow torch's global RNG there, as TorchRL's own policies' do
+        (``collector.set_seed(...)`` seeds it per worker; seeding it again restarts them)."""
+        self.generator.manual_seed(int(torch.randint(2**62, ())))
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.__dict__.get("_home") != _PROCESS[0]:
-            self._follow_global_seed()
+            self._draw_from_global()
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]
         dim = self.action_dim

@@ -120,35 +120,28 @@ def test_a_copy_in_this_process_continues_the_same_stream():
     assert torch.equal(_draws(policy), _draws(twin))
 
 
-def test_in_another_process_the_stream_follows_torchs_global_seed():
+def test_in_another_process_the_draws_follow_torchs_global_rng():
     policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
     home = _draws(copy.deepcopy(policy))
     moved = copy.deepcopy(policy)
     moved._home = 0  # as if unpickled in a collector's worker
     torch.manual_seed(1)
-    first = _draws(moved)
-    assert not torch.equal(first, home)
+    first, later = _draws(moved), _draws(moved)
+    assert not torch.equal(first, home) and not torch.equal(first, later)
     torch.manual_seed(2)  # a worker seeded differently draws another stream
-    second = _draws(moved)
-    again = copy.deepcopy(policy)
-    again._home = 0
-    torch.manual_seed(1)
-    assert torch.equal(_draws(again), first) and not torch.equal(second, first)
+    other = _draws(moved)
+    torch.manual_seed(1)  # seeding again restarts the draws, as for TorchRL's own policies
+    assert torch.equal(_draws(moved), first) and not torch.equal(other, first)
 
 
-@pytest.mark.parametrize("how", ["manual_seed", "generator"])
-def test_seeding_the_policy_in_another_process_wins_over_the_global_seed(how):
+def test_manual_seed_in_another_process_makes_it_home():
     policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
     draws = []
     for global_seed in (1, 2):
         moved = copy.deepcopy(policy)
         moved._home = 0  # as if unpickled in another process
         torch.manual_seed(global_seed)
-        if how == "manual_seed":
-            moved.manual_seed(123)
-        else:
-            moved.generator.manual_seed(123)
-        draws.append(_draws(moved))
+        draws.append(_draws(moved.manual_seed(123)))
     at_home = copy.deepcopy(policy).manual_seed(123)
     assert torch.equal(draws[0], draws[1]) and torch.equal(draws[0], _draws(at_home))
 
