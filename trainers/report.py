@@ -371,9 +371,9 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
                   ""]
         if task.startswith("arm"):
             lines += ["Single runs' curves can drop to 0 goals for a few windows, late in "
-                      "training too: the arm wedged beside the obstacles, where the targets the "
-                      "policy prefers collide on the first substep (docs/training.md, *Zero "
-                      "windows on the arms*).", ""]
+                      "training too, or for the rest of the run: the arm wedged beside the "
+                      "obstacles, where the targets the policy prefers collide on the first "
+                      "substep (docs/training.md, *Zero windows on the arms*).", ""]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     if readme is not None:
