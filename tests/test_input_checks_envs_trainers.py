@@ -291,18 +291,6 @@ def test_cli_train_out_that_is_a_file_is_an_argparse_error(tmp_path, capsys):
 
 
 # -- train()'s arguments -----------------------------------------------------------------------
-def _no_env(monkeypatch):
-    """Make building any env of the trainers' tasks fail, to show a check came first."""
-    from rrcc_torch.trainers import tasks
-
-    def boom(seed):
-        raise AssertionError("an env was built before the bad input was refused")
-
-    for name, task in tasks.TASKS.items():
-        monkeypatch.setitem(tasks.TASKS, name, tasks.Task(name, boom, task.cells, task.figure,
-                                                          task.renders))
-
-
 @pytest.mark.parametrize("kwargs, message", [
     ({"resume": "no"}, "resume must be True or False, got 'no'"),
     ({"resume": 1}, "resume must be True or False, got 1"),
@@ -313,8 +301,7 @@ def _no_env(monkeypatch):
     ({"stop_after": "10"}, "stop_after must be an int >= 1, got '10'"),
 ])
 def test_train_refuses_bad_call_options_before_building_an_env(kwargs, message, tmp_path,
-                                                               monkeypatch):
-    _no_env(monkeypatch)
+                                                               no_env):
     with pytest.raises(ValueError) as info:
         train(task="target-2", steps=100, window=50, out=tmp_path, **kwargs)
     assert message in str(info.value)

@@ -259,18 +259,6 @@ def test_train_takes_a_logger_by_name_and_rejects_unknown_ones(tmp_path):
         train(task="target-2", steps=100, window=100, logger="csv")
 
 
-def _no_env(monkeypatch):
-    """Make building any env of the trainers' tasks fail, to show a check came first."""
-    from rrcc_torch.trainers import tasks
-
-    def boom(seed):
-        raise AssertionError("an env was built before the bad input was refused")
-
-    for name, task in tasks.TASKS.items():
-        monkeypatch.setitem(tasks.TASKS, name, tasks.Task(name, boom, task.cells, task.figure,
-                                                          task.renders))
-
-
 @pytest.mark.parametrize(
     "field, value, error, message",
     [
@@ -294,8 +282,7 @@ def _no_env(monkeypatch):
     ],
 )
 def test_train_refuses_bad_numbers_naming_the_field_before_building_an_env(
-        field, value, error, message, monkeypatch):
-    _no_env(monkeypatch)
+        field, value, error, message, no_env):
     with pytest.raises(error) as info:
         train(**{"task": "target-2", "steps": 100, "window": 50, field: value})
     assert message in str(info.value)
@@ -313,8 +300,7 @@ def test_train_takes_numpy_numbers_as_the_same_run_and_saves_python_ones(tmp_pat
     assert type(config["steps"]) is int and type(config["alpha_p"]) is float
 
 
-def test_resume_without_out_is_refused_instead_of_training_from_scratch(monkeypatch):
-    _no_env(monkeypatch)
+def test_resume_without_out_is_refused_instead_of_training_from_scratch(no_env):
     with pytest.raises(ValueError, match="resume needs out="):
         train(task="target-2", steps=100, window=50, resume=True)
 
