@@ -14,7 +14,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from rrcc_torch._checks import as_real
+from rrcc_torch._checks import as_int, as_real
 
 
 @dataclass
@@ -107,11 +107,8 @@ def check_image_size(width: Any, height: Any) -> tuple[int, int]:
     Checked before PyBullet sees them: a negative size aborts the interpreter inside
     ``getCameraImage`` and a zero one gives an empty image.
     """
-    for name, value in (("width", width), ("height", height)):
-        count = whole(value)
-        if count is None or count < 1:
-            raise ValueError(f"{name} must be an int >= 1 (pixels), got {value!r}")
-    return int(width), int(height)
+    return (as_int(width, "width", span=">= 1 (pixels)"),
+            as_int(height, "height", span=">= 1 (pixels)"))
 
 
 def closed_error(name: str) -> RuntimeError:
