@@ -90,6 +90,22 @@ def test_claims_are_answered_from_the_numbers(tmp_path):
     assert "Not run yet." in text  # fig13 has no runs
 
 
+def test_win_claims_count_the_pairs_of_runs_where_ngac_ended_above_q_learning(tmp_path):
+    for figure, ngac, q in [("fig10", [4.0, 4.5, 2.0], [2.0, 3.0]),
+                            ("fig14", [-0.4, 0.6], [0.15, 0.25])]:
+        runs = tmp_path / figure / "runs"
+        for seed, value in enumerate(ngac):
+            _write_run(runs, "ngac-0.001", seed, [value] * 5)
+        for seed, value in enumerate(q):
+            _write_run(runs, "qlearning", seed, [value] * 5)
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=_lengths(5)).read_text()
+    # fig10: 4.0 and 4.5 beat both, 2.0 ties one (a half) and loses one
+    assert "a run of NGAC above one of Q-learning in 4.5 of 6 pairs" in text
+    # fig14: the NGAC mean (0.1) is below Q-learning's (0.2), yet one run beats both
+    assert "| NGAC wins with 8 links (Fig. 14) | **no** |" in text
+    assert "a run of NGAC above one of Q-learning in 2 of 4 pairs" in text
+
+
 def test_spread_claim_is_settled_only_with_five_runs_in_every_figure(tmp_path):
     for figure in ("fig7", "fig8", "fig9", "fig10", "fig13", "fig14"):
         runs = tmp_path / figure / "runs"

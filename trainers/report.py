@@ -92,8 +92,19 @@ def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
     else:
         clear = "gap larger than the std" if gap > spread else "gap within one std"
     detail = (f"best NGAC ({name}) {_fmt(ngac)} vs Q-learning {_fmt(q)} "
-              f"({clear}; {_runs_note(data)})")
+              f"({clear}; {_runs_note(data)}{_pairs(ngac, q)})")
     return answer, detail
+
+
+def _pairs(ngac: dict, q: dict) -> str:
+    """How often a run of NGAC ended above a run of Q-learning, over all pairs of runs (ties
+    count a half; the Mann-Whitney U over the product of the run counts): the spread of the
+    runs in one number, where one outlying run can carry a mean."""
+    if "finals" not in ngac or "finals" not in q:
+        return ""
+    above = sum((a > b) + 0.5 * (a == b) for a in ngac["finals"] for b in q["finals"])
+    return f"; a run of NGAC above one of Q-learning in {above:g} of " \
+           f"{len(ngac['finals']) * len(q['finals'])} pairs"
 
 
 def _fig2_claim(results: Path) -> tuple[str, str]:
@@ -300,7 +311,10 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         "over windows of 1000 steps, mean ± std "
         "over runs; *end of training* is each run's average over its last 5 windows, then "
         "mean ± std over runs (the claims are judged on it); *whole-run mean* averages the mean "
-        "curve over all windows (it rewards fast early learning). Sweeps: "
+        "curve over all windows (it rewards fast early learning). A win claim is answered "
+        "by the means; beside them, *pairs* counts the pairs (one NGAC run, one Q-learning "
+        "run) in which the NGAC run ended higher, ties a half, which one outlying run cannot "
+        "carry. Sweeps: "
         "`rrcc reproduce curves --seeds 10 --workers 2` "
         "(resumable; the page states how many runs have finished).",
         "",

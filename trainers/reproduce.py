@@ -145,9 +145,15 @@ def tail_mean(curve: list[dict[str, float]], upto: int | None = None) -> float:
     return statistics.fmean(r["avg_reward"] for r in rows[-TAIL:])
 
 
+def _seed_order(path: Path) -> tuple[str, int, str]:
+    """Sort key: label, then seed as a number (seed 10 after seed 9)."""
+    label, seed = path.stem.rsplit("_seed", 1)
+    return label, int(seed) if seed.isdigit() else -1, seed
+
+
 def _read_runs(folder: Path) -> dict[str, list[list[dict[str, float]]]]:
     runs: dict[str, list[list[dict[str, float]]]] = {}
-    for path in sorted(folder.glob("*_seed*.csv")):
+    for path in sorted(folder.glob("*_seed*.csv"), key=_seed_order):
         label = path.stem.rsplit("_seed", 1)[0]
         rows = read_curve(path)
         if rows:
@@ -185,6 +191,7 @@ def aggregate(figure: str, results: str | Path = "results", steps: int | None = 
         summary[label] = {
             "runs": len(curves), "tail_windows": tail, "final_mean": statistics.fmean(final),
             "final_std": statistics.pstdev(final) if len(final) > 1 else 0.0,
+            "finals": final,  # each run's end of training, in the order of its seed
             "steps": steps_axis[-1] if steps_axis else 0,
             "run_seconds": sum(c[-1]["seconds"] for c in curves),
         }
