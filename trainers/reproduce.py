@@ -153,8 +153,7 @@ def _seed_order(path: Path) -> tuple[str, int, str]:
 
 def _read_runs(folder: Path) -> dict[str, list[list[dict[str, float]]]]:
     runs: dict[str, list[list[dict[str, float]]]] = {}
-    for path in sorted(folder.glob("*_seed*.csv"), key=_seed_order):
-        label = path.stem.rsplit("_seed", 1)[0]
+    for (label, _, _), path in sorted((_seed_order(p), p) for p in folder.glob("*_seed*.csv")):
         rows = read_curve(path)
         if rows:
             runs.setdefault(label, []).append(rows)
