@@ -98,8 +98,8 @@ def _wins(data: dict | None, ngac_should_win: bool) -> tuple[str, str]:
 
 def _pairs(ngac: dict, q: dict) -> str:
     """How often a run of NGAC ended above a run of Q-learning, over all pairs of runs (ties
-    count a half; the Mann-Whitney U over the product of the run counts): the spread of the
-    runs in one number, where one outlying run can carry a mean."""
+    count a half; the Mann-Whitney U over the product of the run counts), which one outlying
+    run cannot carry as it can a mean. Empty for a summary written before ``finals``."""
     if "finals" not in ngac or "finals" not in q:
         return ""
     above = sum((a > b) + 0.5 * (a == b) for a in ngac["finals"] for b in q["finals"])
