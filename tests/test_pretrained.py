@@ -73,3 +73,31 @@ def test_export_considers_runs_in_extra_folders_for_their_own_task_only(tmp_path
         assert not list((tmp_path / "out").glob("*.pt"))
     for task in ("crawler-2", "crawler-3", "crawler-4", "arm-4", "arm-8"):
         assert manifest["not_shipped"][f"{task}-ngac"] == "no run yet"
+
+
+def test_export_of_some_tasks_keeps_the_other_shipped_policies_and_their_entries(tmp_path):
+    import json
+
+    from rrcc_torch.trainers.pretrain import export_best
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "arm-4-ngac.pt").write_bytes(b"kept as it is")
+    kept = {"not_shipped": {"arm-4-qlearning": "kept reason", "crawler-1-qlearning": "stale"},
+            "arm-4-ngac": {"source": "gone", "eval_reward": 0.3, "random_reward": 0.01}}
+    (out / "manifest.json").write_text(json.dumps(kept))
+    manifest = export_best(tmp_path / "no-sweep", out=out, eval_steps=20, tasks=["crawler-1"])
+    assert manifest["arm-4-ngac"] == kept["arm-4-ngac"]
+    assert manifest["not_shipped"]["arm-4-qlearning"] == "kept reason"
+    assert manifest["not_shipped"]["crawler-1-ngac"] == "no run yet"  # re-exported: no run
+    assert manifest["not_shipped"]["crawler-1-qlearning"] == "no run yet"
+    assert "crawler-2-ngac" not in manifest["not_shipped"]  # not asked for, not in the old one
+    assert (out / "arm-4-ngac.pt").read_bytes() == b"kept as it is"
+    assert json.loads((out / "manifest.json").read_text()) == manifest
+
+
+def test_export_of_an_unknown_task_names_the_known_ones(tmp_path):
+    from rrcc_torch.trainers.pretrain import export_best
+
+    with pytest.raises(ValueError, match=r"unknown task.*crawler-9.*arm-4"):
+        export_best(tmp_path, out=tmp_path / "out", tasks=["crawler-9"])

@@ -8,10 +8,12 @@ policy (weights and config only: no action log, no critic) is exported to
 from and how it evaluated, and why each task without one has none.
 
     python -m rrcc_torch.trainers.pretrain [--work runs/reproduce] [--eval-steps 1000]
-        [--extra runs/long]
+        [--extra runs/long] [--tasks arm-8 ...]
 
 ``--extra`` adds the runs found in other folders (each a ``rrcc train --out`` folder), such as
-runs extended past the sweep's length with ``rrcc train ... --steps N --resume``.
+runs extended past the sweep's length with ``rrcc train ... --steps N --resume``. ``--tasks``
+re-exports only those tasks and keeps the other shipped policies and their manifest entries as
+they are (``runs/`` is a scratch folder: the checkpoints behind them may be gone).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from pathlib import Path
 import torch
 
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
-from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy
+from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy, task_of
 from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
 
@@ -73,14 +75,27 @@ def _candidates(sweep: Path, task: str, algo: str, extra: list[tuple[Path, dict]
 
 def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINED_DIR,
                 eval_steps: int = 1000, min_steps: int = 1,
-                extra: Sequence[str | Path] = ()) -> dict:
+                extra: Sequence[str | Path] = (), tasks: Sequence[str] | None = None) -> dict:
     """Export the best run per (task, algorithm) among the sweep's and those in the ``extra``
-    folders (longer runs, say); returns the manifest."""
+    folders (longer runs, say); returns the manifest. With ``tasks``, only those tasks are
+    exported; the policies and manifest entries of the others in ``out`` are kept."""
     work, out = Path(work), Path(out)
+    known = sorted(FIGURES.values())
+    unknown = sorted(set(tasks or ()) - set(known))
+    if unknown:
+        raise ValueError(f"unknown task(s) {unknown}; pretrained tasks are {known}")
     extra_runs = _extra_runs([Path(folder) for folder in extra])
     out.mkdir(parents=True, exist_ok=True)
     manifest: dict = {"not_shipped": {}}
+    if tasks is not None and (out / "manifest.json").is_file():
+        kept = json.loads((out / "manifest.json").read_text())
+        manifest["not_shipped"] = {name: why for name, why in kept.get("not_shipped", {}).items()
+                                   if task_of(name) not in tasks}
+        manifest |= {name: entry for name, entry in kept.items()
+                     if name != "not_shipped" and task_of(name) not in tasks}
     for figure, task in FIGURES.items():
+        if tasks is not None and task not in tasks:
+            continue
         for algo in ("ngac", "qlearning"):
             best = None
             for run, payload in _candidates(work / figure, task, algo, extra_runs):
@@ -140,8 +155,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-steps", type=int, default=1000)
     parser.add_argument("--extra", type=Path, nargs="*", default=[],
                         help="folders of other runs (rrcc train --out DIR/NAME) to consider too")
+    parser.add_argument("--tasks", nargs="+", choices=sorted(FIGURES.values()), default=None,
+                        help="re-export only these tasks; keep the other shipped policies")
     args = parser.parse_args(argv)
-    export_best(args.work, eval_steps=args.eval_steps, extra=args.extra)
+    export_best(args.work, eval_steps=args.eval_steps, extra=args.extra, tasks=args.tasks)
 
 
 if __name__ == "__main__":
