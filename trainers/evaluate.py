@@ -102,9 +102,10 @@ def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
     return load_policy(PRETRAINED_DIR / f"{name}.pt")[0]
 
 
-def pretrained_manifest() -> dict:
-    """Where each shipped policy came from and how it evaluated (``manifest.json``)."""
-    path = PRETRAINED_DIR / "manifest.json"
+def pretrained_manifest(folder: str | Path = PRETRAINED_DIR) -> dict:
+    """Where each shipped policy came from and how it evaluated (``manifest.json`` in
+    ``folder``, the package's by default); ``{}`` when there is none."""
+    path = Path(folder) / "manifest.json"
     return json.loads(path.read_text()) if path.is_file() else {}
 
 

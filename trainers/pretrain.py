@@ -26,13 +26,20 @@ from pathlib import Path
 import torch
 
 from rrcc_torch.trainers.checkpoint import load_checkpoint, save_checkpoint
-from rrcc_torch.trainers.evaluate import PRETRAINED_DIR, average_reward, load_policy, task_of
+from rrcc_torch.trainers.evaluate import (
+    PRETRAINED_DIR,
+    average_reward,
+    load_policy,
+    pretrained_manifest,
+    task_of,
+)
 from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
 
-__all__ = ["EVAL_SEED", "RANDOM_REWARD", "beats_random", "export_best"]
+__all__ = ["EVAL_SEED", "RANDOM_REWARD", "TASKS", "beats_random", "export_best"]
 
 EVAL_SEED = 2024  # a seed no training run used
+TASKS = sorted(FIGURES.values())  # the tasks a policy is exported for, one per figure
 
 
 # a uniform random policy's expected reward per decision step (docs/envs.md: the crawler's
@@ -80,15 +87,14 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
     folders (longer runs, say); returns the manifest. With ``tasks``, only those tasks are
     exported; the policies and manifest entries of the others in ``out`` are kept."""
     work, out = Path(work), Path(out)
-    known = sorted(FIGURES.values())
-    unknown = sorted(set(tasks or ()) - set(known))
+    unknown = sorted(set(tasks or ()) - set(TASKS))
     if unknown:
-        raise ValueError(f"unknown task(s) {unknown}; pretrained tasks are {known}")
+        raise ValueError(f"unknown task(s) {unknown}; pretrained tasks are {TASKS}")
     extra_runs = _extra_runs([Path(folder) for folder in extra])
     out.mkdir(parents=True, exist_ok=True)
     manifest: dict = {"not_shipped": {}}
-    if tasks is not None and (out / "manifest.json").is_file():
-        kept = json.loads((out / "manifest.json").read_text())
+    if tasks is not None:
+        kept = pretrained_manifest(out)
         manifest["not_shipped"] = {name: why for name, why in kept.get("not_shipped", {}).items()
                                    if task_of(name) not in tasks}
         manifest |= {name: entry for name, entry in kept.items()
@@ -155,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-steps", type=int, default=1000)
     parser.add_argument("--extra", type=Path, nargs="*", default=[],
                         help="folders of other runs (rrcc train --out DIR/NAME) to consider too")
-    parser.add_argument("--tasks", nargs="+", choices=sorted(FIGURES.values()), default=None,
+    parser.add_argument("--tasks", nargs="+", choices=TASKS, default=None,
                         help="re-export only these tasks; keep the other shipped policies")
     args = parser.parse_args(argv)
     export_best(args.work, eval_steps=args.eval_steps, extra=args.extra, tasks=args.tasks)
