@@ -94,6 +94,10 @@ def test_export_of_some_tasks_keeps_the_other_shipped_policies_and_their_entries
     assert "crawler-2-ngac" not in manifest["not_shipped"]  # not asked for, not in the old one
     assert (out / "arm-4-ngac.pt").read_bytes() == b"kept as it is"
     assert json.loads((out / "manifest.json").read_text()) == manifest
+    # the paper's task order, not the order of export: a partial re-export diffs only its entries
+    assert list(manifest["not_shipped"]) == ["crawler-1-ngac", "crawler-1-qlearning",
+                                             "arm-4-qlearning"]
+    assert list(manifest) == ["not_shipped", "arm-4-ngac"]
 
 
 def test_export_of_an_unknown_task_names_the_known_ones(tmp_path):

@@ -151,6 +151,11 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
             }
             print(f"{name}: from {run} (end of training {score:.4f}); eval {trained:.4f} vs "
                   f"random {random:.4f}")
+    # One order whatever was re-exported, so that a partial re-export diffs only its entries.
+    names = [f"{task}-{algo}" for task in FIGURES.values() for algo in ("ngac", "qlearning")]
+    manifest = {"not_shipped": {name: manifest["not_shipped"][name] for name in names
+                                if name in manifest["not_shipped"]},
+                **{name: manifest[name] for name in names if name in manifest}}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
 
