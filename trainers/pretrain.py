@@ -33,7 +33,7 @@ from rrcc_torch.trainers.evaluate import (
     pretrained_manifest,
     task_of,
 )
-from rrcc_torch.trainers.online import read_curve
+from rrcc_torch.trainers.online import ALGOS, read_curve
 from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
 
 __all__ = ["EVAL_SEED", "RANDOM_REWARD", "TASKS", "beats_random", "export_best"]
@@ -102,7 +102,7 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
     for figure, task in FIGURES.items():
         if tasks is not None and task not in tasks:
             continue
-        for algo in ("ngac", "qlearning"):
+        for algo in ALGOS:  # NGAC first: Q-learning ships only if it trained better
             best = None
             for run, payload in _candidates(work / figure, task, algo, extra_runs):
                 if payload["step"] < min_steps:
@@ -152,7 +152,7 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
             print(f"{name}: from {run} (end of training {score:.4f}); eval {trained:.4f} vs "
                   f"random {random:.4f}")
     # One order whatever was re-exported, so that a partial re-export diffs only its entries.
-    names = [f"{task}-{algo}" for task in FIGURES.values() for algo in ("ngac", "qlearning")]
+    names = [f"{task}-{algo}" for task in FIGURES.values() for algo in ALGOS]
     manifest = {"not_shipped": {name: manifest["not_shipped"][name] for name in names
                                 if name in manifest["not_shipped"]},
                 **{name: manifest[name] for name in names if name in manifest}}
