@@ -133,6 +133,20 @@ def test_a_win_needs_a_learner_that_beats_random_and_still_rising_curves_are_nam
     assert "| ngac-0.001 | 2 | 40000 | 1.000 ± 0.000 | 0.500 | 0.000 (1000) | +1.000 |" in text
 
 
+def test_a_finished_sweep_states_its_wall_time_instead_of_a_projection(tmp_path):
+    from rrcc_torch.trainers.reproduce import FIGURES, LABELS
+
+    for figure in FIGURES:
+        for label in LABELS:
+            for seed in range(10):  # 5 windows of 10 s each: 240 runs, 12,000 s of one worker
+                _write_run(tmp_path / figure / "runs", label, seed, [0.5] * 5)
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=_lengths(5)).read_text()
+    assert "240 of 240 runs finished" in text
+    assert "sum to 3.3 h of one worker" in text
+    assert "about 1.7 h of wall time for the whole sweep (1M decision steps)." in text
+    assert "at the same time per step" not in text
+
+
 def test_committed_results_page_matches_the_committed_results(tmp_path):
     """docs/results.md is regenerated whenever results/ changes (`python -m
     rrcc_torch.trainers.report --readme README.md`): in a clean checkout its tables and status

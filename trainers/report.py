@@ -245,9 +245,10 @@ def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[s
         f"{done} of {total} runs finished ({SEEDS} seeds × {len(LABELS)} learners × "
         f"{len(FIGURES)} figures). Their run times sum to {seconds / 3600:.1f} h of one worker "
         f"({per_run:.1f} min per run, with two workers sharing the 2-core machine and other "
-        f"work); with both cores that is about {seconds / 7200:.1f} h of wall time, and the "
-        f"whole sweep ({total_steps / 1e6:.0f}M decision steps) about {whole:.1f} h at the "
-        f"same time per step."
+        f"work); with both cores that is about {seconds / 7200:.1f} h of wall time"
+        + (f" for the whole sweep ({total_steps / 1e6:.0f}M decision steps)." if done == total
+           else f", and the whole sweep ({total_steps / 1e6:.0f}M decision steps) about "
+           f"{whole:.1f} h at the same time per step.")
         if done else f"0 of {total} runs finished.",
         "",
         f"Run length: {describe_lengths(dict(lengths))} decision steps per run; why: "
