@@ -240,15 +240,15 @@ def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[s
     # the whole sweep at the finished runs' time per decision step (runs differ in length)
     total_steps = SEEDS * len(LABELS) * sum(lengths[f] for f in FIGURES)
     whole = seconds / steps_done * total_steps / 7200 if steps_done else float("nan")
+    sweep = f"the whole sweep ({total_steps / 1e6:.0f}M decision steps)"
+    wall = (f" for {sweep}." if done == total  # finished: no projection left to make
+            else f", and {sweep} about {whole:.1f} h at the same time per step.")
     return [
         "## Sweep status and run time", "",
         f"{done} of {total} runs finished ({SEEDS} seeds × {len(LABELS)} learners × "
         f"{len(FIGURES)} figures). Their run times sum to {seconds / 3600:.1f} h of one worker "
         f"({per_run:.1f} min per run, with two workers sharing the 2-core machine and other "
-        f"work); with both cores that is about {seconds / 7200:.1f} h of wall time"
-        + (f" for the whole sweep ({total_steps / 1e6:.0f}M decision steps)." if done == total
-           else f", and the whole sweep ({total_steps / 1e6:.0f}M decision steps) about "
-           f"{whole:.1f} h at the same time per step.")
+        f"work); with both cores that is about {seconds / 7200:.1f} h of wall time{wall}"
         if done else f"0 of {total} runs finished.",
         "",
         f"Run length: {describe_lengths(dict(lengths))} decision steps per run; why: "
