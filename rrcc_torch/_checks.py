@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+if TYPE_CHECKING:  # the scalar checks run without torch (the CLI's help imports them)
+    import torch
 
 MAX_SEED = 2**62  # a user's seed: from_specs seeds its codings with 3 * seed + k, below 2**64
 TORCH_MAX_SEED = 2**64 - 1  # what torch.Generator.manual_seed takes: the codings' own seeds
@@ -70,6 +71,7 @@ def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool 
     Rejects non-tensors, integer or boolean dtypes (floats are needed), a wrong last dimension,
     and (unless ``finite=False``, for callers that check it themselves) NaN or infinite entries.
     """
+    import torch
     if not isinstance(x, torch.Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     x = x.detach()  # the codings are piecewise constant: nothing to differentiate
@@ -90,6 +92,7 @@ def as_float_input(x: torch.Tensor, dim: int, name: str = "input", finite: bool 
 
 def as_cell_input(cells: torch.Tensor, n_cells: torch.Tensor, name: str = "cells") -> torch.Tensor:
     """Return integer cell indices ``[*B, D]`` after checking dtype, shape and range."""
+    import torch
     dim = n_cells.numel()
     if not isinstance(cells, torch.Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(cells).__name__}")
@@ -106,6 +109,7 @@ def per_dim(value: float | int | Sequence | torch.Tensor, dim: int, name: str,
             dtype: torch.dtype) -> torch.Tensor:
     """Broadcast a scalar or per-dimension sequence to a 1-D tensor of length ``dim``
     (for an integer ``dtype`` the values must be whole: 2.5 cells is an error, not 2)."""
+    import torch
     try:
         raw = torch.as_tensor(value)
     except (TypeError, ValueError, RuntimeError) as err:

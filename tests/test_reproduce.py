@@ -39,7 +39,8 @@ def test_sweep_writes_finished_runs_and_a_rerun_skips_them(tmp_path):
     lines.clear()
     run_sweep("fig13", seeds=1, steps=1000, workers=1, labels=["ngac-0.001", "qlearning"],
               log=lines.append, **where)
-    assert lines == ["fig13: 2 of 2 runs done, 0 to run with 1 worker(s)"]
+    assert lines == [f"fig13: 2 of 2 runs done (curves of the requested length in "
+                     f"{where['results']}), 0 to run with 1 worker(s)"]
 
 
 @pytest.mark.parametrize(
@@ -208,10 +209,13 @@ def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_
     assert "Run length: 5,000 (10,000 for fig9) decision steps per run" in text
     assert "fig9: 1 run(s) at fewer steps" in text
     _write_run(runs, "qlearning", 0, [1.0] * 5)  # now no run has the figure's length
-    text = write_report(tmp_path, tmp_path / "results.md", lengths=lengths).read_text()
-    assert ("No run has reached 10,000 steps yet (2 shorter run(s) still to be extended or "
-            "rerun).") in text
-    assert not (tmp_path / "fig9.png").exists()
+    kept = {p.name: p.read_bytes() for p in tmp_path.glob("fig9.*")}
+    lines: list[str] = []
+    text = write_report(tmp_path, tmp_path / "results.md", lengths=lengths,
+                        log=lines.append).read_text()
+    assert {p.name: p.read_bytes() for p in tmp_path.glob("fig9.*")} == kept  # png too
+    assert lines == [f"fig9: kept {tmp_path / 'fig9'}.csv, .json and .png as they were: no "
+                     f"finished run of 10,000 steps in {runs}"]
     claims = {row.split(" | ")[0].lstrip("| "): row for row in text.splitlines()
               if row.startswith("| ") and " | **" in row}
     assert "fig9: 2 run(s) at fewer steps" in claims["NGAC wins with 3 legs (Fig. 9)"]

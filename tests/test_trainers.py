@@ -158,13 +158,12 @@ def test_torchrl_trainer_updates_our_policy_exactly_like_the_plain_online_loop(t
 
 @pytest.mark.timeout(1200)  # about a minute on a quiet 2-core machine
 def test_default_crawler_1_training_ends_clearly_above_the_random_policy():
-    from rrcc_torch.trainers.cli import DEFAULT_STEPS, DEFAULT_TASK
     from rrcc_torch.trainers.evaluate import average_reward
     from rrcc_torch.trainers.tasks import get_task
 
-    assert DEFAULT_TASK == "crawler-1"
-    result = train(task=DEFAULT_TASK, algo="ngac", steps=DEFAULT_STEPS, seed=0)
-    env = get_task(DEFAULT_TASK).env(0)
+    assert TrainConfig().task == "crawler-1"
+    result = train()  # the defaults of a bare `rrcc train`
+    env = get_task("crawler-1").env(0)
     random = average_reward(env, None, steps=2000)
     env.close()
     assert abs(random) < 0.1  # the random policy does not drift (cm per step)

@@ -10,6 +10,8 @@ from typing import Any
 
 import torch
 
+from rrcc_torch.trainers.config import TrainConfig
+
 __all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "policy_state", "save_checkpoint"]
 
 FORMAT = "rrcc-checkpoint/1"
@@ -34,12 +36,27 @@ class CheckpointError(ValueError):
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
-    """Write ``payload`` (tensors, numbers, strings, lists and dicts only) atomically."""
+    """Write ``payload`` (tensors, numbers, strings, lists and dicts only) atomically.
+
+    The file is written beside ``path`` and renamed over it only when complete: an
+    interruption (Ctrl-C, a kill) or a failed write (a full disk) leaves the previous
+    checkpoint as it was and no partial file behind. A failed write raises ``OSError`` naming
+    the file.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": FORMAT, **payload}, tmp)
-    os.replace(tmp, path)  # a crash mid-write never leaves a half-written checkpoint
+    try:
+        torch.save({"format": FORMAT, **payload}, tmp)
+        os.replace(tmp, path)  # a crash mid-write never leaves a half-written checkpoint
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        kept = "the previous checkpoint is kept" if path.is_file() else "no checkpoint written"
+        raise OSError(err.errno, f"could not write {path} ({err.strerror or err}); {kept}"
+                      ) from err
+    except BaseException:  # KeyboardInterrupt mid-write: leave no partial file
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -81,8 +98,6 @@ def _check_contents(path: Path, payload: dict[str, Any]) -> None:
     not a dict of a known task, algorithm and seed (or holds a setting ``TrainConfig.check``
     refuses), a ``step`` that is not an int >= 0, or a ``loss`` that is not a state dict of
     tensors. Cheap: no tensor is read."""
-    from rrcc_torch.trainers.online import TrainConfig  # online imports this module
-
     config = payload["config"]
     if not isinstance(config, Mapping):
         raise CheckpointError(f"{path} has a config of type {type(config).__name__}, not a "

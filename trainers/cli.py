@@ -1,9 +1,13 @@
 """The ``rrcc`` command: train, evaluate, render, reproduce.
 
-    rrcc train [--task crawler-1] [--algo ngac] [--steps N] [--seed S] [--out DIR] [--resume]
+    rrcc train [--task crawler-1] [--algo ngac] [--steps N] [--seed S] [--out DIR]
+               [--resume | --force]
     rrcc eval CHECKPOINT_OR_NAME [--steps 1000] [--seed S] [--greedy]
     rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40] [--seed S]
-    rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2] [--results results]
+    rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2] [--results runs/reproduce]
+
+Only the standard library and the project's torch-free modules load at start, so ``--help``
+answers at once; each command imports torch and TorchRL when it runs.
 """
 
 from __future__ import annotations
@@ -14,13 +18,20 @@ import sys
 from pathlib import Path
 
 from rrcc_torch._checks import MAX_SEED
-from rrcc_torch.trainers.online import ALGOS, CHECKPOINT_EVERY, LOGGERS, UPDATES
-from rrcc_torch.trainers.reproduce import WINDOW, describe_lengths
+from rrcc_torch.trainers.config import ALGOS, DEFAULTS, HELP, LOGGERS, UPDATES
+from rrcc_torch.trainers.figures import (
+    CURVE_FIGURES,
+    FIGURE_CHOICES,
+    FIGURES,
+    REACH_FIGURES,
+    WINDOW,
+    describe_lengths,
+)
 from rrcc_torch.trainers.tasks import TASKS
 
 __all__ = ["main"]
 
-DEFAULT_TASK, DEFAULT_STEPS = "crawler-1", 15_000  # bare `rrcc train`: about a minute
+SCRATCH = Path("runs") / "reproduce"  # rrcc reproduce's default results folder (not results/)
 
 
 def _int_between(text: str, low: int, high: int | None, span: str) -> int:
@@ -95,9 +106,6 @@ def _whole_windows(text: str) -> int:
     return value
 
 
-FIGURE_CHOICES = ["fig2", "fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14",
-                  "curves"]
-REACH_FIGURES = {"fig11": "arm-4", "fig12": "arm-8"}  # a learned reach of the shipped policy
 SWEEP_OPTIONS = {"steps": None, "seeds": 10, "workers": 2}  # learning-curve figures only
 
 
@@ -105,53 +113,72 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rrcc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    tr = sub.add_parser("train", help="train online and write a curve, a plot and a checkpoint")
-    tr.add_argument("--task", choices=sorted(TASKS), default=DEFAULT_TASK)
-    tr.add_argument("--algo", choices=ALGOS, default="ngac")
-    tr.add_argument("--steps", type=_positive, default=None,
-                    help=f"decision steps (default {DEFAULT_STEPS}; with --resume, the run's own)")
-    tr.add_argument("--seed", type=_seed, default=0)
-    tr.add_argument("--alpha-p", type=_positive_real, default=0.001,
-                    help="the actor's step (NGAC)")
-    tr.add_argument("--window", type=_positive, default=1000)
-    tr.add_argument("--checkpoint-every", type=_positive, default=None,
-                    help=f"steps between checkpoints (default {CHECKPOINT_EVERY}; with --resume, "
-                         "the run's own)")
-    tr.add_argument("--update", choices=UPDATES, default="step")
+    tr = sub.add_parser("train", help="train online and write a curve, a plot and a checkpoint",
+                        description="Train online, one update per decision step. Without "
+                        "--resume, every setting left out takes its default; with --resume, "
+                        "the checkpoint's.")
+    types = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
+             "window": _positive, "checkpoint_every": _positive}
+    choices = {"task": sorted(TASKS), "algo": list(ALGOS), "update": list(UPDATES)}
+    for field, default in DEFAULTS.items():  # one option per TrainConfig field
+        shown = f"{default:,}" if isinstance(default, int) else default
+        tr.add_argument(f"--{field.replace('_', '-')}", type=types.get(field),
+                        choices=choices.get(field), default=None,
+                        help=f"{HELP[field]} (default: {shown}; with --resume, the run's own)")
     tr.add_argument("--out", type=_out_dir, default=None,
-                    help="a folder (default: runs/<task>-<algo>-s<seed>)")
-    tr.add_argument("--resume", action="store_true", help="continue the run found in --out")
-    tr.add_argument("--logger", choices=LOGGERS, default="csv")
-    tr.add_argument("--no-progress", action="store_true")
+                    help="the run's folder (default: runs/<task>-<algo>-s<seed>)")
+    again = tr.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue the run in --out from its checkpoint")
+    again.add_argument("--force", action="store_true",
+                       help="replace the run in --out (its checkpoint, curve, plot and logs)")
+    tr.add_argument("--logger", choices=LOGGERS, default="csv",
+                    help="where each window's scalars go, under <out>/logs (default: csv)")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     ev = sub.add_parser("eval", help="average reward of a trained policy against random")
     ev.add_argument("policy", help="a checkpoint file or a pretrained name")
-    ev.add_argument("--steps", type=_positive, default=1000)
+    ev.add_argument("--steps", type=_positive, default=1000,
+                    help="decision steps to average over (default: 1,000)")
     ev.add_argument("--seed", type=_seed, default=12345,
                     help="seeds the env, the policy's own draws and the random baseline's, each "
-                         "from its own stream (rrcc_torch.trainers.evaluate.eval_seed)")
-    ev.add_argument("--greedy", action="store_true", help="coordinate-ascent maximiser of Θ")
+                         "from its own stream (rrcc_torch.trainers.evaluate.eval_seed; "
+                         "default: 12345)")
+    ev.add_argument("--greedy", action="store_true",
+                    help="act by the coordinate-ascent maximiser of Θ instead of sampling")
 
     rd = sub.add_parser("render", help="render a rollout of a trained policy to a GIF")
     rd.add_argument("policy", help="a checkpoint file or a pretrained name")
     rd.add_argument("--gif", type=_gif_path, required=True, help="the .gif file to write")
-    rd.add_argument("--steps", type=_positive, default=40)
+    rd.add_argument("--steps", type=_positive, default=40,
+                    help="decision steps to render, one frame each (default: 40)")
     rd.add_argument("--seed", type=_seed, default=0,
-                    help="seeds the env and the policy's own draws (as rrcc eval does)")
+                    help="seeds the env and the policy's own draws, as rrcc eval does "
+                         "(default: 0)")
 
     rp = sub.add_parser("reproduce", help="run (or continue) one of the paper's experiments "
                         "('curves': all of Fig. 7-10, 13-14, interleaved seed by seed; fig11/12:"
-                        " a reach of the shipped arm-4/arm-8 policy)")
+                        " a reach of the shipped arm-4/arm-8 policy)",
+                        description="Run or continue one of the paper's experiments. A run "
+                        "counts as done when its curve in the results folder has the requested "
+                        "length; finished runs are never retrained or overwritten.")
     rp.add_argument("figure", choices=FIGURE_CHOICES)
     only = "; learning-curve figures only"  # default None: fig2/11/12 refuse an explicit value
     rp.add_argument("--seeds", type=_positive, default=None,
-                    help=f"seeds 0..N-1 (default {SWEEP_OPTIONS['seeds']}{only})")
+                    help=f"runs seeds 0..N-1 of each learner (default: "
+                    f"{SWEEP_OPTIONS['seeds']}{only})")
     rp.add_argument("--steps", type=_whole_windows, default=None,
                     help=f"decision steps per run, a multiple of {WINDOW} (default: the "
-                    f"figure's, {describe_lengths(sep='')}{only})")
+                    f"figure's, {describe_lengths(sep=',')}{only})")
     rp.add_argument("--workers", type=_positive, default=None,
-                    help=f"processes (default {SWEEP_OPTIONS['workers']}{only})")
-    rp.add_argument("--results", type=Path, default=Path("results"))
+                    help=f"processes training runs side by side (default: "
+                    f"{SWEEP_OPTIONS['workers']}{only})")
+    rp.add_argument("--results", type=_out_dir, default=SCRATCH,
+                    help=f"the folder for the figure's files and runs (default: {SCRATCH}, a "
+                    "scratch folder; --results results continues the committed results, whose "
+                    "finished runs count as done)")
+    rp.add_argument("--work", type=_out_dir, default=None,
+                    help="the folder for the runs' checkpoints (default: <results>/work)")
     return parser
 
 
@@ -203,29 +230,29 @@ def _train(args: argparse.Namespace) -> None:
     if args.logger == "tensorboard" and not has_tensorboard():
         raise UsageError("--logger tensorboard needs the tensorboard package: "
                          "pip install tensorboard (or use --logger csv)")
-    out = args.out or Path("runs") / f"{args.task}-{args.algo}-s{args.seed}"
+    given = {field: getattr(args, field) for field in DEFAULTS if getattr(args, field) is not None}
+    task, algo = given.get("task", DEFAULTS["task"]), given.get("algo", DEFAULTS["algo"])
+    seed = given.get("seed", DEFAULTS["seed"])
+    out = args.out or Path("runs") / f"{task}-{algo}-s{seed}"
     problem = _not_a_folder_problem(out)  # --out was checked by argparse, the default not yet
     if problem:
         raise UsageError(problem)
-    saved = {}  # a resumed run keeps its length and checkpoint interval unless told otherwise
+    saved = {}  # a resumed run keeps its settings unless told otherwise
     if args.resume and (out / "checkpoint.pt").is_file():
         from rrcc_torch.trainers.checkpoint import load_checkpoint
 
         saved = load_checkpoint(out / "checkpoint.pt")["config"]
-    if args.steps is None:
-        args.steps = int(saved.get("steps", DEFAULT_STEPS))
-    if args.checkpoint_every is None:
-        args.checkpoint_every = int(saved.get("checkpoint_every", CHECKPOINT_EVERY))
-    result = train(task=args.task, algo=args.algo, steps=args.steps, seed=args.seed,
-                   alpha_p=args.alpha_p, window=args.window,
-                   checkpoint_every=args.checkpoint_every, update=args.update, out=out,
-                   resume=args.resume, logger=args.logger, progress=not args.no_progress)
-    plot_curve(result.curve, out / "curve.png", title=f"{args.task} {args.algo} seed {args.seed}")
+    config = {**DEFAULTS, **{k: v for k, v in saved.items() if k in DEFAULTS}, **given}
+    result = train(out=out, resume=args.resume, force=args.force, logger=args.logger,
+                   progress=not args.no_progress, **config)
+    label = f"{config['task']} {config['algo']}"
+    plot_curve(result.curve, out / "curve.png", title=f"{label} seed {config['seed']}")
     if result.curve:
-        outcome = f"last window average reward {result.curve[-1]['avg_reward']:.4f}"
+        unit = TASKS[config["task"]].unit
+        outcome = f"last window average reward {result.curve[-1]['avg_reward']:.4f} {unit}"
     else:  # steps < window: the curve has no point yet
-        outcome = f"no window of {args.window} steps finished (the curve is empty)"
-    print(f"{args.task} {args.algo}: {args.steps} steps, {outcome}; "
+        outcome = f"no window of {config['window']} steps finished (the curve is empty)"
+    print(f"{label}: {config['steps']} steps, {outcome}; "
           f"wrote {out}/curve.csv, curve.png, checkpoint.pt ({result.seconds:.0f} s)")
 
 
@@ -240,8 +267,8 @@ def _eval(args: argparse.Namespace) -> None:
     env = task.env(args.seed)
     random = average_reward(env, None, args.steps, seed=args.seed)
     env.close()
-    print(f"{task.name}: average reward per step over {args.steps} steps: policy {trained:.4f}, "
-          f"uniform random {random:.4f}")
+    print(f"{task.name}: average reward over {args.steps} steps, in {task.unit}: policy "
+          f"{trained:.4f}, uniform random {random:.4f}")
 
 
 def _render(args: argparse.Namespace) -> None:
@@ -290,24 +317,34 @@ def _reproduce(args: argparse.Namespace) -> None:
         outcome = f"goal reached in {steps} decisions" if steps >= 0 else "no reach"
         print(f"wrote {path} ({outcome})")
         return
-    from rrcc_torch.trainers.reproduce import FIGURES, run_sweep
+    from rrcc_torch.trainers.reproduce import run_sweep
 
-    figures = list(FIGURES) if args.figure == "curves" else args.figure  # curves: Fig. 7-14
+    figures = list(FIGURES) if args.figure == CURVE_FIGURES else args.figure
     run_sweep(figures, seeds=args.seeds, steps=args.steps, workers=args.workers,
-              results=args.results)
+              results=args.results, work=args.work, progress=True)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = _parser()
     args = parser.parse_args(argv)
     run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce}
-    from rrcc_torch.trainers.checkpoint import CheckpointError
-    from rrcc_torch.trainers.online import ResumeError
-
     try:
         run[args.command](args)
-    except (UsageError, CheckpointError, ResumeError) as err:  # bad input past argparse
+    except (ValueError, OSError) as err:  # bad input past argparse, or a failed write
+        if not _is_ours(err):
+            raise
         parser.exit(2, f"rrcc {args.command}: error: {err}\n")
+
+
+def _is_ours(err: BaseException) -> bool:
+    """Whether ``err`` is one the commands raise for bad input or a failed write (a message for
+    the user, not a bug's traceback)."""
+    from rrcc_torch.trainers.checkpoint import CheckpointError
+    from rrcc_torch.trainers.online import ResumeError, RunFolderError
+    from rrcc_torch.trainers.reproduce import SweepError
+
+    return isinstance(err, (UsageError, CheckpointError, ResumeError, RunFolderError, SweepError,
+                            OSError))
 
 
 if __name__ == "__main__":

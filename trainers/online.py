@@ -11,11 +11,14 @@ same physical state), then the collector starts from that state.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import numbers
+import os
+import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -26,25 +29,34 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
+try:
+    import fcntl
+except ImportError:  # not on Windows: no lock against two runs in one folder
+    fcntl = None
+
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
-from rrcc_torch._checks import as_flag, as_int, as_real, as_seed
+from rrcc_torch._checks import as_flag, as_int
 from rrcc_torch._threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from rrcc_torch.trainers.config import (
+    ALGOS,
+    CHECKPOINT_EVERY,
+    LOGGERS,
+    RUN_FIELDS,
+    UPDATES,
+    TrainConfig,
+)
 from rrcc_torch.trainers.tasks import Task, get_task
 
-__all__ = ["ALGOS", "LOGGERS", "ResumeError", "TrainConfig", "TrainResult", "has_tensorboard",
-           "make_agent", "make_logger", "online_collector", "train"]
+__all__ = ["ALGOS", "CHECKPOINT_EVERY", "LOGGERS", "UPDATES", "ResumeError", "RunFolderError",
+           "TrainConfig", "TrainResult", "has_tensorboard", "make_agent", "make_logger",
+           "online_collector", "train"]
 
-ALGOS = ("ngac", "qlearning")
-UPDATES = ("step", "sgd")
-LOGGERS = ("csv", "tensorboard", "none")
-CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
-RUN_FIELDS = ("seed", "alpha_p", "window", "update")  # a resumed run must keep these (and steps
-# may only grow: a longer run continues where the checkpoint stopped)
 
 
 class ResumeError(ValueError):
-    """A checkpoint that cannot continue this run: other settings, or already past ``steps``.
+    """A checkpoint that cannot continue this run: other settings, already past ``steps``,
+    or no checkpoint at all in the folder to resume.
 
     Example:
         >>> import tempfile
@@ -59,52 +71,26 @@ class ResumeError(ValueError):
     """
 
 
-CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
-
-
-@dataclass
-class TrainConfig:
-    """Everything that defines a run (saved in its checkpoints).
+class RunFolderError(ValueError):
+    """A run folder that this call may not write: it holds another run (and neither
+    ``resume`` nor ``force`` was given), or another process is training into it.
 
     Example:
-        >>> from rrcc_torch.trainers import TrainConfig, train
-        >>> config = TrainConfig(task="target-2", algo="qlearning", steps=100, window=50)
-        >>> len(train(config).curve)
-        2
+        >>> import tempfile
+        >>> from rrcc_torch.trainers import RunFolderError, train
+        >>> out = tempfile.mkdtemp()
+        >>> _ = train(task="target-2", steps=100, window=50, out=out)
+        >>> try:
+        ...     train(task="target-2", steps=100, window=50, out=out)
+        ... except RunFolderError as err:
+        ...     print("--resume" in str(err))
+        True
     """
 
-    task: str = "crawler-2"
-    algo: str = "ngac"
-    steps: int = 20_000
-    seed: int = 0
-    alpha_p: float = 0.001  # the actor's step (Sec. 5.1: 0.001, 0.0005 or 0.00025)
-    window: int = 1000  # decision steps per point of the learning curve (Fig. 7-14)
-    checkpoint_every: int = CHECKPOINT_EVERY
-    update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
 
-    def check(self) -> None:
-        """Raise ``ValueError`` naming the first bad field.
-
-        ``steps``, ``window`` and ``checkpoint_every``: ints >= 1; ``seed``: an int in
-        ``[0, 2**62]``; ``alpha_p``: a finite number > 0. NumPy numbers are accepted and stored
-        as Python ones (so that checkpoints stay loadable with ``weights_only=True``).
-
-        Example:
-            >>> from rrcc_torch.trainers import TrainConfig
-            >>> TrainConfig(window=2.5).check()
-            Traceback (most recent call last):
-            ...
-            ValueError: window must be an int >= 1, got 2.5
-        """
-        get_task(self.task)
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algo {self.algo!r}; choose one of {ALGOS}")
-        if self.update not in UPDATES:
-            raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
-        for name in ("steps", "window", "checkpoint_every"):
-            setattr(self, name, as_int(getattr(self, name), name))
-        self.seed = as_seed(self.seed, optional=False)
-        self.alpha_p = as_real(self.alpha_p, "alpha_p", above=0.0)
+CURVE_FIELDS = ["step", "avg_reward", "td_error", "seconds"]
+RUN_FILES = ("checkpoint.pt", "curve.csv", "curve.png", "logs")  # what a run writes in out
+LOCK = ".lock"  # held (flock) by the process training into a folder
 
 
 @dataclass
@@ -140,21 +126,26 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
     raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
 
 
-def make_logger(logger: Logger | str | None, out: str | Path | None) -> Logger | None:
-    """``logger`` as train() uses it: a TorchRL ``Logger`` or None as given, or one of
-    ``LOGGERS`` by name (``"csv"`` / ``"tensorboard"`` write under ``out/logs``)."""
+def _check_logger(logger: Logger | str | None, out: str | Path | None) -> None:
+    """``ValueError``/``ImportError`` for a logger that :func:`make_logger` cannot make."""
     if logger is None or isinstance(logger, Logger):
-        return logger
+        return
     if not isinstance(logger, str) or logger not in LOGGERS:
         raise ValueError(f"logger must be a torchrl Logger, None or one of {LOGGERS}, "
                          f"got {logger!r}")
-    if logger == "none":
-        return None
-    if out is None:
+    if logger != "none" and out is None:
         raise ValueError(f"logger={logger!r} writes under out/logs; give out= too")
     if logger == "tensorboard" and not has_tensorboard():
         raise ImportError("logger='tensorboard' needs the tensorboard package: "
                           "pip install tensorboard (or use logger='csv')")
+
+
+def make_logger(logger: Logger | str | None, out: str | Path | None) -> Logger | None:
+    """``logger`` as train() uses it: a TorchRL ``Logger`` or None as given, or one of
+    ``LOGGERS`` by name (``"csv"`` / ``"tensorboard"`` write under ``out/logs``)."""
+    _check_logger(logger, out)
+    if not isinstance(logger, str) or logger == "none":
+        return logger if not isinstance(logger, str) else None
     from torchrl.record.loggers import get_logger
 
     return get_logger(logger, logger_name=str(Path(out) / "logs"), experiment_name="train")
@@ -263,12 +254,80 @@ def _write_curve(path: Path, rows: list[dict[str, float]]) -> None:
     tmp.replace(path)
 
 
+def _run_files(out: Path) -> list[str]:
+    """The run files (:data:`RUN_FILES`) that ``out`` holds."""
+    return [name for name in RUN_FILES if (out / name).exists()]
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path | None) -> Iterator[None]:
+    """Hold ``out/.lock`` for the block (an OS lock, released when the process dies), or raise
+    ``RunFolderError`` if another process holds it. No-op without ``out`` or ``fcntl``."""
+    if out is None or fcntl is None:
+        yield
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / LOCK).open("a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise RunFolderError(f"{out} is in use: {holder} is training into it; wait for it "
+                                 "to finish, or train into another --out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()}\n")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _check_folder(out: Path, resume: bool, force: bool) -> None:
+    """``RunFolderError`` for a fresh run into a folder that holds a run (unless ``force``);
+    ``ResumeError`` for a resume from a folder without a checkpoint."""
+    found = _run_files(out)
+    if resume and not (out / "checkpoint.pt").is_file():
+        kept = f" (it holds {', '.join(found)})" if found else ""
+        raise ResumeError(f"no checkpoint.pt in {out} to resume{kept}: the run stopped before "
+                          "its first checkpoint, or was never trained there; start it afresh "
+                          "with force=True (--force), or name the run's folder")
+    if found and not resume and not force:
+        raise RunFolderError(f"{out} already holds a run ({', '.join(found)}); continue it with "
+                             "resume=True (--resume), train into another out (--out), or "
+                             "replace it with force=True (--force)")
+
+
+def _trim_logs(logger: Logger | None, step: int) -> None:
+    """Drop what a logger wrote past ``step`` (a resumed run logs those windows again): the
+    rows of TorchRL's CSV files, or TensorBoard's events from ``step`` on (``purge_step``)."""
+    from torchrl.record.loggers import CSVLogger, TensorboardLogger
+
+    if isinstance(logger, CSVLogger):
+        for path in (Path(logger.experiment.log_dir) / "scalars").glob("*.csv"):
+            rows = path.read_text().splitlines(keepends=True)
+            kept = [r for r in rows if int(r.split(",", 1)[0]) <= step]
+            if len(kept) < len(rows):
+                tmp = path.with_suffix(".tmp")
+                tmp.write_text("".join(kept))
+                tmp.replace(path)
+    elif isinstance(logger, TensorboardLogger):
+        from torch.utils.tensorboard import SummaryWriter
+
+        log_dir = logger.experiment.log_dir
+        logger.experiment.close()
+        logger.experiment = SummaryWriter(log_dir=log_dir, purge_step=step + 1)
+
+
 @single_thread()  # small tensors; a thread pool only loses, badly so on busy cores
 def train(
     config: TrainConfig | None = None,
     out: str | Path | None = None,
     *,
     resume: bool = False,
+    force: bool = False,
     logger: Logger | str | None = None,
     progress: bool = False,
     on_window: Callable[[dict[str, float]], None] | None = None,
@@ -277,19 +336,37 @@ def train(
 ) -> TrainResult:
     """Train online for ``config.steps`` decision steps; keyword overrides patch the config.
 
-    ``logger``: a TorchRL ``Logger``, or ``"csv"`` / ``"tensorboard"`` (written under
-    ``out/logs``), gets each window's ``avg_reward`` and ``td_error``.
-    ``out`` (optional) receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at the
-    end) and ``curve.csv`` (one row per whole window: none if ``steps < window``);
-    ``resume=True`` (which needs ``out``) continues the run found there (same
-    seed, ``alpha_p``, ``window`` and ``update``; ``steps`` at least the checkpoint's step, so a
-    finished run can be extended). ``stop_after``
-    ends this call after that many steps of this call, as an interruption would (tests). The
-    run uses one intra-op thread (its tensors are small) and restores the caller's setting.
+    Args:
+        config: the run's settings (:class:`TrainConfig`; its defaults where None).
+        out: a folder that receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at
+            the end) and ``curve.csv`` (one row per whole window: none if ``steps < window``).
+            A folder that already holds a run is refused unless ``resume`` or ``force`` is
+            given, and one process at a time trains into a folder (``out/.lock``).
+        resume: continue the run in ``out`` (same seed, ``alpha_p``, ``window`` and
+            ``update``; ``steps`` at least the checkpoint's step, so a finished run can be
+            extended). ``ResumeError`` if ``out`` has no checkpoint.
+        force: start afresh in ``out``, deleting the run found there (its checkpoint, curve,
+            plot and logs; nothing else in the folder).
+        logger: a TorchRL ``Logger``, or ``"csv"`` / ``"tensorboard"`` (written under
+            ``out/logs``), gets each window's ``avg_reward`` and ``td_error``. On resume the
+            named loggers' files are cut back to the checkpoint's step, so that each window is
+            logged once.
+        progress: show a progress bar (its rate and ETA start after the first step, which
+            compiles the kernels).
+        on_window: called with each window's curve row.
+        stop_after: end this call after that many steps of this call, as an interruption
+            would (tests).
+        overrides: fields of :class:`TrainConfig`.
+
+    Returns:
+        A :class:`TrainResult`: the config, the curve, the policy and loss, the seconds.
+
+    The run uses one intra-op thread (its tensors are small) and restores the caller's setting.
     Bad settings (see :meth:`TrainConfig.check`) raise before any env is built, as do a
-    ``resume`` or ``progress`` that is not True or False, an ``on_window`` that is not callable
-    (or None) and a ``stop_after`` that is not an int >= 1 (or None). A checkpoint that cannot
-    be resumed (damaged, truncated, a shipped pretrained file) raises ``CheckpointError``.
+    ``resume``, ``force`` or ``progress`` that is not True or False, an ``on_window`` that is
+    not callable (or None) and a ``stop_after`` that is not an int >= 1 (or None). A checkpoint
+    that cannot be resumed (damaged, truncated, a shipped pretrained file) raises
+    ``CheckpointError``.
 
     Example:
         >>> from rrcc_torch.trainers import train
@@ -300,6 +377,10 @@ def train(
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
     resume, progress = as_flag(resume, "resume"), as_flag(progress, "progress")
+    force = as_flag(force, "force")
+    if resume and force:
+        raise ValueError("resume=True continues the run in out and force=True deletes it: give "
+                         "one of them")
     if on_window is not None and not callable(on_window):
         raise ValueError(f"on_window must be a callable taking each window's row, or None, got "
                          f"{on_window!r}")
@@ -308,9 +389,26 @@ def train(
     if resume and out is None:
         raise ValueError("resume needs out=<the run's folder> (the checkpoint.pt to continue); "
                          "without out= there is nothing to resume")
-    logger = make_logger(logger, out)
-    task = get_task(config.task)
+    _check_logger(logger, out)
     out_dir = Path(out) if out is not None else None
+    if out_dir is not None:
+        _check_folder(out_dir, resume, force)
+    with _folder_lock(out_dir):
+        if out_dir is not None:
+            _check_folder(out_dir, resume, force)  # again, now that no one else can write
+            if force:
+                for name in _run_files(out_dir):
+                    path = out_dir / name
+                    shutil.rmtree(path) if path.is_dir() else path.unlink()
+        return _train(config, out_dir, resume, make_logger(logger, out_dir), progress,
+                      on_window, stop_after)
+
+
+def _train(config: TrainConfig, out_dir: Path | None, resume: bool, logger: Logger | None,
+           progress: bool, on_window: Callable[[dict[str, float]], None] | None,
+           stop_after: int | None) -> TrainResult:
+    """:func:`train` past its checks, with the run folder locked."""
+    task = get_task(config.task)
     ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
     curve_path = out_dir / "curve.csv" if out_dir else None
 
@@ -326,7 +424,7 @@ def train(
     rng_states, replay = None, None
     sums = {"reward": 0.0, "td_error": 0.0}  # of the current, unfinished window
 
-    if resume and ckpt_path is not None and ckpt_path.is_file():
+    if resume and ckpt_path is not None:
         state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
         _check_resumable(ckpt_path, state, policy)
         saved = state["config"]
@@ -351,10 +449,14 @@ def train(
         sums.update(state.get("window", {}))  # a window cut by the checkpoint goes on
         curve = _read_curve(curve_path, step)
         replay = state["actions"]
+        _trim_logs(logger, step)
 
     def checkpoint() -> None:
         if ckpt_path is None:
             return
+        # the curve first: cut between the two writes, the kept checkpoint is the older one,
+        # and a resume reads the curve only up to the checkpoint's step
+        _write_curve(curve_path, curve)
         save_checkpoint(ckpt_path, {
             "config": asdict(config), "step": step, "seconds": elapsed,
             "loss": loss.state_dict(),
@@ -362,7 +464,6 @@ def train(
             "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
             "actions": actions[:step].clone(), "window": dict(sums),
         })
-        _write_curve(curve_path, curve)
 
     remaining = config.steps - step
     if stop_after is not None:
@@ -370,10 +471,11 @@ def train(
     if replay is not None and remaining > 0:  # back to the checkpoint's physical state
         _replay(env, policy, replay)
     bar = None
+    name = f"{config.task} {config.algo}"
     if progress and remaining > 0:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.steps, initial=step, desc=f"{config.task} {config.algo}",
+        bar = tqdm(total=config.steps, initial=step, desc=f"{name} (compiling kernels…)",
                    unit="step")
     start = time.perf_counter() - elapsed
     if remaining > 0:
@@ -381,6 +483,7 @@ def train(
         if rng_states is not None:  # after the collector's set-up, which runs the policy once
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
+        first = True
         for batch in collector:
             stats = _update(loss, optimizer, batch, config)
             actions[step] = batch["action_cells"].reshape(-1)
@@ -401,7 +504,13 @@ def train(
                 if bar is not None:
                     bar.set_postfix(avg_reward=f"{row['avg_reward']:.3f}")
             if bar is not None:
-                bar.update(1)
+                if first:  # the kernels are compiled: the rate (and ETA) starts from here
+                    bar.reset()
+                    bar.n = bar.last_print_n = step
+                    bar.set_description_str(name)
+                else:
+                    bar.update(1)
+            first = False
             if step % config.checkpoint_every == 0 or step == config.steps:
                 elapsed = time.perf_counter() - start
                 checkpoint()

@@ -13,7 +13,7 @@ import argparse
 import csv
 import json
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 from rrcc_torch.trainers.longer import read_long
@@ -294,16 +294,18 @@ def _longer(results: Path, link: str) -> list[str]:
 
 def write_report(results: str | Path = "results", out: str | Path = "docs/results.md",
                  refresh: bool = True, readme: str | Path | None = None,
-                 lengths: Mapping[str, int] | None = None) -> Path:
+                 lengths: Mapping[str, int] | None = None,
+                 log: Callable[[str], None] = print) -> Path:
     """Aggregate the finished runs (``refresh``) and write the results page; a figure counts
-    the runs of its length (``lengths``, default :data:`DEFAULT_STEPS`)."""
+    the runs of its length (``lengths``, default :data:`DEFAULT_STEPS`). A figure without runs
+    of its length keeps its files, and ``log`` says so (see :func:`aggregate`)."""
     lengths = {**DEFAULT_STEPS, **(lengths or {})}
     results, out = Path(results), Path(out)
     link = os.path.relpath(results, out.parent)  # image links from the page to the results
     if refresh:
         for figure in FIGURES:  # only runs of the figure's length count (DEFAULT_STEPS)
             if (results / figure / "runs").is_dir():
-                aggregate(figure, results, steps=lengths[figure])
+                aggregate(figure, results, steps=lengths[figure], log=log)
     lines = [
         "# Results",
         "",

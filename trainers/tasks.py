@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from torchrl.envs import EnvBase
+if TYPE_CHECKING:  # the CLI's help reads the task names without importing torchrl
+    from torchrl.envs import EnvBase
 
 __all__ = ["TASKS", "Task", "get_task"]
 
@@ -30,6 +32,7 @@ class Task:
     cells: int  # regular partition of each action (and continuous state) axis
     figure: str | None = None  # the paper's figure for this task
     renders: bool = True  # its env has render() (an RGB frame), as `rrcc render` needs
+    unit: str = "reward per decision step"  # what one step's reward measures (rrcc eval)
 
     def env(self, seed: int | None = None) -> EnvBase:
         return self.make_env(seed)
@@ -59,14 +62,16 @@ def _target(seed: int | None) -> EnvBase:
     return TargetEnv(dim=2, seed=seed)
 
 
+CRAWL, REACH = "cm per decision step", "goals reached per decision step"  # docs/envs.md
 TASKS: dict[str, Task] = {
-    "crawler-1": Task("crawler-1", _crawler(1), 100, "fig7"),
-    "crawler-2": Task("crawler-2", _crawler(2), 100, "fig8"),
-    "crawler-3": Task("crawler-3", _crawler(3), 100, "fig9"),
-    "crawler-4": Task("crawler-4", _crawler(4), 10, "fig10"),
-    "arm-4": Task("arm-4", _arm(4), 100, "fig13"),
-    "arm-8": Task("arm-8", _arm(8), 10, "fig14"),
-    "target-2": Task("target-2", _target, 20, renders=False),
+    "crawler-1": Task("crawler-1", _crawler(1), 100, "fig7", unit=CRAWL),
+    "crawler-2": Task("crawler-2", _crawler(2), 100, "fig8", unit=CRAWL),
+    "crawler-3": Task("crawler-3", _crawler(3), 100, "fig9", unit=CRAWL),
+    "crawler-4": Task("crawler-4", _crawler(4), 10, "fig10", unit=CRAWL),
+    "arm-4": Task("arm-4", _arm(4), 100, "fig13", unit=REACH),
+    "arm-8": Task("arm-8", _arm(8), 10, "fig14", unit=REACH),
+    "target-2": Task("target-2", _target, 20, renders=False,
+                     unit="reward (1 at the target) per decision step"),
 }
 
 
