@@ -232,3 +232,40 @@ def test_a_win_judged_on_a_single_run_says_whose_run_is_single(tmp_path):
     row = next(r for r in text.splitlines() if r.startswith("| NGAC wins with 4 legs"))
     assert "**yes (tentative)**" in row
     assert "one run of Q-learning, no spread yet" in row
+
+
+def test_a_sweep_of_shorter_runs_into_results_with_longer_ones_is_refused_and_changes_nothing(
+        tmp_path):
+    from rrcc_torch.trainers.reproduce import LABELS, SweepError
+
+    results = tmp_path / "results"
+    for label in LABELS:  # finished runs of 3,000 steps, as a committed figure has them
+        _write_run(results / "fig13" / "runs", label, 0, [0.1, 0.2, 0.3])
+    aggregate("fig13", results, steps=3000)
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    with pytest.raises(SweepError, match="holds a run of 3,000 steps") as info:
+        run_sweep("fig13", seeds=1, steps=1000, workers=1, results=results,
+                  log=lambda line: None)
+    assert "4 of 4 runs would overwrite finished work" in str(info.value)
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+
+
+def test_cli_reproduce_works_in_a_scratch_folder_with_one_bar_and_a_line_per_run(
+        tmp_path, monkeypatch, capsys):
+    from rrcc_torch.trainers.cli import main
+
+    monkeypatch.chdir(tmp_path)  # a checkout: results/ would be the committed one
+    main(["reproduce", "fig13", "--seeds", "1", "--steps", "1000", "--workers", "1"])
+    scratch = tmp_path / "runs" / "reproduce"
+    assert sorted(p.name for p in (scratch / "fig13" / "runs").iterdir()) == sorted(
+        f"{label}_seed0.csv" for label in ("ngac-0.001", "qlearning", "ngac-0.0005",
+                                           "ngac-0.00025"))
+    assert (scratch / "work" / "fig13" / "qlearning_seed0" / "checkpoint.pt").is_file()
+    assert not (tmp_path / "results").exists()
+    captured = capsys.readouterr()
+    finished = [line for line in captured.out.splitlines() if line.startswith("finished ")]
+    assert len(finished) == 4
+    assert finished[0].startswith("finished fig13 ngac-0.001 seed 0: 1,000 steps, end of "
+                                  "training ")
+    bar = captured.err.replace("\r", "\n")
+    assert "0/4 runs" in bar and "4/4 runs: 100%" in bar and "4.00k/4.00k" in bar

@@ -375,3 +375,63 @@ def test_cli_reproduce_figures_without_a_sweep_refuse_the_sweep_options(figure, 
            f"figures only (fig7, fig8, fig9, fig10, fig13, fig14, curves); {figure} takes none " \
            f"of them (got {option[0]})" in err
     assert not any(tmp_path.iterdir())
+
+
+# -- run folders: nothing finished is overwritten, each window logged once ---------------------
+def _files(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_training_into_a_folder_that_holds_a_run_is_refused_and_keeps_the_run(tmp_path):
+    from rrcc_torch.trainers import RunFolderError
+
+    out = tmp_path / "run"
+    train(task="target-2", steps=500, window=100, out=out, logger="csv")
+    before = _files(out)
+    with pytest.raises(RunFolderError, match=f"{out} already holds a run .*--resume.*--force"):
+        train(task="target-2", steps=100, window=100, out=out, logger="csv")
+    assert _files(out) == before
+    fresh = train(task="target-2", steps=100, window=100, out=out, logger="csv", force=True)
+    assert [r["step"] for r in fresh.curve] == [100.0]
+    logged = (out / "logs" / "train" / "scalars" / "avg_reward.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in logged] == ["100"]  # the old run's logs went with it
+
+
+def test_resume_from_a_folder_without_a_checkpoint_is_an_error_naming_it(tmp_path):
+    from rrcc_torch.trainers import ResumeError
+
+    out = tmp_path / "killed-early"
+    out.mkdir()
+    with pytest.raises(ResumeError, match=f"no checkpoint.pt in {out} to resume"):
+        train(task="target-2", steps=300, window=100, out=out, resume=True)
+    assert not any(out.iterdir())  # nothing trained, nothing written
+
+
+def test_a_resumed_run_logs_each_window_once(tmp_path):
+    out = tmp_path / "run"
+
+    def ctrl_c_at_1500(row):
+        if row["step"] == 1500:
+            raise KeyboardInterrupt  # after the checkpoint at 1000, before the next one
+
+    with pytest.raises(KeyboardInterrupt):
+        train(task="target-2", steps=2000, window=500, checkpoint_every=1000, out=out,
+              logger="csv", on_window=ctrl_c_at_1500)
+    train(task="target-2", steps=2000, window=500, checkpoint_every=1000, out=out,
+          logger="csv", resume=True)
+    for name in ("avg_reward", "td_error"):
+        rows = (out / "logs" / "train" / "scalars" / f"{name}.csv").read_text().splitlines()
+        assert [row.split(",")[0] for row in rows] == ["500", "1000", "1500", "2000"]
+    straight = train(task="target-2", steps=2000, window=500)
+    logged = (out / "logs" / "train" / "scalars" / "avg_reward.csv").read_text().splitlines()
+    assert [float(row.split(",")[1]) for row in logged] == \
+        [r["avg_reward"] for r in straight.curve]
+
+
+def test_the_progress_bar_says_it_compiles_then_rates_the_steps_after_the_first(tmp_path,
+                                                                               capsys):
+    train(task="target-2", steps=300, window=100, out=tmp_path / "run", progress=True)
+    err = capsys.readouterr().err.replace("\r", "\n")
+    assert "target-2 ngac (compiling kernels…)" in err
+    last = [line for line in err.splitlines() if line.strip()][-1]
+    assert last.startswith("target-2 ngac: 100%") and "300/300" in last

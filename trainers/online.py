@@ -246,12 +246,21 @@ def _read_curve(path: Path, upto: int) -> list[dict[str, float]]:
 
 
 def _write_curve(path: Path, rows: list[dict[str, float]]) -> None:
+    """Write a curve atomically: an interruption or a failed write keeps the previous file."""
     tmp = path.with_suffix(".tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
+    try:
+        with tmp.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OSError(err.errno, f"could not write {path} ({err.strerror or err}); the "
+                      "previous curve is kept") from err
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _run_files(out: Path) -> list[str]:
@@ -285,15 +294,33 @@ def _folder_lock(out: Path | None) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _check_folder(out: Path, resume: bool, force: bool) -> None:
-    """``RunFolderError`` for a fresh run into a folder that holds a run (unless ``force``);
-    ``ResumeError`` for a resume from a folder without a checkpoint."""
+def _check_not_in_use(out: Path) -> None:
+    """``RunFolderError`` if a process holds ``out``'s lock (checked without creating it)."""
+    if fcntl is None or not (out / LOCK).is_file():
+        return
+    with (out / LOCK).open() as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = fh.read().strip() or "another process"
+            raise RunFolderError(f"{out} is in use: {holder} is training into it; wait for it "
+                                 "to finish, or train into another --out") from None
+        fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _check_folder(out: Path, resume: bool, force: bool, locked: bool = False) -> None:
+    """``RunFolderError`` for a folder in use (unless this process holds its lock: ``locked``),
+    or for a fresh run into a folder that holds a run (unless ``force``); ``ResumeError`` for a
+    resume from a folder without a checkpoint."""
+    if not locked:
+        _check_not_in_use(out)
     found = _run_files(out)
     if resume and not (out / "checkpoint.pt").is_file():
-        kept = f" (it holds {', '.join(found)})" if found else ""
-        raise ResumeError(f"no checkpoint.pt in {out} to resume{kept}: the run stopped before "
-                          "its first checkpoint, or was never trained there; start it afresh "
-                          "with force=True (--force), or name the run's folder")
+        afresh = (f"it holds {', '.join(found)}: start afresh with force=True (--force)"
+                  if found else "start afresh without resume (--resume)")
+        raise ResumeError(f"no checkpoint.pt in {out} to resume: the run stopped before its "
+                          f"first checkpoint, or was never trained there; name the run's "
+                          f"folder, or {afresh}")
     if found and not resume and not force:
         raise RunFolderError(f"{out} already holds a run ({', '.join(found)}); continue it with "
                              "resume=True (--resume), train into another out (--out), or "
@@ -393,21 +420,45 @@ def train(
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         _check_folder(out_dir, resume, force)
+        if resume:
+            _resume_state(out_dir / "checkpoint.pt", config)
     with _folder_lock(out_dir):
+        state = None
         if out_dir is not None:
-            _check_folder(out_dir, resume, force)  # again, now that no one else can write
+            _check_folder(out_dir, resume, force, locked=True)  # again, now no one else writes
+            if resume:  # read again: the checkpoint the run continues is the one now there
+                state = _resume_state(out_dir / "checkpoint.pt", config)
             if force:
                 for name in _run_files(out_dir):
                     path = out_dir / name
                     shutil.rmtree(path) if path.is_dir() else path.unlink()
-        return _train(config, out_dir, resume, make_logger(logger, out_dir), progress,
+        return _train(config, out_dir, state, make_logger(logger, out_dir), progress,
                       on_window, stop_after)
 
 
-def _train(config: TrainConfig, out_dir: Path | None, resume: bool, logger: Logger | None,
-           progress: bool, on_window: Callable[[dict[str, float]], None] | None,
+def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
+    """The checkpoint a resume continues, checked against ``config`` before any env is built:
+    ``CheckpointError`` for another task or algorithm, ``ResumeError`` for other settings or a
+    checkpoint past ``config.steps``."""
+    state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
+    saved = state["config"]
+    changed = [f"{key} {saved.get(key)!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
+               if saved.get(key) != getattr(config, key)]
+    if changed:
+        raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)}); "
+                          "resume with the same ones or train into another --out")
+    if int(state["step"]) > config.steps:
+        raise ResumeError(f"{ckpt_path} is already at step {int(state['step'])}, past "
+                          f"steps={config.steps}; resume with steps >= {int(state['step'])}")
+    return state
+
+
+def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None,
+           logger: Logger | None, progress: bool,
+           on_window: Callable[[dict[str, float]], None] | None,
            stop_after: int | None) -> TrainResult:
-    """:func:`train` past its checks, with the run folder locked."""
+    """:func:`train` past its checks, with the run folder locked (``state``: the checkpoint
+    to resume from, or None)."""
     task = get_task(config.task)
     ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
     curve_path = out_dir / "curve.csv" if out_dir else None
@@ -424,18 +475,8 @@ def _train(config: TrainConfig, out_dir: Path | None, resume: bool, logger: Logg
     rng_states, replay = None, None
     sums = {"reward": 0.0, "td_error": 0.0}  # of the current, unfinished window
 
-    if resume and ckpt_path is not None:
-        state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
+    if state is not None:
         _check_resumable(ckpt_path, state, policy)
-        saved = state["config"]
-        changed = [f"{key} {saved.get(key)!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
-                   if saved.get(key) != getattr(config, key)]
-        if changed:
-            raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)});"
-                             " resume with the same ones or train into another --out")
-        if int(state["step"]) > config.steps:
-            raise ResumeError(f"{ckpt_path} is already at step {int(state['step'])}, past "
-                             f"steps={config.steps}; resume with steps >= {int(state['step'])}")
         try:
             loss.load_state_dict(state["loss"])
             if optimizer is not None and state.get("optimizer") is not None:

@@ -1,0 +1,46 @@
+"""The ``rrcc`` command's help: complete, with units and defaults, and quick (torch-free)."""
+
+import subprocess
+import sys
+
+import pytest
+
+from rrcc_torch.trainers.cli import _parser, main
+
+COMMANDS = ["train", "eval", "render", "reproduce"]
+
+
+def test_help_of_every_command_loads_neither_torch_nor_torchrl():
+    script = (
+        "import sys\n"
+        "from rrcc_torch.trainers.cli import main\n"
+        f"for argv in [['--help']] + [[c, '--help'] for c in {COMMANDS!r}]:\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'torchrl', 'numpy',"
+        " 'numba', 'pybullet', 'matplotlib'})\n"
+        "print('loaded:', heavy, file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          check=True)
+    assert "loaded: []" in done.stderr
+    assert "usage: rrcc reproduce" in done.stdout
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_option_has_help_stating_its_default(command):
+    sub = next(a for a in _parser()._actions if a.dest == "command").choices[command]
+    for action in sub._actions:
+        if action.dest == "help" or not action.option_strings:
+            continue
+        assert action.help, f"{command} {action.option_strings[0]} has no help"
+        if action.nargs != 0 and not action.required:  # takes a value: say what it defaults to
+            assert "default" in action.help, f"{command} {action.option_strings[0]}"
+
+
+def test_eval_states_the_unit_of_the_average_reward(capsys):
+    main(["eval", "crawler-2", "--steps", "20"])
+    assert "average reward over 20 steps, in cm per decision step: policy" in \
+        capsys.readouterr().out
