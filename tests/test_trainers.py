@@ -409,20 +409,19 @@ def test_resume_from_a_folder_without_a_checkpoint_is_an_error_naming_it(tmp_pat
 
 def test_a_resumed_run_logs_each_window_once(tmp_path):
     out = tmp_path / "run"
+    run = {"task": "target-2", "steps": 400, "window": 100, "checkpoint_every": 200}
 
-    def ctrl_c_at_1500(row):
-        if row["step"] == 1500:
-            raise KeyboardInterrupt  # after the checkpoint at 1000, before the next one
+    def ctrl_c_at_300(row):
+        if row["step"] == 300:
+            raise KeyboardInterrupt  # after the checkpoint at 200, before the next one
 
     with pytest.raises(KeyboardInterrupt):
-        train(task="target-2", steps=2000, window=500, checkpoint_every=1000, out=out,
-              logger="csv", on_window=ctrl_c_at_1500)
-    train(task="target-2", steps=2000, window=500, checkpoint_every=1000, out=out,
-          logger="csv", resume=True)
+        train(**run, out=out, logger="csv", on_window=ctrl_c_at_300)
+    train(**run, out=out, logger="csv", resume=True)
     for name in ("avg_reward", "td_error"):
         rows = (out / "logs" / "train" / "scalars" / f"{name}.csv").read_text().splitlines()
-        assert [row.split(",")[0] for row in rows] == ["500", "1000", "1500", "2000"]
-    straight = train(task="target-2", steps=2000, window=500)
+        assert [row.split(",")[0] for row in rows] == ["100", "200", "300", "400"]
+    straight = train(**run)
     logged = (out / "logs" / "train" / "scalars" / "avg_reward.csv").read_text().splitlines()
     assert [float(row.split(",")[1]) for row in logged] == \
         [r["avg_reward"] for r in straight.curve]

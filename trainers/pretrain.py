@@ -7,7 +7,7 @@ policy (weights and config only: no action log, no critic) is exported to
 ``trainers/pretrained/<task>-<algo>.pt``. ``manifest.json`` records where each shipped policy came
 from and how it evaluated, and why each task without one has none.
 
-    python -m rrcc_torch.trainers.pretrain [--work runs/reproduce] [--eval-steps 1000]
+    python -m rrcc_torch.trainers.pretrain [--work results/work] [--eval-steps 1000]
         [--extra runs/long] [--tasks arm-8 ...]
 
 ``--extra`` adds the runs found in other folders (each a ``rrcc train --out`` folder), such as
@@ -80,7 +80,7 @@ def _candidates(sweep: Path, task: str, algo: str, extra: list[tuple[Path, dict]
                    if payload["config"]["task"] == task and payload["config"]["algo"] == algo]
 
 
-def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINED_DIR,
+def export_best(work: str | Path = "results/work", out: str | Path = PRETRAINED_DIR,
                 eval_steps: int = 1000, min_steps: int = 1,
                 extra: Sequence[str | Path] = (), tasks: Sequence[str] | None = None) -> dict:
     """Export the best run per (task, algorithm) among the sweep's and those in the ``extra``
@@ -162,7 +162,9 @@ def export_best(work: str | Path = "runs/reproduce", out: str | Path = PRETRAINE
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--work", type=Path, default=Path("runs/reproduce"))
+    parser.add_argument("--work", type=Path, default=Path("results/work"),
+                        help="the sweep's work folder (default: results/work, where "
+                             "`rrcc reproduce curves --results results` trains)")
     parser.add_argument("--eval-steps", type=int, default=1000)
     parser.add_argument("--extra", type=Path, nargs="*", default=[],
                         help="folders of other runs (rrcc train --out DIR/NAME) to consider too")
