@@ -29,7 +29,7 @@ import pybullet as p
 import torch
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 
-from rrcc_torch._kernels import _jit
+from rrcc_torch.jit import njit
 
 from ._base import (
     BulletEnvBase,
@@ -54,7 +54,7 @@ _SAMPLES = 17  # poses sampled to size the substeps
 NOISE_MAX = min(ARM["shoulder_limit"], ARM["bend_limit"])
 
 
-@_jit
+@njit
 def _largest_chord(q, targets, s, link):  # pragma: no cover - compiled
     """Largest distance a joint or the tip moves between neighbouring samples ``s`` of the
     joint-space line from ``q`` to ``targets`` (planar forward kinematics, links of ``link``)."""
@@ -81,14 +81,14 @@ def _largest_chord(q, targets, s, link):  # pragma: no cover - compiled
     return np.sqrt(best)
 
 
-@_jit
+@njit
 def _substep_count(q, targets, s, link, max_travel):  # pragma: no cover - compiled
     """Substeps of the interpolation from ``q`` to ``targets`` (see ``ArmSim.substeps_for``)."""
     travel = _largest_chord(q, targets, s, link) * (s.shape[0] - 1) * 1.1  # chord-vs-arc gap
     return max(1, int(np.ceil(travel / max_travel)))
 
 
-@_jit
+@njit
 def _substep_poses(q, targets, s, link, max_travel):  # pragma: no cover - compiled
     """Every substep's pose ``[n, K, 1]`` (``q + k delta`` with ``delta = (targets - q) / n``,
     the last one ``targets``), shaped as ``resetJointStatesMultiDof`` takes them, and delta."""

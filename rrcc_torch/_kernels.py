@@ -25,17 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    import numba
-
-    AVAILABLE = True
-    _jit = numba.njit(cache=True, nogil=True)
-except ImportError:  # pragma: no cover - exercised only without numba
-    AVAILABLE = False
-
-    def _jit(fn):
-        return fn
-
+from rrcc_torch.jit import AVAILABLE  # noqa: F401 - the modules read _kernels.AVAILABLE
+from rrcc_torch.jit import njit as _jit
 
 try:  # numba's own count-trailing-zeros intrinsic (an internal module, so a fallback)
     from numba.cpython.unsafe.numbers import trailing_zeros

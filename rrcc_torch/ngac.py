@@ -97,7 +97,8 @@ class NGACLoss(LinearTDLoss):
     def _terms(self, tr: Transition) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         value = self.state_value(tr.state_idx)
         next_value = self.state_value(tr.next_state_idx).detach()
-        target = tr.reward + self.gamma * tr.bootstrap * next_value
+        dtype = value.dtype  # the critic's: float64 weights get a float64 target
+        target = tr.reward.to(dtype) + self.gamma * tr.bootstrap.to(dtype) * next_value
         return value, target, self.advantage(tr.state_idx, tr.action_idx)
 
     def _advantage_step(self, tr: Transition, td_error: torch.Tensor, adv: torch.Tensor,

@@ -7,6 +7,7 @@ exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning bas
 
 from __future__ import annotations
 
+import math
 import os
 import uuid
 from collections.abc import Sequence
@@ -130,9 +131,11 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
     Sampling never enumerates the joint grid (D6): ``sweeps`` systematic Gibbs scans of Eq. 9
     from a uniformly random cell (or from the previous action with ``warm_start=True``).
     Under ``ExplorationType.RANDOM`` (the default) the policy samples; under ``DETERMINISTIC``,
-    ``MODE``, ``MEAN`` or ``MEDIAN`` it returns the best coordinate-ascent maximiser of Θ from
-    ``mode_starts`` fixed starts. ``sampler="exact"`` samples the flat Eq. 4 distribution
-    instead, for grids of up to ``max_exact_cells`` cells.
+    ``MODE``, ``MEAN`` or ``MEDIAN`` it returns the maximiser of Θ: exact (by enumerating the
+    grid) on grids of at most ``exact_mode_cells`` cells (default 4096), else the best
+    coordinate-ascent maximiser from ``mode_starts`` fixed starts, which can stop at a local
+    maximum. ``sampler="exact"`` samples the flat Eq. 4 distribution instead, for grids of
+    up to ``max_exact_cells`` cells.
 
     It reads the ``in_keys`` (concatenated along the last dimension, in order) and writes
     ``out_keys``: the action and the per-axis cell indices (``"action_cells"``, long).
@@ -178,6 +181,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         sampler: str = "gibbs",
         warm_start: bool = False,
         mode_starts: int = 20,
+        exact_mode_cells: int = 4096,
         theta_init: float = 0.0,
         seed: int | None = None,
         action_dtype: torch.dtype | None = None,
@@ -205,6 +209,7 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         self.sampler = sampler
         self.warm_start = as_flag(warm_start, "warm_start")
         mode_starts = as_int(mode_starts, "mode_starts")
+        self.exact_mode_cells = as_int(exact_mode_cells, "exact_mode_cells", minimum=0)
         seed = as_seed(seed, maximum=TORCH_MAX_SEED)  # from_specs passes 3 * seed + 2
         n_s, n_a = state_coding.n_features, action_coding.n_features
         self.theta = nn.Parameter(torch.full((2 * n_s, 2 * n_a),
@@ -396,7 +401,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
             v, c0 = self.energy_weights(state_idx)
             batch = v.shape[0]
             if greedy:
-                if self.sampler == "exact":
+                grid = math.prod(self.action_coding.cells.tolist())  # Python ints: no wrap
+                if self.sampler == "exact" or grid <= self.exact_mode_cells:
                     return self.gibbs.exact_mode(v)
                 starts = self.mode_starts.expand(batch, -1, -1)
                 return self.gibbs.ascend(v, starts)[0]

@@ -75,7 +75,9 @@ class QLearningLoss(LinearTDLoss):
 
     def _terms(self, tr: Transition) -> tuple[torch.Tensor, torch.Tensor]:
         q = self.actor_network.theta_value(tr.state_idx, tr.action_idx)
-        target = tr.reward + self.gamma * tr.bootstrap * self.max_next_value(tr)
+        dtype = q.dtype  # the Q weights': float64 weights get a float64 target
+        target = tr.reward.to(dtype) + self.gamma * tr.bootstrap.to(dtype) * \
+            self.max_next_value(tr)
         return q, target
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

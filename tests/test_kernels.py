@@ -285,3 +285,22 @@ def test_policies_and_losses_pickle():
     clone = pickle.loads(pickle.dumps(loss))
     assert torch.equal(clone.actor_network.theta, policy.theta)
     clone.actor_network.load_state_dict(policy.state_dict())  # the named hook rebuilds tables
+
+
+def test_compiled_kernels_are_cached_in_the_user_cache_not_the_package(tmp_path):
+    import subprocess
+    import sys
+
+    script = ("import numba\n"
+              "from rrcc_torch.jit import njit\n"
+              "@njit\n"
+              "def twice(x):\n"
+              "    return 2 * x\n"
+              "assert twice(3) == 6\n"
+              "assert numba.config.CACHE_DIR == '', numba.config.CACHE_DIR\n")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    (tmp_path / "twice.py").write_text(script)  # numba caches functions of source files only
+    subprocess.run([sys.executable, "twice.py"], env=env, check=True, cwd=tmp_path)
+    cached = list((tmp_path / "cache" / "rrcc-torch" / "numba").rglob("*.nbi"))
+    assert cached, "no cache index written in the user cache folder"

@@ -142,3 +142,27 @@ def test_missing_next_and_nan_reward_give_clear_errors():
     td["next", "reward"] = torch.full((1,), float("nan"))
     with pytest.raises(ValueError, match="NaN"):
         loss(td)
+
+
+@pytest.mark.parametrize("loss_class", ["NGACLoss", "QLearningLoss"])
+def test_float64_weights_give_a_float64_td_target(loss_class):
+    """γ, the reward and the bootstrap flag enter the target in the weights' dtype: with V = 20
+    (Q = 20) everywhere and reward 0, δ is 0.9 · 20 - 20 exactly in float64."""
+    import rrcc_torch
+
+    policy_class = rrcc_torch.QBoltzmannPolicy if loss_class == "QLearningLoss" else \
+        GibbsBoltzmannPolicy
+    policy = policy_class.from_specs(
+        Bounded(0.0, 1.0, shape=(3,)), Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+        n_state_features=T_S, n_action_features=T_A, seed=0)
+    if loss_class == "NGACLoss":
+        loss = NGACLoss(policy).double()
+    else:
+        with torch.no_grad():
+            policy.theta.fill_(20.0)
+        loss = rrcc_torch.QLearningLoss(policy).double()
+    td = _transition(policy)
+    td["next", "reward"] = torch.zeros(1)
+    out = loss(td)
+    assert out["td_error"].dtype == torch.float64
+    assert out["td_error"].item() == 0.9 * 20.0 - 20.0

@@ -144,3 +144,28 @@ def test_from_specs_skips_info_entries_and_accepts_explicit_keys():
     assert only_angles.in_keys == ["joint_angles"]
     with pytest.raises(ValueError, match="Unbounded"):
         GibbsBoltzmannPolicy.from_specs(spec, ACT, observation_keys=[("info", "substeps")])
+
+
+@pytest.mark.parametrize("dims, cells", [(3, 5), (4, 4)])
+def test_greedy_actions_are_the_exact_maximiser_on_grids_small_enough_to_enumerate(dims, cells):
+    def policy(exact_mode_cells):
+        p = GibbsBoltzmannPolicy.from_specs(
+            Bounded(0.0, 1.0, shape=(2,)), Bounded(-1.0, 1.0, shape=(dims,)), cells=cells,
+            n_state_features=50, n_action_features=50, seed=0,
+            exact_mode_cells=exact_mode_cells)
+        with torch.no_grad():
+            p.theta.copy_(torch.randn(p.theta.shape, generator=torch.Generator().manual_seed(1)))
+        return p
+
+    td = TensorDict({"observation": torch.rand(300, 2, generator=torch.Generator()
+                                               .manual_seed(2))}, [300])
+    exact = policy(cells**dims)  # the grid is enumerated: the exact maximiser
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        chosen = exact(td.clone())["action_cells"]
+    v, _ = exact.energy_weights(exact.state_coding(td["observation"]))
+    assert torch.equal(chosen, exact.gibbs.exact_mode(v))
+    ascent = policy(0)  # never enumerate: the best coordinate-ascent maximiser, as before
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        ascended = ascent(td.clone())["action_cells"]
+    starts = ascent.mode_starts.expand(300, -1, -1)
+    assert torch.equal(ascended, ascent.gibbs.ascend(v, starts)[0])
