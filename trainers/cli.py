@@ -246,7 +246,8 @@ def _train(args: argparse.Namespace) -> None:
     result = train(out=out, resume=args.resume, force=args.force, logger=args.logger,
                    progress=not args.no_progress, **config)
     label = f"{config['task']} {config['algo']}"
-    plot_curve(result.curve, out / "curve.png", title=f"{label} seed {config['seed']}")
+    plot_curve(result.curve, out / "curve.png", title=f"{label} seed {config['seed']}",
+               ylabel=f"average reward ({TASKS[config['task']].unit})")
     if result.curve:
         unit = TASKS[config["task"]].unit
         outcome = f"last window average reward {result.curve[-1]['avg_reward']:.4f} {unit}"

@@ -380,6 +380,10 @@ def aggregate(figure: str, results: str | Path = "results", steps: int | None = 
         writer.writerows(rows)
     (results / f"{figure}.json").write_text(json.dumps(
         {"figure": figure, "task": FIGURES[figure], "labels": summary}, indent=2) + "\n")
+    from rrcc_torch.trainers.tasks import TASKS
+
+    task = FIGURES[figure]
     plot_curves(series, results / f"{figure}.png",
-                title=f"{figure}: {FIGURES[figure]} (mean ± std over runs)")
+                title=f"Fig. {figure[3:]}: {task}, mean ± std over runs",
+                ylabel=f"average reward ({TASKS[task].unit})")
     return out_csv
