@@ -7,13 +7,10 @@ library's functions use that folder; numba's setting for other code is left as i
 numba is not installed, :func:`njit` returns the function unchanged and :data:`AVAILABLE` is
 False (the core then runs its torch paths).
 
-Example:
-    >>> from rrcc_torch.jit import njit
-    >>> @njit
-    ... def add(a, b):
-    ...     return a + b
-    >>> add(2, 3)
-    5
+Example (``njit`` decorates functions of source files: numba caches nothing else):
+    >>> from rrcc_torch.jit import cache_dir
+    >>> cache_dir().name
+    'numba'
 """
 
 from __future__ import annotations

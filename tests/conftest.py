@@ -12,5 +12,5 @@ def no_env(monkeypatch):
         raise AssertionError("an env was built before the bad input was refused")
 
     for name, task in tasks.TASKS.items():
-        monkeypatch.setitem(tasks.TASKS, name, tasks.Task(name, boom, task.cells, task.figure,
-                                                          task.renders))
+        monkeypatch.setitem(tasks.TASKS, name, tasks.Task(name, boom, task.cells, task.renders,
+                                                          task.unit))

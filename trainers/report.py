@@ -16,6 +16,7 @@ import os
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
+from rrcc_torch.trainers.figures import REACH_FIGURES
 from rrcc_torch.trainers.longer import read_long
 from rrcc_torch.trainers.pretrain import RANDOM_REWARD, beats_random
 from rrcc_torch.trainers.reproduce import (
@@ -355,7 +356,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     lines += ["", *_status(results, lengths, extending), *_longer(results, link)]
     lines += ["## Fig. 2: distinction rate", "",
               f"![Fig. 2]({link}/fig2.png)", ""]
-    for fig, name in (("fig11", "arm-4"), ("fig12", "arm-8")):
+    for fig, name in REACH_FIGURES.items():
         if (results / f"{fig}.png").is_file():
             lines += [f"## {fig}: a learned reach of the {name} arm", "",
                       "Paper: the best solutions take three decisions: curl, rotate, extend. "

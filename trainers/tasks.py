@@ -14,13 +14,14 @@ __all__ = ["TASKS", "Task", "get_task"]
 
 @dataclass(frozen=True)
 class Task:
-    """A named environment with the paper's grid resolution for it (D9).
+    """A named environment with the paper's grid resolution for it (D9); the paper's figures
+    name their tasks in :mod:`rrcc_torch.trainers.figures`.
 
     Example:
         >>> from rrcc_torch.trainers import get_task
         >>> task = get_task("crawler-4")
-        >>> task.cells, task.figure
-        (10, 'fig10')
+        >>> task.cells, task.unit
+        (10, 'cm per decision step')
         >>> env = task.env(seed=0)
         >>> env.action_spec.shape
         torch.Size([8])
@@ -30,7 +31,6 @@ class Task:
     name: str
     make_env: Callable[[int | None], EnvBase]
     cells: int  # regular partition of each action (and continuous state) axis
-    figure: str | None = None  # the paper's figure for this task
     renders: bool = True  # its env has render() (an RGB frame), as `rrcc render` needs
     unit: str = "reward per decision step"  # what one step's reward measures (rrcc eval)
 
@@ -64,12 +64,12 @@ def _target(seed: int | None) -> EnvBase:
 
 CRAWL, REACH = "cm per decision step", "goals reached per decision step"  # docs/envs.md
 TASKS: dict[str, Task] = {
-    "crawler-1": Task("crawler-1", _crawler(1), 100, "fig7", unit=CRAWL),
-    "crawler-2": Task("crawler-2", _crawler(2), 100, "fig8", unit=CRAWL),
-    "crawler-3": Task("crawler-3", _crawler(3), 100, "fig9", unit=CRAWL),
-    "crawler-4": Task("crawler-4", _crawler(4), 10, "fig10", unit=CRAWL),
-    "arm-4": Task("arm-4", _arm(4), 100, "fig13", unit=REACH),
-    "arm-8": Task("arm-8", _arm(8), 10, "fig14", unit=REACH),
+    "crawler-1": Task("crawler-1", _crawler(1), 100, unit=CRAWL),
+    "crawler-2": Task("crawler-2", _crawler(2), 100, unit=CRAWL),
+    "crawler-3": Task("crawler-3", _crawler(3), 100, unit=CRAWL),
+    "crawler-4": Task("crawler-4", _crawler(4), 10, unit=CRAWL),
+    "arm-4": Task("arm-4", _arm(4), 100, unit=REACH),
+    "arm-8": Task("arm-8", _arm(8), 10, unit=REACH),
     "target-2": Task("target-2", _target, 20, renders=False,
                      unit="reward (1 at the target) per decision step"),
 }
