@@ -1,4 +1,4 @@
-"""Cost per call of the hot-path components against plain NumPy loops (issue 4, item 1c).
+"""Cost per call of the hot-path components against plain NumPy loops.
 
 The setting is the paper's largest crawler (Sec. 5.1, Table 1, 4 legs): a 12-D state (8 joint
 angles on 10 cells, 4 touch bits on 2 cells), an 8-D action on 10 cells per axis,

@@ -1,4 +1,4 @@
-"""Decision steps per second of the PyBullet envs under a uniform random policy (issue 3).
+"""Decision steps per second of the PyBullet envs under a uniform random policy.
 
 Usage: ``python benchmarks/bench_envs.py [--steps N] [--batch N ...] [--arm-costs]
 [--against REV] [--shared-world N ...] [--torchrl-floor N ...] [--only-extras]``.

@@ -1,4 +1,4 @@
-"""Memory: resident set size sampled during one long online training run (issue 4, item 1e).
+"""Memory: resident set size sampled during one long online training run.
 
 Runs :func:`rrcc_torch.trainers.train` (the TorchRL ``Collector`` loop, one update per decision
 step, no output directory) and, every ``--every`` steps (through ``on_window``), reads the

@@ -1,4 +1,4 @@
-"""Agent overhead: training decision steps/s against the env's own steps/s (issue 4, item 1b).
+"""Agent overhead: training decision steps/s against the env's own steps/s.
 
 For each task (default crawler-4 and arm-8) this builds, in one process, a TorchRL
 one-frame ``Collector`` (``rrcc_torch.trainers.online.online_collector``, the trainer's) for

@@ -1,4 +1,4 @@
-"""Sampling quality per cost: total-variation distance of Gibbs samples to Eq. 4 (issue 4, 1f).
+"""Sampling quality per cost: total-variation distance of Gibbs samples to Eq. 4.
 
 On grids small enough to enumerate (2-D x 10 and 3-D x 6 cells, ``T_a = 200`` rectangles) the
 exact distribution ``P(a) ∝ exp(β Σ_k g_k(a) v_k)`` (Eq. 4, with Θ of Eq. 8 folded into ``v``)

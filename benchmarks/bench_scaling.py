@@ -1,4 +1,4 @@
-"""Scaling: decision steps/s with 1, 2, 4, 8 envs on this machine (issue 4, item 1d).
+"""Scaling: decision steps/s with 1, 2, 4, 8 envs on this machine.
 
 Acting only (no learning), with TorchRL's ``RandomPolicy`` and with the paper's
 ``GibbsBoltzmannPolicy`` (untrained, so its actions are uniform over the grid cells, but every

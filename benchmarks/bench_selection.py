@@ -1,4 +1,4 @@
-"""Action selection: Gibbs sampling (Eq. 9) against exact flat enumeration of Eq. 4 (issue 4, 1a).
+"""Action selection: Gibbs sampling (Eq. 9) against exact flat enumeration of Eq. 4.
 
 Both sample the same distribution ``P(a) ∝ exp(Σ_k g_k(a) v_k)`` over the ``N^D`` cells of the
 action grid (Eq. 4 with Θ of Eq. 8 folded into per-feature weights ``v``, as
@@ -7,8 +7,8 @@ same for both and is left out. Methods timed, per action, on one thread:
 
 * ``gibbs`` -- ``GibbsSampler.sample`` with ``sweeps = 5 D`` (Sec. 5.1; 40 at 8-D), numba scan
   and torch scan, at batch 1 (the online setting) and batch 64 (cost per action).
-* ``flat (core)`` -- ``GibbsSampler.exact_sample``: it rebuilds the ``[C, T]`` features of the
-  whole grid on every call; only up to ``max_exact_cells``.
+* ``flat (core)`` -- ``GibbsSampler.exact_sample``: the library's own flat route (the grid's
+  ``[C, T]`` features built on first use and kept); only up to ``max_exact_cells``.
 * ``flat (cached G)`` -- the best case for flat selection: the grid's ``[C, T]`` feature
   matrix built once and kept (``C·T`` floats of memory), then ``G v``, softmax, one draw. Only
   where the matrix fits (8 MB at 10^4 cells; 80 GB at 10^8).
@@ -20,8 +20,8 @@ same for both and is left out. Methods timed, per action, on one thread:
   linearly (every block costs the same).
 
 The factored method is the fair flat baseline (the best we could write); the core's
-``exact_sample`` shows what the naive route costs. The ratio at 8-D x 10 cells (10^8) against
-Gibbs at batch 1 is the paper's claim (Sec. 4.2: Gibbs ">= 10^4 x cheaper").
+``exact_sample`` refuses the grids where the claim is made. The ratio at 8-D x 10 cells (10^8)
+against Gibbs at batch 1 is the paper's claim (Sec. 4.2: Gibbs ">= 10^4 x cheaper").
 
 Usage: ``python benchmarks/bench_selection.py [--quick]``.
 """

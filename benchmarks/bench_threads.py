@@ -3,7 +3,7 @@
 Times, in one run, (1) the Gumbel-noise op of one 8-D x 10 Gibbs action with 40 sweeps
 (``rand -> clamp -> log -> neg -> log -> neg`` on 40 x 8 x 10 numbers) on 1 and on 2 threads,
 and (2) one 8-D crawler-4 NGAC policy action with the caller set to 2 threads (the policy's scan
-runs on one thread since ``rrcc_torch/_threads.py``). ``--busy N`` first starts N processes that
+runs on one thread: ``rrcc_torch/_threads.py``). ``--busy N`` first starts N processes that
 spin on a core each, as the sweep's workers do, which is when a thread pool hurts.
 
 Usage: ``python benchmarks/bench_threads.py [--busy 2]``.

@@ -8,8 +8,6 @@ exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning bas
 from __future__ import annotations
 
 import math
-import os
-import uuid
 from collections.abc import Sequence
 
 import torch
@@ -17,110 +15,27 @@ from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
 from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Binary, Bounded, Categorical, Composite, MultiCategorical, TensorSpec
+from torchrl.data import Bounded, Composite, TensorSpec
 
 from rrcc_torch import _kernels
 from rrcc_torch._checks import (
-    TORCH_MAX_SEED,
     as_flag,
     as_float_input,
     as_int,
     as_real,
     as_seed,
 )
+from rrcc_torch._rng import OwnGenerator
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
-
-# this process's token: a policy acts "at home" in the process that built it (or last seeded
-# it); a fork draws a new token in the child, a new process has its own (pids can repeat:
-# every container's entry point is pid 1)
-_PROCESS = [uuid.uuid4().int]
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, uuid.uuid4().int))
+from rrcc_torch.specs import BOOKKEEPING_KEYS, bounds_from_spec, element_values
 
 __all__ = ["BOOKKEEPING_KEYS", "GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
 
 SAMPLERS = ("gibbs", "exact")
 
 
-# entries that TorchRL's transforms add to an observation spec (StepCounter, InitTracker,
-# RewardSum): bookkeeping, not state, so the default keys leave them out
-BOOKKEEPING_KEYS = ("step_count", "is_init", "episode_reward")
-
-
-def _element(key: NestedKey, values: torch.Tensor, batch: torch.Size, n: int) -> torch.Tensor:
-    """One batch element's ``n`` values of a spec tensor ``[*batch, *shape]``; ``ValueError``
-    if the elements of the batch differ (one policy serves them all)."""
-    rows = values.reshape(-1, n)
-    if rows.shape[0] > 1 and not bool((rows == rows[:1]).all()):
-        raise ValueError(f"{key!r}: its bounds differ across the spec's batch {tuple(batch)}; "
-                         "build the policy from one env's specs")
-    return rows[0]
-
-
-def _leaf_bounds(key: NestedKey, spec: TensorSpec, cells: int, batch: torch.Size
-                 ) -> tuple[list[float], list[float], list[int]]:
-    n = int(torch.Size(spec.shape[len(batch):]).numel())  # one element of the batch
-    if isinstance(spec, Binary):  # 0/1 entries: two cells
-        return [-0.5] * n, [1.5] * n, [2] * n
-    if isinstance(spec, MultiCategorical):  # integer entries 0..k_i-1: one cell each
-        ks = _element(key, spec.nvec.expand(spec.shape), batch, n).tolist()
-        return [-0.5] * n, [k - 0.5 for k in ks], ks
-    if isinstance(spec, Categorical):  # integer entries 0..k-1: one cell each
-        k = int(spec.space.n)
-        return [-0.5] * n, [k - 0.5] * n, [k] * n
-    if isinstance(spec, Bounded):
-        low = _element(key, spec.space.low, batch, n).float().tolist()
-        high = _element(key, spec.space.high, batch, n).float().tolist()
-        return low, high, [cells] * n
-    raise ValueError(
-        f"observation entry {key!r} has spec {type(spec).__name__}; the coarse coding needs "
-        f"a bounded box: use Bounded, Binary or Categorical specs, or leave the entry out "
-        f"with observation_keys="
-    )
-
-
-def bounds_from_spec(
-    spec: TensorSpec, cells: int, keys: Sequence[NestedKey] | None = None
-) -> tuple[list[NestedKey], list[float], list[float], list[int]]:
-    """Keys, per-dimension ``low``/``high`` and ``cells`` of a (Composite) observation spec.
-
-    The entries named by ``keys`` (default: every leaf of a ``Composite`` in its key order,
-    except those under ``"info"``, which hold per-step diagnostics rather than state, and the
-    bookkeeping entries of TorchRL's transforms, :data:`BOOKKEEPING_KEYS`; the key
-    ``"observation"`` for a plain spec) are flattened and concatenated in that order.
-    ``Bounded`` entries get ``cells`` cells per dimension; ``Binary`` entries 2 cells;
-    ``Categorical`` and ``MultiCategorical`` entries one cell per category. A ``Composite``'s
-    own shape is a batch (a batched env's spec): the bounds are one element's (they must agree
-    across the batch); a plain spec is one element's.
-    """
-    if not isinstance(spec, Composite):
-        leaves = {"observation": spec}
-        batch = torch.Size()
-    else:
-        batch = spec.shape
-        if keys is None:
-            keys = [k for k in spec.keys(True, True)
-                    if not (isinstance(k, tuple) and k[0] == "info")
-                    and k not in BOOKKEEPING_KEYS]
-        leaves = {}
-        for k in keys:
-            if k not in spec.keys(True, True):
-                raise ValueError(f"observation key {k!r} is not in the spec: "
-                                 f"{list(spec.keys(True, True))}")
-            leaves[k] = spec[k]
-    low: list[float] = []
-    high: list[float] = []
-    n_cells: list[int] = []
-    for k, leaf in leaves.items():
-        lo, hi, c = _leaf_bounds(k, leaf, cells, batch)
-        low += lo
-        high += hi
-        n_cells += c
-    return list(leaves), low, high, n_cells
-
-
-class GibbsBoltzmannPolicy(TensorDictModuleBase):
+class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     """Boltzmann policy over a regular action grid, sampled by Gibbs sampling (Sec. 4.2).
 
     ``π(a|s) ∝ exp Θ(s, a)`` (Eq. 4) with ``Θ(s, a) = 1/(T_s T_a) Σ_jk F_j(s) G_k(a) θ_jk``
@@ -210,13 +125,10 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         self.warm_start = as_flag(warm_start, "warm_start")
         mode_starts = as_int(mode_starts, "mode_starts")
         self.exact_mode_cells = as_int(exact_mode_cells, "exact_mode_cells", minimum=0)
-        seed = as_seed(seed, maximum=TORCH_MAX_SEED)  # from_specs passes 3 * seed + 2
         n_s, n_a = state_coding.n_features, action_coding.n_features
         self.theta = nn.Parameter(torch.full((2 * n_s, 2 * n_a),
                                              as_real(theta_init, "theta_init")))
-        self.generator = torch.Generator()
-        self.generator.manual_seed(seed if seed is not None else int(torch.randint(2**62, ())))
-        self._home = _PROCESS[0]  # the process whose stream the generator is (forward)
+        self.init_generator(seed)
         starts = self.gibbs.uniform_cells(mode_starts, self.generator)
         self.register_buffer("mode_starts", starts)
         self._last_cells: torch.Tensor | None = None
@@ -275,8 +187,8 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         keys, s_low, s_high, s_cells = bounds_from_spec(
             observation_spec, state_cells or cells, observation_keys
         )
-        a_low = _element(action_key, action_spec.space.low, batch, shape[-1]).float()
-        a_high = _element(action_key, action_spec.space.high, batch, shape[-1]).float()
+        a_low = element_values(action_key, action_spec.space.low, batch, shape[-1]).float()
+        a_high = element_values(action_key, action_spec.space.high, batch, shape[-1]).float()
         kwargs.setdefault("action_dtype", action_spec.dtype)
 
         def sub_seed(offset: int) -> int | None:
@@ -467,39 +379,9 @@ class GibbsBoltzmannPolicy(TensorDictModuleBase):
         self._last_cells = cells
         return cells, action
 
-    # ------------------------------------------------------------------ processes
-    def __getstate__(self) -> dict:
-        # torch cannot send a Generator to a spawned process (a collector's worker): its state
-        # travels as bytes (a temporary tensor would travel as shared memory freed before the
-        # worker maps it); the NumPy views of the buffers are rebuilt where they land
-        state = self.__dict__.copy()
-        state["generator"] = self.generator.get_state().numpy().tobytes()
-        state.pop("_numpy_views", None)
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        generator = torch.Generator()
-        generator.set_state(torch.frombuffer(bytearray(state["generator"]), dtype=torch.uint8))
-        super().__setstate__({**state, "generator": generator})
-
-    def manual_seed(self, seed: int) -> GibbsBoltzmannPolicy:
-        """Seed the policy's own draws (``generator``) with ``seed`` and make this process its
-        home, where torch's global RNG plays no part (see the class docstring)."""
-        self.generator.manual_seed(as_seed(seed, maximum=TORCH_MAX_SEED, optional=False))
-        self._home = _PROCESS[0]
-        return self
-
-    def _draw_from_global(self) -> None:
-        """Away from the process that built the policy (a collector's worker, forked or
-        unpickled there), seed ``generator`` from torch's global generator before each call, so
-        the policy's draws follow torch's global RNG there, as TorchRL's own policies' do
-        (``collector.set_seed(...)`` seeds it per worker; seeding it again restarts them)."""
-        self.generator.manual_seed(int(torch.randint(2**62, ())))
-
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if self.__dict__.get("_home") != _PROCESS[0]:
-            self._draw_from_global()
+        self.follow_global_rng_away_from_home()
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]
         dim = self.action_dim

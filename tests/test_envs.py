@@ -1,4 +1,4 @@
-"""API tests of the PyBullet environments (issue 3): specs, gymnasium, seeding, bad input."""
+"""API tests of the PyBullet environments: specs, gymnasium, seeding, bad input."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Behaviour tests of the PyBullet environments (issue 3, items 2 and 3): real physics."""
+"""Behaviour tests of the PyBullet environments: gaits, symmetry, contacts, the arm's solutions."""
 
 from __future__ import annotations
 

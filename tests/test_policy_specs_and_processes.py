@@ -147,19 +147,19 @@ def test_manual_seed_in_another_process_makes_it_home():
 
 
 def _process_token(_) -> int:
-    from rrcc_torch import policy
+    from rrcc_torch import _rng
 
-    return policy._PROCESS[0]
+    return _rng._PROCESS[0]
 
 
 def test_a_forked_child_is_another_process_even_where_pids_repeat():
     import multiprocessing as mp
 
-    from rrcc_torch import policy
+    from rrcc_torch import _rng
 
     with mp.get_context("fork").Pool(1) as pool:
         child = pool.map(_process_token, [0])[0]
-    assert child != policy._PROCESS[0]
+    assert child != _rng._PROCESS[0]
 
 
 def _target_env() -> TargetEnv:

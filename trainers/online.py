@@ -165,7 +165,6 @@ def online_collector(env: EnvBase, policy: Any, total_frames: int = -1) -> Colle
 
     It skips what one-frame batches do not use: trajectory ids (``track_traj_ids=False``) and a
     fresh copy of every batch (``return_same_td=True``: read a batch before the next one comes).
-    Together about 15 % of a random crawler-4 step through the collector (docs/benchmarks.md).
     """
     return Collector(env, policy, frames_per_batch=1, total_frames=total_frames,
                      auto_register_policy_transforms=False, track_traj_ids=False,

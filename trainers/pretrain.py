@@ -2,10 +2,11 @@
 
 For each task and algorithm, the sweep run (finished or not: its latest checkpoint) with the best
 end-of-training reward (the average of its last 5 windows so far) is evaluated against a uniform
-random policy on a fresh seed; if it beats random by the margin the tests state (``MARGINS``), its
-policy (weights and config only: no action log, no critic) is exported to
-``trainers/pretrained/<task>-<algo>.pt``. ``manifest.json`` records where each shipped policy came
-from and how it evaluated, and why each task without one has none.
+random policy on a fresh seed; if it beats both that random run and random's expected reward
+(``RANDOM_REWARD``) by the margin of :func:`beats_random`, its policy (weights and config only:
+no action log, no critic) is exported to ``trainers/pretrained/<task>-<algo>.pt``.
+``manifest.json`` records where each shipped policy came from and how it evaluated, and why each
+task without one has none.
 
     python -m rrcc_torch.trainers.pretrain [--work results/work] [--eval-steps 1000]
         [--extra runs/long] [--tasks arm-8 ...]

@@ -1,7 +1,7 @@
 """Write docs/results.md (and each figure's aggregate in results/) from the committed runs.
 
 The page puts our figures beside the paper's statements and answers each of the paper's claims
-(as the project's design notes list them) yes or no with the numbers.
+(those of its Sec. 5 that the page's table names) yes or no with the numbers.
 
 Run ``python -m rrcc_torch.trainers.report`` after a sweep; every number on the page comes from
 ``results/`` (and ``results/bench_selection.json`` for the sampling-cost claim).

@@ -3,8 +3,8 @@
 Each run (algorithm × seed) trains online with :func:`~rrcc_torch.trainers.train` in its own
 work folder (checkpointed, so a killed run resumes) and, when it finishes, its curve is copied to
 ``<results>/<figure>/runs/<label>_seed<k>.csv``. A run counts as done when that curve has
-exactly the requested length in whole windows; a rerun skips done runs, so a sweep can span
-several sessions. A curve longer than requested (or of other windows) is never overwritten: the
+exactly the requested length in whole windows; a rerun skips done runs, so a sweep can be
+stopped and continued. A curve longer than requested (or of other windows) is never overwritten: the
 sweep refuses to start and names it. :func:`aggregate` turns the finished runs of a length into
 ``<results>/<figure>.csv`` (mean and std over runs per window) and ``<results>/<figure>.png``,
 and keeps a figure's files when it has no runs of that length.
