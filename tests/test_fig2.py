@@ -1,6 +1,6 @@
 """Fig. 2 (Sec. 3): the distinction rate and the random-coding-vs-grid comparison.
 
-What the full run (``python -m rrcc_torch.trainers.fig2``, ``results/fig2.csv``) shows, and
+What the full run (``python -m rrcc_torch.trainers.paper.fig2``, ``results/fig2.csv``) shows, and
 what these fast checks pin down:
 
 * 8-D: the random coding distinguishes nearby inputs far better than a grid with the same
@@ -17,8 +17,8 @@ import pytest
 import torch
 
 from rrcc_torch import RectangularCoarseCoding, RegularGridCoding
-from rrcc_torch.trainers import fig2
-from rrcc_torch.trainers.fig2 import distinction_rate, draw_pairs, features_differ, run_fig2
+from rrcc_torch.trainers.paper import fig2
+from rrcc_torch.trainers.paper.fig2 import distinction_rate, draw_pairs, features_differ, run_fig2
 
 PAIRS = 3000
 

@@ -6,7 +6,7 @@ import torch
 from rrcc_torch import GibbsBoltzmannPolicy
 from rrcc_torch.trainers import load_pretrained, pretrained_manifest, pretrained_names
 from rrcc_torch.trainers.evaluate import average_reward, task_of
-from rrcc_torch.trainers.pretrain import EVAL_SEED, beats_random
+from rrcc_torch.trainers.paper.pretrain import EVAL_SEED, beats_random
 from rrcc_torch.trainers.tasks import get_task
 
 NAMES = pretrained_names()
@@ -48,7 +48,7 @@ def test_unknown_pretrained_name_lists_what_is_shipped():
 
 @pytest.mark.skipif("arm-4-ngac" not in NAMES, reason="no shipped arm-4 policy")
 def test_reach_picture_of_the_shipped_arm_policy(tmp_path):
-    from rrcc_torch.trainers.reach_picture import reach_picture
+    from rrcc_torch.trainers.paper.reach_picture import reach_picture
 
     path, decisions = reach_picture("arm-4", tmp_path / "reach.png", max_steps=12, tries=5)
     assert path.is_file() and path.stat().st_size > 1000
@@ -57,7 +57,7 @@ def test_reach_picture_of_the_shipped_arm_policy(tmp_path):
 
 def test_export_considers_runs_in_extra_folders_for_their_own_task_only(tmp_path):
     from rrcc_torch.trainers import train
-    from rrcc_torch.trainers.pretrain import export_best
+    from rrcc_torch.trainers.paper.pretrain import export_best
 
     extra = tmp_path / "long"
     train(task="crawler-1", algo="ngac", steps=300, window=100, seed=0, out=extra / "c1")
@@ -78,7 +78,7 @@ def test_export_considers_runs_in_extra_folders_for_their_own_task_only(tmp_path
 def test_export_of_some_tasks_keeps_the_other_shipped_policies_and_their_entries(tmp_path):
     import json
 
-    from rrcc_torch.trainers.pretrain import export_best
+    from rrcc_torch.trainers.paper.pretrain import export_best
 
     out = tmp_path / "out"
     out.mkdir()
@@ -101,7 +101,7 @@ def test_export_of_some_tasks_keeps_the_other_shipped_policies_and_their_entries
 
 
 def test_export_of_an_unknown_task_names_the_known_ones(tmp_path):
-    from rrcc_torch.trainers.pretrain import export_best
+    from rrcc_torch.trainers.paper.pretrain import export_best
 
     with pytest.raises(ValueError, match=r"unknown task.*crawler-9.*arm-4"):
         export_best(tmp_path, out=tmp_path / "out", tasks=["crawler-9"])

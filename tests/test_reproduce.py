@@ -7,13 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from rrcc_torch.trainers.report import write_report
-from rrcc_torch.trainers.reproduce import aggregate, run_sweep
+from rrcc_torch.trainers.paper.report import write_report
+from rrcc_torch.trainers.paper.reproduce import aggregate, run_sweep
 
 
 def _lengths(windows: int) -> dict[str, int]:
     """Run lengths for write_report: every figure's runs have ``windows`` windows here."""
-    from rrcc_torch.trainers.reproduce import FIGURES
+    from rrcc_torch.trainers.paper.reproduce import FIGURES
 
     return {figure: 1000 * windows for figure in FIGURES}
 
@@ -135,7 +135,7 @@ def test_a_win_needs_a_learner_that_beats_random_and_still_rising_curves_are_nam
 
 
 def test_a_finished_sweep_states_its_wall_time_instead_of_a_projection(tmp_path):
-    from rrcc_torch.trainers.reproduce import FIGURES, LABELS
+    from rrcc_torch.trainers.paper.reproduce import FIGURES, LABELS
 
     for figure in FIGURES:
         for label in LABELS:
@@ -150,7 +150,7 @@ def test_a_finished_sweep_states_its_wall_time_instead_of_a_projection(tmp_path)
 
 def test_committed_results_page_matches_the_committed_results(tmp_path):
     """docs/results.md is regenerated whenever results/ changes (`python -m
-    rrcc_torch.trainers.report --readme README.md`): in a clean checkout its tables and status
+    rrcc_torch.trainers.paper.report --readme README.md`): in a clean checkout its tables and status
     equal a fresh report of the committed results."""
     root = Path(__file__).resolve().parent.parent
     try:
@@ -171,7 +171,7 @@ def test_committed_results_page_matches_the_committed_results(tmp_path):
 
 def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(tmp_path):
     from rrcc_torch.trainers import train
-    from rrcc_torch.trainers.longer import collect
+    from rrcc_torch.trainers.paper.longer import collect
 
     results = tmp_path / "results"
     train(task="target-2", algo="ngac", steps=300, window=100, seed=3, alpha_p=0.0005,
@@ -189,7 +189,7 @@ def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(
 
 def test_collecting_longer_runs_from_a_missing_folder_names_it_and_writes_nothing(tmp_path,
                                                                                   capsys):
-    from rrcc_torch.trainers.longer import main
+    from rrcc_torch.trainers.paper.longer import main
 
     with pytest.raises(SystemExit) as exit_info:
         main(["--runs", str(tmp_path / "no-runs"), "--results", str(tmp_path / "results")])
@@ -236,7 +236,7 @@ def test_a_win_judged_on_a_single_run_says_whose_run_is_single(tmp_path):
 
 def test_a_sweep_of_shorter_runs_into_results_with_longer_ones_is_refused_and_changes_nothing(
         tmp_path):
-    from rrcc_torch.trainers.reproduce import LABELS, SweepError
+    from rrcc_torch.trainers.paper.reproduce import LABELS, SweepError
 
     results = tmp_path / "results"
     for label in LABELS:  # finished runs of 3,000 steps, as a committed figure has them

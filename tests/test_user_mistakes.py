@@ -17,7 +17,7 @@ import torch
 
 from rrcc_torch.trainers import load_checkpoint, train
 from rrcc_torch.trainers.cli import main as cli_main
-from rrcc_torch.trainers.reproduce import aggregate
+from rrcc_torch.trainers.paper.reproduce import aggregate
 
 STEPS, WINDOW, EVERY = 2000, 500, 1000  # the finished run every mistake starts from
 
@@ -201,7 +201,7 @@ def test_a_full_disk_during_a_checkpoint_write_is_a_clear_error_and_keeps_the_ch
 
 
 def test_the_report_keeps_a_figure_whose_runs_are_of_another_length(results, tmp_path):
-    from rrcc_torch.trainers.report import write_report
+    from rrcc_torch.trainers.paper.report import write_report
 
     figure = [p for p in results.iterdir() if p.is_file()]
     before = _hashes(*figure)

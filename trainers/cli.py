@@ -19,7 +19,7 @@ from pathlib import Path
 
 from rrcc_torch._checks import MAX_SEED
 from rrcc_torch.trainers.config import ALGOS, DEFAULTS, HELP, LOGGERS, UPDATES
-from rrcc_torch.trainers.figures import (
+from rrcc_torch.trainers.paper.figures import (
     CURVE_FIGURES,
     FIGURE_CHOICES,
     FIGURES,
@@ -306,19 +306,19 @@ def _reproduce(args: argparse.Namespace) -> None:
         if getattr(args, key) is None:
             setattr(args, key, default)
     if args.figure == "fig2":
-        from rrcc_torch.trainers.fig2 import run_fig2
+        from rrcc_torch.trainers.paper.fig2 import run_fig2
 
         run_fig2(out_dir=str(args.results))
         return
     if args.figure in REACH_FIGURES:
-        from rrcc_torch.trainers.reach_picture import reach_picture
+        from rrcc_torch.trainers.paper.reach_picture import reach_picture
 
         path, steps = reach_picture(REACH_FIGURES[args.figure],
                                     args.results / f"{args.figure}.png")
         outcome = f"goal reached in {steps} decisions" if steps >= 0 else "no reach"
         print(f"wrote {path} ({outcome})")
         return
-    from rrcc_torch.trainers.reproduce import run_sweep
+    from rrcc_torch.trainers.paper.reproduce import run_sweep
 
     figures = list(FIGURES) if args.figure == CURVE_FIGURES else args.figure
     run_sweep(figures, seeds=args.seeds, steps=args.steps, workers=args.workers,
@@ -342,7 +342,7 @@ def _is_ours(err: BaseException) -> bool:
     the user, not a bug's traceback)."""
     from rrcc_torch.trainers.checkpoint import CheckpointError
     from rrcc_torch.trainers.online import ResumeError, RunFolderError
-    from rrcc_torch.trainers.reproduce import SweepError
+    from rrcc_torch.trainers.paper.reproduce import SweepError
 
     return isinstance(err, (UsageError, CheckpointError, ResumeError, RunFolderError, SweepError,
                             OSError))

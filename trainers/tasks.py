@@ -15,7 +15,7 @@ __all__ = ["TASKS", "Task", "get_task"]
 @dataclass(frozen=True)
 class Task:
     """A named environment with the paper's grid resolution for it (D9); the paper's figures
-    name their tasks in :mod:`rrcc_torch.trainers.figures`.
+    name their tasks in :mod:`rrcc_torch.trainers.paper.figures`.
 
     Example:
         >>> from rrcc_torch.trainers import get_task

@@ -6,11 +6,11 @@ run a straight one of that length would), e.g.::
 
     rrcc train --task crawler-4 --algo ngac --alpha-p 0.001 --seed 0 --steps 500000 \\
         --out runs/long/crawler-4-ngac-0.001-s0
-    python -m rrcc_torch.trainers.longer --runs runs/long --results results
+    python -m rrcc_torch.trainers.paper.longer --runs runs/long --results results
 
 copies each run's curve to ``results/long/<task>-<label>_seed<k>.csv`` (the name from the
 run's own checkpoint), and plots them all in ``results/long.png``; the results page
-(``python -m rrcc_torch.trainers.report``) then lists them beside the sweep's length.
+(``python -m rrcc_torch.trainers.paper.report``) then lists them beside the sweep's length.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ complemented coding has ``2T`` weights per output), the run also reports the ran
 ``2T = m^d`` (``method="random_2T"``, ``T = m^d / 2``), so the comparison can be read either
 way.
 
-Run ``python -m rrcc_torch.trainers.fig2 [--out results] [--pairs N] [--seeds K]``; it writes
+Run ``python -m rrcc_torch.trainers.paper.fig2 [--out results] [--pairs N] [--seeds K]``; it writes
 ``results/fig2.csv`` and ``results/fig2.png`` (two panels, 2-D and 8-D) in about a minute on
 one core.
 """
@@ -107,7 +107,7 @@ def distinction_rate(coding: nn.Module, n_pairs: int, seed: int, sigma: float = 
 
     Example:
         >>> from rrcc_torch import RegularGridCoding
-        >>> from rrcc_torch.trainers.fig2 import distinction_rate
+        >>> from rrcc_torch.trainers.paper.fig2 import distinction_rate
         >>> distinction_rate(RegularGridCoding(0.0, 1.0, [1, 1]), 1000, seed=0)  # one cell
         0.0
     """
@@ -215,7 +215,7 @@ def plot_fig2(rows: Sequence[dict[str, float | int | str]], path: str | Path) ->
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m rrcc_torch.trainers.fig2``: the full Fig. 2 run."""
+    """``python -m rrcc_torch.trainers.paper.fig2``: the full Fig. 2 run."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results", help="output folder (default: results)")

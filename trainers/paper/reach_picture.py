@@ -1,7 +1,7 @@
 """Fig. 11-12: a learned reach of the redundant arm, one panel per decision step.
 
-    python -m rrcc_torch.trainers.reach_picture arm-4 --out results/fig11.png
-    python -m rrcc_torch.trainers.reach_picture arm-8 --out results/fig12.png
+    python -m rrcc_torch.trainers.paper.reach_picture arm-4 --out results/fig11.png
+    python -m rrcc_torch.trainers.paper.reach_picture arm-8 --out results/fig12.png
 
 The pretrained policy acts (sampling, as during training) from the start pose until the tip
 reaches the goal or ``--max-steps`` decisions pass; each panel is the env's own render of the

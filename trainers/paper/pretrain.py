@@ -8,7 +8,7 @@ no action log, no critic) is exported to ``trainers/pretrained/<task>-<algo>.pt`
 ``manifest.json`` records where each shipped policy came from and how it evaluated, and why each
 task without one has none.
 
-    python -m rrcc_torch.trainers.pretrain [--work results/work] [--eval-steps 1000]
+    python -m rrcc_torch.trainers.paper.pretrain [--work results/work] [--eval-steps 1000]
         [--extra runs/long] [--tasks arm-8 ...]
 
 ``--extra`` adds the runs found in other folders (each a ``rrcc train --out`` folder), such as
@@ -35,7 +35,7 @@ from rrcc_torch.trainers.evaluate import (
     task_of,
 )
 from rrcc_torch.trainers.online import ALGOS, read_curve
-from rrcc_torch.trainers.reproduce import FIGURES, LABELS, tail_mean
+from rrcc_torch.trainers.paper.reproduce import FIGURES, LABELS, tail_mean
 
 __all__ = ["EVAL_SEED", "RANDOM_REWARD", "TASKS", "beats_random", "export_best"]
 

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rrcc_torch._checks import as_flag, as_int
-from rrcc_torch.trainers.figures import (
+from rrcc_torch.trainers.online import read_curve
+from rrcc_torch.trainers.paper.figures import (
     DEFAULT_STEPS,
     FIGURES,
     LABELS,
@@ -32,7 +33,6 @@ from rrcc_torch.trainers.figures import (
     WINDOW,
     describe_lengths,
 )
-from rrcc_torch.trainers.online import read_curve
 
 __all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "WINDOW", "SweepError", "aggregate",
            "describe_lengths", "run_sweep", "work_folder"]
@@ -43,7 +43,7 @@ class SweepError(ValueError):
 
     Example:
         >>> import pathlib, tempfile
-        >>> from rrcc_torch.trainers.reproduce import SweepError, run_sweep
+        >>> from rrcc_torch.trainers.paper.reproduce import SweepError, run_sweep
         >>> results = pathlib.Path(tempfile.mkdtemp())
         >>> runs = results / "fig13" / "runs"
         >>> runs.mkdir(parents=True)
