@@ -356,18 +356,19 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
 @_jit
 def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temperature,
         min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
-        a_low, a_high, out_cells, out_action):  # pragma: no cover - compiled
+        a_low, a_high, out_cells, out_action, out_state):  # pragma: no cover - compiled
     """One Gibbs action per row of observations ``x [B, d_s]`` in one call, each step the very
     kernel the step-by-step path calls: the state features (``grid_indices``), the folded Eq. 8
     weights (``energy_weights``), the inverse temperature (1 for NGAC; with ``u_width [B·S, D]``
     uniforms, Q-learning's Eq. 10 ``1 / (T · max(width, min_width))`` over ``S`` uniform cells,
     ``spread``), the start cells from ``u_start`` (``uniform_cells``), the scans (``scan``) and
-    the cells' centres (``cell_centres``). Writes ``out_cells [B, D]`` and ``out_action [B, D]``;
-    False (nothing written) on a NaN or infinite observation."""
+    the cells' centres (``cell_centres``). Writes ``out_cells [B, D]``, ``out_action [B, D]``
+    and the active state features ``out_state [B, T_s]``; False on a NaN or infinite
+    observation."""
     batch, dim = out_cells.shape
     n_a = a_lower.shape[0]
     real = theta.dtype.type
-    state_idx = np.empty((batch, s_lower.shape[0]), dtype=np.int64)
+    state_idx = out_state
     if not grid_indices(x, s_low, s_scale, s_cells, s_lower, s_upper, state_idx):
         return False
     v = np.empty((batch, n_a), dtype=theta.dtype)

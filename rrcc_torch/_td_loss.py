@@ -65,6 +65,21 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: TensorDictBase
     return obs if obs.shape[1] == actor.state_coding.in_dim else None
 
 
+def _features(tensordict: TensorDictBase, key: NestedKey, batch: int, n: int
+              ) -> torch.Tensor | None:
+    """The feature indices ``[batch, n]`` a policy wrote at ``key`` (long, on the CPU, each in
+    ``[0, 2n)``), or None where they are absent or not such indices (the loss then codes)."""
+    idx = tensordict.get(key, None)
+    if (idx is None or idx.dtype != torch.long or idx.device.type != "cpu"
+            or idx.ndim == 0 or idx.shape[-1] != n or idx.numel() != batch * n):
+        return None
+    idx = idx.reshape(batch, n)
+    if _kernels.AVAILABLE:
+        idx = idx.contiguous()
+        return idx if _kernels.in_range(idx.numpy(), 2 * n) else None
+    return idx if bool(((idx >= 0) & (idx < 2 * n)).all()) else None
+
+
 def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tensor:
     value = tensordict.get(key, None)
     if value is None:
@@ -102,6 +117,11 @@ class LinearTDLoss(LossModule):
         Attributes:
             action_cells: the per-axis cell indices the policy wrote. Defaults to
                 ``"action_cells"``.
+            state_features: the active state features the policy wrote for ``s``; when
+                absent, the loss codes the observation itself. Defaults to
+                ``"state_features"``.
+            action_features: the active action features the policy wrote; when absent, the
+                loss codes the action cells itself. Defaults to ``"action_features"``.
             reward: the reward, read under ``"next"``. Defaults to ``"reward"``.
             done: end of a trajectory, read under ``"next"``. Defaults to ``"done"``.
             terminated: end of an episode without bootstrap, read under ``"next"``;
@@ -109,6 +129,8 @@ class LinearTDLoss(LossModule):
         """
 
         action_cells: NestedKey = "action_cells"
+        state_features: NestedKey = "state_features"
+        action_features: NestedKey = "action_features"
         reward: NestedKey = "reward"
         done: NestedKey = "done"
         terminated: NestedKey = "terminated"
@@ -162,20 +184,27 @@ class LinearTDLoss(LossModule):
         r = reward.numpy().reshape(batch).astype(np.float32)
         if not math.isfinite(r.sum(dtype=np.float64)):
             return None
-        coding = actor.state_coding
-        both = np.ascontiguousarray(np.concatenate([obs, next_obs]))
-        idx = np.empty((2 * batch, coding.n_features), dtype=np.int64)
+        coding, n_s = actor.state_coding, actor.n_state_features
+        written = _features(tensordict, keys.state_features, batch, n_s)
+        # code s' (and s, unless the policy wrote its features) in one call
+        todo = next_obs if written is not None else np.concatenate([obs, next_obs])
+        todo = np.ascontiguousarray(todo)
+        idx = np.empty((todo.shape[0], n_s), dtype=np.int64)
         if not _kernels.grid_indices(
-                both, *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"), idx):
+                todo, *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"), idx):
             return None  # NaN or inf: the plain path says which
+        coded = torch.from_numpy(idx)
+        state_idx = written if written is not None else coded[:batch]
         c = np.ascontiguousarray(c)
-        a_idx = np.empty((batch, actor.action_coding.n_features), dtype=np.int64)
-        _kernels.cell_indices(c, *_kernels.views(actor.action_coding, "lower", "upper"), a_idx)
+        a_idx = _features(tensordict, keys.action_features, batch, actor.n_action_features)
+        if a_idx is None:
+            a_idx = torch.empty(batch, actor.n_action_features, dtype=torch.long)
+            _kernels.cell_indices(c, *_kernels.views(actor.action_coding, "lower", "upper"),
+                                  a_idx.numpy())
         bootstrap = np.float32(1.0) - ended.numpy().reshape(batch).astype(np.float32)
-        state_idx = torch.from_numpy(idx)
         return Transition(
-            state_idx=state_idx[:batch], action_idx=torch.from_numpy(a_idx),
-            action_cells=torch.from_numpy(c), next_state_idx=state_idx[batch:],
+            state_idx=state_idx, action_idx=a_idx,
+            action_cells=torch.from_numpy(c), next_state_idx=coded[-batch:],
             reward=torch.from_numpy(r), bootstrap=torch.from_numpy(bootstrap),
         )
 
@@ -183,7 +212,8 @@ class LinearTDLoss(LossModule):
         keys = self.tensor_keys
         obs = list(self.actor_network.in_keys)
         self._in_keys = [
-            *obs, *[("next", k) for k in obs], keys.action_cells,
+            *obs, *[("next", k) for k in obs], keys.action_cells, keys.state_features,
+            keys.action_features,
             ("next", keys.reward), ("next", keys.done), ("next", keys.terminated),
         ]
 
@@ -241,12 +271,18 @@ class LinearTDLoss(LossModule):
         if next_obs.shape[0] != batch:
             raise ValueError(f"'next' holds {next_obs.shape[0]} observation(s) for {batch} "
                              "transition(s)")
-        both = state_coding(torch.cat([obs, next_obs]))
+        state_idx = _features(tensordict, keys.state_features, batch, actor.n_state_features)
+        if state_idx is None:
+            both = state_coding(torch.cat([obs, next_obs]))
+            state_idx, next_idx = both[:batch], both[batch:]
+        else:
+            next_idx = state_coding(next_obs)
+        action_idx = _features(tensordict, keys.action_features, batch, actor.n_action_features)
         return Transition(
-            state_idx=both[: obs.shape[0]],
-            action_idx=actor.action_indices(cells),
+            state_idx=state_idx,
+            action_idx=actor.action_indices(cells) if action_idx is None else action_idx,
             action_cells=cells,
-            next_state_idx=both[obs.shape[0]:],
+            next_state_idx=next_idx,
             reward=reward,
             bootstrap=1.0 - ended.reshape(-1).to(torch.float32),
         )

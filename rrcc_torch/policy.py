@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
 from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Bounded, Composite, TensorSpec
+from torchrl.data import Bounded, Composite, MultiCategorical, TensorSpec
 
 from rrcc_torch import _kernels
 from rrcc_torch._checks import (
@@ -53,7 +53,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     up to ``max_exact_cells`` cells.
 
     It reads the ``in_keys`` (concatenated along the last dimension, in order) and writes
-    ``out_keys``: the action and the per-axis cell indices (``"action_cells"``, long).
+    ``out_keys``: the action, the per-axis cell indices (``"action_cells"``, long ``[*B, D]``)
+    and, under ``feature_keys``, the active features of Eq. 6/7 that it coded
+    (``"state_features"``, long ``[*B, T_s]``, and ``"action_features"``, long ``[*B, T_a]``:
+    feature ``j`` where rectangle ``j`` contains the input, else its complement ``T + j``). The
+    losses read those instead of coding the state and the action again.
     Batched observations ``[*B, d]`` run independent chains; an empty batch writes empty
     outputs. ``action_dtype`` (``from_specs``: the action spec's) is the dtype of the action
     written (None: the action coding's, float32 at least).
@@ -92,6 +96,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         *,
         in_keys: Sequence[NestedKey] = ("observation",),
         out_keys: Sequence[NestedKey] = ("action", "action_cells"),
+        feature_keys: Sequence[NestedKey] = ("state_features", "action_features"),
         sweeps: int | None = None,
         sampler: str = "gibbs",
         warm_start: bool = False,
@@ -114,7 +119,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             raise ValueError(f"action_dtype must be None or a floating-point torch dtype (the "
                              f"policy writes cell centres), got {action_dtype!r}")
         self.in_keys = [in_keys] if isinstance(in_keys, str) else list(in_keys)
-        self.out_keys = list(out_keys)
+        if isinstance(feature_keys, str) or len(feature_keys) != 2:
+            raise ValueError(f"feature_keys must name the state and the action features (two "
+                             f"keys), got {feature_keys!r}")
+        self.feature_keys = list(feature_keys)
+        self.out_keys = [*out_keys, *self.feature_keys]
         self.action_dtype = action_dtype
         self.state_coding = state_coding
         self.action_coding = action_coding
@@ -219,6 +228,21 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     @property
     def action_dim(self) -> int:
         return self.action_coding.in_dim
+
+    @property
+    def output_spec(self) -> Composite:
+        """The entries :meth:`forward` writes, for one element of the batch: the action (in the
+        action box), the cells (``MultiCategorical`` over each axis's cells) and the active
+        state and action features (long indices in ``[0, 2T)``)."""
+        coding, n_s, n_a = self.action_coding, self.n_state_features, self.n_action_features
+        dtype = self.action_dtype or torch.promote_types(coding.low.dtype, torch.float32)
+        spec = Composite()
+        spec[self.out_keys[0]] = Bounded(coding.low.to(dtype), coding.high.to(dtype),
+                                         shape=(self.action_dim,), dtype=dtype)
+        spec[self.out_keys[1]] = MultiCategorical(nvec=coding.cells.tolist(), dtype=torch.long)
+        spec[self.feature_keys[0]] = Bounded(0, 2 * n_s - 1, shape=(n_s,), dtype=torch.long)
+        spec[self.feature_keys[1]] = Bounded(0, 2 * n_a - 1, shape=(n_a,), dtype=torch.long)
+        return spec
 
     def observation(self, tensordict: TensorDictBase) -> torch.Tensor:
         """The concatenated observation ``[*B, d_s]`` read from the ``in_keys`` (the state
@@ -348,9 +372,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         here (inverse temperature 1)."""
         return torch.empty(0, self.action_dim), 1.0, 0.0
 
-    def _act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Cells and actions ``[B, D]`` for flat observations ``[B, d_s]`` in one compiled call;
-        the same random draws, in the same order, and the same numbers as ``select_cells``."""
+    def _act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Cells and actions ``[B, D]`` and the active state features ``[B, T_s]`` for flat
+        observations ``[B, d_s]`` in one compiled call; the same random draws, in the same
+        order, and the same numbers as ``select_cells``."""
         coding, gibbs = self.state_coding, self.gibbs
         self._check_theta()
         # checked before any draw, as the step-by-step path rejects it before sampling; a
@@ -364,6 +389,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
         noise = gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
         cells = torch.empty(batch, dim, dtype=torch.long)
+        state_idx = torch.empty(batch, self.n_state_features, dtype=torch.long)
         action = torch.empty(batch, dim, dtype=torch.promote_types(self.action_coding.low.dtype,
                                                                    torch.float32))
         (theta,) = _kernels.views(self, "theta")
@@ -373,11 +399,12 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             theta, float(self.n_state_features * self.n_action_features), u_width.numpy(),
             temperature, min_width, u_start.numpy(), n_cells, lower, upper, inside, sensitive,
             noise.numpy(), self.sweeps,
-            *_kernels.views(self.action_coding, "low", "high"), cells.numpy(), action.numpy())
+            *_kernels.views(self.action_coding, "low", "high"), cells.numpy(), action.numpy(),
+            state_idx.numpy())
         if not ok:  # not reached: the observation was checked above
             raise ValueError("observation contains NaN or inf")
         self._last_cells = cells
-        return cells, action
+        return cells, action, state_idx
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -390,13 +417,16 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                                                              torch.float32)
             tensordict.set(self.out_keys[0], torch.empty(*batch_shape, dim, dtype=dtype))
             tensordict.set(self.out_keys[1], torch.empty(*batch_shape, dim, dtype=torch.long))
+            for key, n in zip(self.feature_keys, (self.n_state_features,
+                                                  self.n_action_features), strict=True):
+                tensordict.set(key, torch.empty(*batch_shape, n, dtype=torch.long))
             return tensordict
         if batch_shape != self._last_shape:  # warm starts only continue the same chains
             self._last_cells, self._last_shape = None, batch_shape
         mode = interaction_type()
         greedy = mode is not None and mode != InteractionType.RANDOM
         if self._fused(greedy):
-            cells, action = self._act(obs.reshape(-1, obs.shape[-1]))
+            cells, action, state_idx = self._act(obs.reshape(-1, obs.shape[-1]))
         else:
             state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
             cells = self.select_cells(state_idx, greedy=greedy)
@@ -405,6 +435,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             action = action.to(self.action_dtype)
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, dim))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, dim))
+        # the features the losses read instead of coding the state and action again
+        action_idx = self.action_coding.indices_from_cells(cells, check=False)
+        tensordict.set(self.feature_keys[0], state_idx.reshape(*batch_shape, -1))
+        tensordict.set(self.feature_keys[1], action_idx.reshape(*batch_shape, -1))
         return tensordict
 
 

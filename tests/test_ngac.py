@@ -166,3 +166,24 @@ def test_float64_weights_give_a_float64_td_target(loss_class):
     out = loss(td)
     assert out["td_error"].dtype == torch.float64
     assert out["td_error"].item() == 0.9 * 20.0 - 20.0
+
+
+@pytest.mark.parametrize("batch", [(), (4,)])
+def test_the_policy_writes_the_features_it_coded_and_the_loss_reads_them(batch):
+    policy = _policy()
+    td = _transition(policy, batch)
+    assert torch.equal(td["state_features"], policy.state_coding(td["observation"]))
+    assert torch.equal(td["action_features"],
+                       policy.action_coding.indices_from_cells(td["action_cells"]))
+    recoded = td.clone()
+    del recoded["state_features"], recoded["action_features"]  # the loss codes them itself
+    bad = td.clone()
+    bad["state_features"] = torch.full_like(td["state_features"], 10**6)  # not indices: recoded
+    outs = []
+    for case in (td, recoded, bad):
+        loss = NGACLoss(_policy())
+        stats = loss.step(case, 0.01)
+        outs.append((stats["td_error"], loss.critic_weights.detach().clone(),
+                     loss.actor_network.theta.detach().clone()))
+    for other in outs[1:]:
+        assert all(torch.equal(a, b) for a, b in zip(outs[0], other, strict=True))

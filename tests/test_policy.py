@@ -24,7 +24,7 @@ def _obs(*batch, seed=0):
 def test_from_specs_concatenates_composite_entries_with_binary_dims_on_two_cells():
     policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
     assert policy.in_keys == ["joint_angles", "touch"]
-    assert policy.out_keys == ["action", "action_cells"]
+    assert policy.out_keys == ["action", "action_cells", "state_features", "action_features"]
     assert policy.state_coding.cells.tolist() == [10, 10, 10, 10, 2, 2]
     assert policy.theta.shape == (400, 400)
     assert policy.sweeps == 15  # 5 x action dimension
@@ -169,3 +169,12 @@ def test_greedy_actions_are_the_exact_maximiser_on_grids_small_enough_to_enumera
         ascended = ascent(td.clone())["action_cells"]
     starts = ascent.mode_starts.expand(300, -1, -1)
     assert torch.equal(ascended, ascent.gibbs.ascend(v, starts)[0])
+
+
+def test_every_entry_the_policy_writes_lies_in_its_output_spec():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0)
+    td = policy(_obs(5))
+    spec = policy.output_spec
+    assert sorted(spec.keys()) == sorted(policy.out_keys)
+    for row in range(5):
+        assert spec.is_in(td[row].select(*policy.out_keys))
