@@ -365,13 +365,36 @@ class ArmEnv(BulletEnvBase):
     Observation ``"joint_angles"``: ``Bounded`` float32 ``[K]`` (rad; shoulder within +-pi,
     bends within +-160 deg).  Action ``"action"``: target angles, ``Bounded`` float32 ``[K]``,
     clipped to the limits.  A decision step moves the joints linearly toward the targets and
-    stops at the first collision (PyBullet collision detection).  Reward: 1 when the tip reaches
-    the goal (then ``terminated``; ``reset()`` puts the arm back at its start), else 0.  The best
-    solutions take three steps (curl, rotate, extend; ``scripted.arm_solution``).  Extra keys,
-    under ``"info"``: ``("info", "substeps")`` (int64 ``[1]``, collision-checked poses) and
-    ``("info", "collision")`` (bool ``[1]``).
-    ``max_steps`` (optional) truncates long episodes.  ``init_noise`` (rad, at most the bend
-    limit of 160 deg, so the start stays within limits) noises the stretched start pose.
+    stops at the first collision (PyBullet collision detection).  ``"reward"`` (float32 ``[1]``):
+    1 when the tip reaches the goal (then ``"terminated"``; ``reset()`` puts the arm back at its
+    start), else 0, so a step's reward counts goals reached.  ``"truncated"`` is set only by
+    ``max_steps``; ``"done"`` = either (bool ``[1]`` each).  The best solutions take three steps
+    (curl, rotate, extend; ``scripted.arm_solution``).  Extra keys, under ``"info"``:
+    ``("info", "substeps")`` (int64 ``[1]``, collision-checked poses) and
+    ``("info", "collision")`` (bool ``[1]``, a collision stopped the step).
+
+    Args:
+        links: number of equal links ``K`` (1 m of reach in all), an int in ``[2, 32]`` (the
+            paper uses 4 and 8).
+        seed: None or an int >= 0; seeds the draws of the noisy start poses (it matters only
+            with ``init_noise`` > 0: the task itself has no randomness).
+        max_steps: None (an episode ends only at the goal) or an int >= 1: ``"truncated"`` is
+            set after that many decision steps since the last reset.
+        device: the torch device of the specs and of the output tensors (the simulation runs
+            on the CPU).
+        init_noise: in rad, a float in ``[0, 160 deg]`` (2.793, the bend limit, so the start
+            stays within the joint limits): each reset moves every joint of the stretched start
+            by uniform noise of up to ``init_noise``, redrawn until the pose is collision-free
+            (at most 100 draws, else the plain start); 0 gives the stretched start, without a
+            draw.
+        layout: the obstacle ring, slots and goal, an :class:`~rrcc_torch.envs.arm.ArmLayout`
+            (None: its defaults, the ring from radius 0.55 to 0.75, the goal slot at 135 deg
+            and the goal at radius 0.92).
+
+    Raises:
+        ValueError: ``links``, ``seed``, ``max_steps`` or ``init_noise`` not as described above
+            (checked before a PyBullet client opens).
+        TypeError: ``layout`` is neither None nor an ``ArmLayout``.
 
     Example:
         >>> import torch
@@ -418,5 +441,25 @@ class ArmEnv(BulletEnvBase):
     def _reset_sim(self) -> None:
         self.sim.reset_noisy(self._rng, self.init_noise)
 
-    def render(self, width: int = 320, height: int = 320) -> np.ndarray:  # noqa: D102
+    def render(self, width: int = 320, height: int = 320) -> np.ndarray:
+        """A top view of the arm, the obstacle ring and the goal (PyBullet's TinyRenderer).
+
+        Args:
+            width: image width in pixels, an int >= 1.
+            height: image height in pixels, an int >= 1.
+
+        Returns:
+            The RGB image, a NumPy ``uint8`` array ``[height, width, 3]``.
+
+        Raises:
+            ValueError: ``width`` or ``height`` is not an int >= 1.
+            RuntimeError: the env is closed.
+
+        Example:
+            >>> from rrcc_torch.envs import ArmEnv
+            >>> env = ArmEnv(links=4)
+            >>> env.render(width=64, height=64).shape
+            (64, 64, 3)
+            >>> env.close()
+        """
         return super().render(width, height)

@@ -49,6 +49,30 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
     drawing from its own generator seeded ``seed + i``: it starts where
     ``ArmEnv(seed=seed + i, init_noise=...)`` would.
 
+    Output keys, each with the leading ``[N]``: ``"joint_angles"`` (float32 ``[N, K]``, rad),
+    ``"reward"`` (float32 ``[N, 1]``, 1 where an arm reached the goal, else 0),
+    ``"terminated"``, ``"truncated"``, ``"done"`` (bool ``[N, 1]``), ``("info", "substeps")``
+    (int64 ``[N, 1]``) and ``("info", "collision")`` (bool ``[N, 1]``).
+
+    Args:
+        links: number of links ``K`` of every arm, an int in ``[2, 32]``.
+        num_envs: number of arms ``N``, an int >= 1; each opens its own PyBullet client.
+        seed: None or an int >= 0; arm ``i`` draws its noisy starts from a generator seeded
+            ``seed + i`` (it matters only with ``init_noise`` > 0).
+        max_steps: None (an episode ends only at the goal) or an int >= 1: an arm's
+            ``"truncated"`` is set after that many decision steps since its last reset.
+        device: the torch device of the specs and of the output tensors (the simulations run
+            on the CPU).
+        layout: the obstacle ring, slots and goal of every arm, an
+            :class:`~rrcc_torch.envs.arm.ArmLayout` (None: its defaults).
+        init_noise: in rad, a float in ``[0, 160 deg]`` (2.793, the bend limit): the noise on
+            each reset arm's stretched start, as in ``ArmEnv``; 0 gives the stretched start.
+
+    Raises:
+        ValueError: ``links``, ``num_envs``, ``seed``, ``max_steps`` or ``init_noise`` not as
+            described above (checked before the first PyBullet client opens).
+        TypeError: ``layout`` is neither None nor an ``ArmLayout``.
+
     Example:
         >>> import torch
         >>> from rrcc_torch.envs import ArmBatchEnv
@@ -160,9 +184,28 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
                       for i in range(self.num_envs)]
 
     def render(self, index: int = 0, width: int = 320, height: int = 320) -> np.ndarray:
-        """An ``rgb_array`` image of arm ``index`` (an int in ``[0, num_envs)``; PyBullet
-        TinyRenderer); ``width`` and ``height`` must be ints >= 1 (``ValueError``), the env open
-        (``RuntimeError`` once closed)."""
+        """A top view of arm ``index``, its obstacle ring and goal (PyBullet's TinyRenderer).
+
+        Args:
+            index: which arm, an int in ``[0, num_envs)``.
+            width: image width in pixels, an int >= 1.
+            height: image height in pixels, an int >= 1.
+
+        Returns:
+            The RGB image, a NumPy ``uint8`` array ``[height, width, 3]``.
+
+        Raises:
+            ValueError: ``index`` is not an int in ``[0, num_envs)``, or ``width`` or
+                ``height`` is not an int >= 1.
+            RuntimeError: the env is closed.
+
+        Example:
+            >>> from rrcc_torch.envs import ArmBatchEnv
+            >>> env = ArmBatchEnv(links=4, num_envs=2)
+            >>> env.render(1, width=64, height=48).shape
+            (48, 64, 3)
+            >>> env.close()
+        """
         arm = whole(index)
         if arm is None or not 0 <= arm < self.num_envs:
             raise ValueError(f"index must be an int in [0, {self.num_envs}) (which arm to "
@@ -173,6 +216,14 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         return self.sims[arm].render(width, height)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
+        """Release every arm's PyBullet client; afterwards ``reset``, ``step`` and ``render``
+        raise ``RuntimeError``. Closing a closed env does nothing (garbage collection also
+        closes an env left open).
+
+        Args:
+            raise_if_closed: accepted for TorchRL's ``EnvBase.close`` signature and ignored:
+                a second ``close()`` never raises.
+        """
         for sim in self.__dict__.get("sims", []):
             sim.close()
         self.is_closed = True

@@ -240,11 +240,32 @@ class CrawlerEnv(BulletEnvBase):
     ``[L]``, 1. = the leg's tip touches the ground).  Action ``"action"``: target joint angles,
     ``Bounded`` float32 ``[2L]`` (out-of-range targets are clipped to the limits).  One decision
     step drives the motors until the joints arrive, a touch sensor changes, the joints stall, or
-    1 s passes; reward = forward displacement of the body in **cm**.  Continuing task: only
-    ``max_steps`` (if given) truncates.  Extra keys, under ``"info"`` (diagnostics, not state):
-    ``("info", "substeps")`` (int64 ``[1]``, 1/200 s each) and ``("info", "touch_event")``
-    (bool ``[1]``, a touch change ended the step).  ``init_noise`` in ``[0, 1]`` moves each
-    joint of the start pose by up to that fraction of its half range, so it stays within limits.
+    1 s passes; ``"reward"`` (float32 ``[1]``) = forward (+x) displacement of the body during
+    the step in **cm**.  Continuing task: ``"terminated"`` stays False and only ``max_steps``
+    (if given) sets ``"truncated"`` (``"done"`` = either; bool ``[1]`` each).  Extra keys, under
+    ``"info"`` (diagnostics, not state): ``("info", "substeps")`` (int64 ``[1]``, physics
+    substeps of 1/200 s with the default physics) and ``("info", "touch_event")`` (bool ``[1]``,
+    a touch change ended the step).
+
+    Args:
+        legs: number of legs ``L``, one of 1, 2, 3, 4.
+        seed: None or an int >= 0; seeds the draws of the noisy start poses (it matters only
+            with ``init_noise`` > 0: the simulation itself has no randomness).
+        max_steps: None (never truncated) or an int >= 1: ``"truncated"`` is set after that
+            many decision steps since the last reset.
+        device: the torch device of the specs and of the output tensors (the simulation runs
+            on the CPU).
+        init_noise: a float in ``[0, 1]``: each reset moves every joint of the start pose by
+            uniform noise of up to ``init_noise`` × half its range, so the start stays within
+            the joint limits; 0 restores the settled start pose exactly, without a draw.
+        physics: the simulation settings, a
+            :class:`~rrcc_torch.envs.crawler.CrawlerPhysics` (None: its defaults, a 1/200 s
+            time step and 20 solver iterations).
+
+    Raises:
+        ValueError: ``legs``, ``seed``, ``max_steps`` or ``init_noise`` not as described above
+            (checked before a PyBullet client opens).
+        TypeError: ``physics`` is neither None nor a ``CrawlerPhysics``.
 
     Example:
         >>> from rrcc_torch.envs import CrawlerEnv
@@ -302,6 +323,27 @@ class CrawlerEnv(BulletEnvBase):
     def _reset_sim(self) -> None:
         self.sim.reset_noisy(self._rng, self.init_noise)
 
-    def render(self, width: int = 320, height: int = 240) -> np.ndarray:  # noqa: D102
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        """A side view of the crawler that follows its body (PyBullet's TinyRenderer).
+
+        Args:
+            width: image width in pixels, an int >= 1.
+            height: image height in pixels, an int >= 1.
+
+        Returns:
+            The RGB image, a NumPy ``uint8`` array ``[height, width, 3]``.
+
+        Raises:
+            ValueError: ``width`` or ``height`` is not an int >= 1.
+            RuntimeError: the env is closed.
+
+        Example:
+            >>> from rrcc_torch.envs import CrawlerEnv
+            >>> env = CrawlerEnv(legs=1)
+            >>> image = env.render(width=64, height=48)
+            >>> image.shape, image.dtype
+            ((48, 64, 3), dtype('uint8'))
+            >>> env.close()
+        """
         return super().render(width, height)
 

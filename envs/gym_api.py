@@ -158,7 +158,29 @@ class ArmGym(_BulletGym):
 
 
 def register_gym_envs() -> None:
-    """Register ``rrcc/Crawler-v0`` and ``rrcc/Arm-v0`` (idempotent)."""
+    """Register the gymnasium ids ``rrcc/Crawler-v0`` and ``rrcc/Arm-v0``.
+
+    ``rrcc/Crawler-v0`` makes a ``rrcc_torch.envs.gym_api.CrawlerGym`` (keyword ``legs``,
+    default 2), ``rrcc/Arm-v0`` an ``ArmGym`` (keyword ``links``, default 4); both also take
+    ``render_mode`` (None or ``"rgb_array"``) and ``init_noise``, and neither sets a time limit
+    (pass ``max_episode_steps=`` to ``gymnasium.make``). Importing ``rrcc_torch.envs`` calls
+    it; an id already registered is left as it is, so calling it again does nothing.
+
+    Returns:
+        None.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from rrcc_torch.envs import register_gym_envs
+        >>> register_gym_envs()  # a no-op here: importing rrcc_torch.envs registered them
+        >>> "rrcc/Crawler-v0" in gym.registry and "rrcc/Arm-v0" in gym.registry
+        True
+        >>> env = gym.make("rrcc/Arm-v0", links=8, max_episode_steps=10)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs["joint_angles"].shape, sorted(info)
+        ((8,), ['collision', 'substeps'])
+        >>> env.close()
+    """
     if CRAWLER_ID not in gym.registry:
         gym.register(id=CRAWLER_ID, entry_point="rrcc_torch.envs.gym_api:CrawlerGym",
                      kwargs={"legs": 2})

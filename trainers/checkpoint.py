@@ -64,8 +64,41 @@ def load_checkpoint(path: str | Path, task: str | None = None, algo: str | None 
                     ) -> dict[str, Any]:
     """Load and check a checkpoint; ``CheckpointError`` names what is wrong.
 
-    Only tensors and plain containers are unpickled (``weights_only=True``). ``task``/``algo``,
-    when given, must match the run the checkpoint came from.
+    Only tensors and plain containers are unpickled (``weights_only=True``), onto the CPU.
+    The check reads no tensor: it is cheap beside the load.
+
+    Args:
+        path: the checkpoint file (``str`` or ``Path``): a run's ``checkpoint.pt`` or a
+            shipped pretrained policy.
+        task: None, or the task (a name in :data:`TASKS`) the checkpoint must be for.
+        algo: None, or the algorithm (``"ngac"`` or ``"qlearning"``) it must be for.
+
+    Returns:
+        The checkpoint, a dict: ``"format"`` (``"rrcc-checkpoint/1"``), ``"config"`` (the
+        run's :class:`TrainConfig` as a dict), ``"step"`` (decision steps trained, an int) and
+        ``"loss"`` (the learner's ``state_dict``, the policy's weights under
+        ``"actor_network."``); a run's checkpoint also holds what a resume needs:
+        ``"seconds"``, ``"optimizer"`` (None for ``update="step"``), ``"rng"``, ``"actions"``
+        (the action cells taken, int16 ``[step, action dim]``) and ``"window"`` (the open
+        window's sums).
+
+    Raises:
+        CheckpointError: no file at ``path``; a file that is not a readable rrcc checkpoint
+            (corrupt, truncated, another format); a config without a known task, algorithm
+            and seed or with a setting :meth:`TrainConfig.check` refuses; a ``step`` that is
+            not an int >= 0 or a ``loss`` that is not a state dict; or another ``task`` or
+            ``algo`` than the ones asked for.
+
+    Example:
+        >>> import tempfile
+        >>> from rrcc_torch.trainers import load_checkpoint, train
+        >>> out = tempfile.mkdtemp()
+        >>> _ = train(task="target-2", steps=100, window=50, out=out)
+        >>> state = load_checkpoint(f"{out}/checkpoint.pt", task="target-2", algo="ngac")
+        >>> state["step"], state["config"]["seed"]
+        (100, 0)
+        >>> sorted(state)
+        ['actions', 'config', 'format', 'loss', 'optimizer', 'rng', 'seconds', 'step', 'window']
     """
     path = Path(path)
     if not path.is_file():

@@ -9,6 +9,10 @@ __all__ = ["ALGOS", "CHECKPOINT_EVERY", "DEFAULTS", "HELP", "LOGGERS", "RUN_FIEL
            "TrainConfig"]
 
 ALGOS = ("ngac", "qlearning")
+"""The learners :func:`train` knows, by the name ``TrainConfig.algo`` takes: ``"ngac"``, the
+natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPolicy``), and
+``"qlearning"``, the paper's Q-learning baseline (Sec. 5.1, Eq. 10: ``QLearningLoss`` with a
+``QBoltzmannPolicy``)."""
 UPDATES = ("step", "sgd")
 LOGGERS = ("csv", "tensorboard", "none")
 CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
@@ -20,6 +24,25 @@ RUN_FIELDS = ("seed", "alpha_p", "window", "update")  # a resumed run must keep 
 class TrainConfig:
     """Everything that defines a run (saved in its checkpoints); the defaults are those of a
     bare ``rrcc train`` (NGAC on the one-legged crawler, about a minute).
+
+    Building one checks nothing: :meth:`check` (which :func:`train` calls) does.
+
+    Args:
+        task: the environment and its grid, a name in :data:`TASKS` (e.g. ``"crawler-2"``,
+            ``"arm-8"``, or the fast toy task ``"target-2"``).
+        algo: the learner, a name in :data:`ALGOS`: ``"ngac"`` or ``"qlearning"``.
+        steps: decision steps to train, an int >= 1 (one update per step); a larger value
+            with ``resume`` extends a run.
+        seed: seeds the env, the codings and the policy's draws (and torch's global
+            generator); an int in ``[0, 2**62]``.
+        alpha_p: the actor's step size ``α_p``, a finite number > 0 (Sec. 5.1: 0.001, 0.0005
+            or 0.00025); Q-learning ignores it.
+        window: decision steps per point of the learning curve (Fig. 7-14), an int >= 1: each
+            point is the mean reward per decision step over one window.
+        checkpoint_every: decision steps between checkpoints, an int >= 1 (default
+            ``CHECKPOINT_EVERY``, 10 000; a run also saves one at its last step).
+        update: ``"step"``, the in-place update of Fig. 3, or ``"sgd"``, the same update by
+            autograd and ``torch.optim.SGD`` (the same numbers, slower).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train

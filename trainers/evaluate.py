@@ -49,13 +49,45 @@ def eval_seed(seed: int, stream: int) -> int:
 
 
 def pretrained_names() -> list[str]:
-    """Names of the shipped checkpoints, ``"<task>-<algo>"``."""
+    """Names of the shipped pretrained policies, ``"<task>-<algo>"``.
+
+    Returns:
+        The names, sorted: one per ``<task>-<algo>.pt`` file in ``PRETRAINED_DIR`` (the
+        package's ``pretrained`` folder), each a name :func:`load_pretrained` takes.
+
+    Example:
+        >>> from rrcc_torch.trainers import pretrained_names
+        >>> "arm-4-ngac" in pretrained_names()
+        True
+    """
     return sorted(p.stem for p in PRETRAINED_DIR.glob("*.pt"))
 
 
 def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
-    """A ready policy (and its task) from a checkpoint file written by the trainers;
-    ``CheckpointError`` for one whose policy does not fit its task or holds NaN or inf."""
+    """A ready policy (and its task) from a checkpoint file written by the trainers.
+
+    The policy is rebuilt as :func:`make_agent` builds it for the checkpoint's task, algorithm
+    and seed (so its sampler starts from that seed) and gets the checkpoint's weights.
+
+    Args:
+        path: a checkpoint file (``str`` or ``Path``): a run's ``checkpoint.pt`` or a shipped
+            pretrained policy.
+
+    Returns:
+        ``(policy, task)``: the trained policy (a ``GibbsBoltzmannPolicy``; a
+        ``QBoltzmannPolicy`` for ``"qlearning"``) and the :class:`Task` it was trained on.
+
+    Raises:
+        CheckpointError: ``path`` is not a usable checkpoint (see :func:`load_checkpoint`), or
+            its policy holds NaN or inf or does not fit its task.
+
+    Example:
+        >>> from rrcc_torch.trainers import load_policy
+        >>> from rrcc_torch.trainers.evaluate import PRETRAINED_DIR
+        >>> policy, task = load_policy(PRETRAINED_DIR / "crawler-1-ngac.pt")
+        >>> task.name, task.unit
+        ('crawler-1', 'cm per decision step')
+    """
     payload = load_checkpoint(path)  # checks the config names a known task, algo and seed
     config = payload["config"]
     task = get_task(config["task"])
@@ -87,10 +119,22 @@ def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
     ``"<task>-<algo>"`` (``"crawler-2-ngac"``); :func:`pretrained_names` lists what ships
     (NGAC for every paper task; no Q-learning policy trained better than NGAC's).
 
+    Args:
+        name: a shipped name (``"<task>-<algo>"``) or a task name; for a task, the shipped
+            policy with the highest ``train_end_reward`` in :func:`pretrained_manifest`.
+
+    Returns:
+        The trained policy, a ``GibbsBoltzmannPolicy`` (see :func:`load_policy`).
+
+    Raises:
+        ValueError: nothing ships under ``name`` (the message lists what ships).
+        CheckpointError: the shipped file is damaged.
+
     Example:
-        >>> from rrcc_torch.trainers import load_pretrained, pretrained_names
-        >>> names = pretrained_names()
-        >>> policy = load_pretrained(names[0]) if names else None
+        >>> from rrcc_torch.trainers import load_pretrained
+        >>> policy = load_pretrained("arm-4")  # the same as load_pretrained("arm-4-ngac")
+        >>> type(policy).__name__, policy.action_dim
+        ('GibbsBoltzmannPolicy', 4)
     """
     names = pretrained_names()
     if name not in names:
@@ -104,7 +148,32 @@ def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
 
 def pretrained_manifest(folder: str | Path = PRETRAINED_DIR) -> dict:
     """Where each shipped policy came from and how it evaluated (``manifest.json`` in
-    ``folder``, the package's by default); ``{}`` when there is none."""
+    ``folder``, the package's by default); ``{}`` when there is none.
+
+    Args:
+        folder: the folder that holds ``manifest.json`` (default ``PRETRAINED_DIR``, the
+            package's ``pretrained`` folder).
+
+    Returns:
+        The manifest, a dict from each shipped name (``"<task>-<algo>"``) to its record:
+        ``"source"`` (the run it came from), ``"steps"`` and ``"alpha_p"`` of that run,
+        ``"train_end_reward"`` (mean reward per decision step over the run's last 5 windows),
+        ``"eval_reward"`` and ``"random_reward"`` (the policy's and a uniform random policy's
+        average reward over ``"eval_steps"`` decision steps on seed ``"eval_seed"``); rewards
+        in the task's unit (:attr:`Task.unit`). Under ``"not_shipped"``: why each policy that
+        does not ship was left out. ``{}`` without ``manifest.json``.
+
+    Raises:
+        json.JSONDecodeError: ``manifest.json`` is not valid JSON.
+
+    Example:
+        >>> from rrcc_torch.trainers import pretrained_manifest
+        >>> entry = pretrained_manifest()["arm-4-ngac"]
+        >>> entry["eval_steps"], entry["eval_reward"] > entry["random_reward"]
+        (1000, True)
+        >>> pretrained_manifest("/no/such/folder")
+        {}
+    """
     path = Path(folder) / "manifest.json"
     return json.loads(path.read_text()) if path.is_file() else {}
 
@@ -112,13 +181,44 @@ def pretrained_manifest(folder: str | Path = PRETRAINED_DIR) -> dict:
 @single_thread()
 def average_reward(env: EnvBase, policy=None, steps: int = 1000, greedy: bool = False,
                    seed: int | None = None) -> float:
-    """Average reward per decision step over ``steps`` steps (``policy=None``: uniform random);
-    ``steps`` must be an int >= 1. ``seed`` seeds the draws of the uniform random policy
-    (TorchRL's ``RandomPolicy`` draws from torch's global generator, which is restored
-    afterwards) with ``eval_seed(seed, BASELINE_STREAM)``, not ``seed`` itself, so that they
-    cannot repeat the stream of an env seeded ``seed`` (the same ``seed`` gives the same draws);
-    without it they continue the global generator. ``seed`` leaves a policy's own generator
-    alone (``rrcc eval`` seeds it with ``eval_seed(seed, POLICY_STREAM)``)."""
+    """Average reward per decision step over ``steps`` steps (``policy=None``: uniform random).
+
+    One rollout of ``steps`` decision steps from ``env``'s reset; an episode that ends (an arm
+    at its goal) is reset and the rollout goes on, so every step counts.
+
+    Args:
+        env: the env to evaluate in (a TorchRL ``EnvBase``, e.g. ``task.env(seed)``); it is
+            not closed.
+        policy (GibbsBoltzmannPolicy | None): the policy (e.g. from :func:`load_pretrained`;
+            any TorchRL policy that writes ``"action"``), or None for TorchRL's
+            ``RandomPolicy``, uniform over ``env.action_spec``.
+        steps: decision steps, an int >= 1.
+        greedy: act with ``ExplorationType.DETERMINISTIC`` (the policy's most likely action)
+            instead of sampling (``RANDOM``).
+        seed: None or an int in ``[0, 2**62]``. It seeds the draws of the uniform random
+            policy (TorchRL's ``RandomPolicy`` draws from torch's global generator, which is
+            restored afterwards) with ``eval_seed(seed, BASELINE_STREAM)``, not ``seed``
+            itself, so that they cannot repeat the stream of an env seeded ``seed`` (the same
+            ``seed`` gives the same draws); without it they continue the global generator.
+            ``seed`` leaves a policy's own generator alone (``rrcc eval`` seeds it with
+            ``eval_seed(seed, POLICY_STREAM)``).
+
+    Returns:
+        The summed reward divided by ``steps``, in the task's unit (crawler: cm per decision
+        step; arm: goals reached per decision step).
+
+    Raises:
+        ValueError: ``steps`` is not an int >= 1, or ``seed`` is out of range.
+
+    Example:
+        >>> from rrcc_torch.trainers import average_reward, get_task, load_pretrained
+        >>> env = get_task("arm-4").env(seed=0)
+        >>> average_reward(env, load_pretrained("arm-4"), steps=30, greedy=True)  # 1 goal / 3
+        0.333...
+        >>> average_reward(env, steps=300, seed=0) < 0.05  # uniform random
+        True
+        >>> env.close()
+    """
     steps = as_int(steps, "steps")
     seed = as_seed(seed)
     policy = policy if policy is not None else RandomPolicy(env.action_spec)

@@ -97,6 +97,20 @@ LOCK = ".lock"  # held (flock) by the process training into a folder
 class TrainResult:
     """What :func:`train` returns: the config, the curve, the trained policy and loss.
 
+    Attributes:
+        config: the run's settings, checked, with :func:`train`'s keyword overrides applied.
+        curve: the learning curve, one row per whole window of ``config.window`` decision steps
+            (none if ``steps < window``; on resume, the earlier rows too), each a dict of floats:
+            ``"step"`` (decision steps at the window's end), ``"avg_reward"`` (mean reward per
+            decision step over the window, in the task's :attr:`Task.unit`), ``"td_error"``
+            (mean TD error over the window) and ``"seconds"`` (wall-clock seconds since the
+            run's start). ``curve.csv`` holds the same rows.
+        policy: the trained policy (a ``QBoltzmannPolicy``, a subclass, for ``"qlearning"``).
+        loss: the learner holding the trained weights: an ``NGACLoss`` (``"ngac"``) or a
+            ``QLearningLoss`` (``"qlearning"``).
+        seconds: wall-clock seconds of training, those before a resume included.
+        out: the run folder (``checkpoint.pt``, ``curve.csv``), or None without ``out``.
+
     Example:
         >>> from rrcc_torch.trainers import train
         >>> result = train(task="target-2", steps=100, window=100)
@@ -114,7 +128,37 @@ class TrainResult:
 
 def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
                ) -> tuple[GibbsBoltzmannPolicy, NGACLoss | QLearningLoss]:
-    """The paper's agent for ``task``: 200 + 200 rectangles, 5 × D sweeps, γ 0.9, α 0.2."""
+    """The paper's agent for ``task``: 200 + 200 rectangles, 5 × D sweeps, γ 0.9, α 0.2.
+
+    The policy is built from ``env``'s specs on a grid of ``task.cells`` cells per axis
+    (``from_specs``); policy and loss keep their defaults (the paper's: V of NGAC and Q of
+    Q-learning start at 20). This is the agent :func:`train` trains and :func:`load_policy`
+    fills.
+
+    Args:
+        task: the task, for its grid (``task.cells``).
+        algo: ``"ngac"`` or ``"qlearning"`` (:data:`ALGOS`).
+        env: an env of the task: its ``observation_spec`` and ``action_spec`` size the codings.
+        seed: seeds both codings and the policy's sampler (None or an int in ``[0, 2**62]``;
+            None draws them from torch's global generator).
+
+    Returns:
+        ``(policy, loss)``: a ``GibbsBoltzmannPolicy`` and an ``NGACLoss`` for ``"ngac"``, a
+        ``QBoltzmannPolicy`` and a ``QLearningLoss`` for ``"qlearning"``.
+
+    Raises:
+        ValueError: ``algo`` is not in :data:`ALGOS`, or ``seed`` is out of range.
+
+    Example:
+        >>> from rrcc_torch.trainers import get_task, make_agent
+        >>> task = get_task("target-2")
+        >>> env = task.env(seed=0)
+        >>> policy, loss = make_agent(task, "ngac", env, seed=0)
+        >>> type(policy).__name__, type(loss).__name__
+        ('GibbsBoltzmannPolicy', 'NGACLoss')
+        >>> policy.action_coding.cells.tolist()
+        [20, 20]
+    """
     if algo == "ngac":
         policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec,
                                                  cells=task.cells, seed=seed)
@@ -362,37 +406,59 @@ def train(
 ) -> TrainResult:
     """Train online for ``config.steps`` decision steps; keyword overrides patch the config.
 
+    One update per decision step (the paper's setting), on a TorchRL collector; every
+    ``config.window`` steps the window's averages become a row of the curve. A resumed run
+    continues exactly where its checkpoint stopped: the env is rebuilt from its seed and the
+    logged actions are replayed into it. The run uses one intra-op thread (its tensors are
+    small) and restores the caller's setting. Every argument is checked before any env is
+    built.
+
     Args:
-        config: the run's settings (:class:`TrainConfig`; its defaults where None).
-        out: a folder that receives ``checkpoint.pt`` (every ``checkpoint_every`` steps and at
-            the end) and ``curve.csv`` (one row per whole window: none if ``steps < window``).
-            A folder that already holds a run is refused unless ``resume`` or ``force`` is
-            given, and one process at a time trains into a folder (``out/.lock``).
+        config: the run's settings (:class:`TrainConfig`; its defaults where None). It is
+            not modified: the run uses a checked copy with ``overrides`` applied.
+        out: a folder (created if missing) that receives ``checkpoint.pt`` (every
+            ``checkpoint_every`` steps and at the end) and ``curve.csv`` (one row per whole
+            window: none if ``steps < window``); None writes nothing. A folder that already
+            holds a run is refused unless ``resume`` or ``force`` is given, and one process at
+            a time trains into a folder (``out/.lock``).
         resume: continue the run in ``out`` (same seed, ``alpha_p``, ``window`` and
             ``update``; ``steps`` at least the checkpoint's step, so a finished run can be
-            extended). ``ResumeError`` if ``out`` has no checkpoint.
+            extended).
         force: start afresh in ``out``, deleting the run found there (its checkpoint, curve,
             plot and logs; nothing else in the folder).
         logger: a TorchRL ``Logger``, or ``"csv"`` / ``"tensorboard"`` (written under
-            ``out/logs``), gets each window's ``avg_reward`` and ``td_error``. On resume the
-            named loggers' files are cut back to the checkpoint's step, so that each window is
-            logged once.
+            ``out/logs``, so they need ``out``), gets each window's ``avg_reward`` and
+            ``td_error``; None or ``"none"`` logs nothing. On resume the named loggers' files
+            are cut back to the checkpoint's step, so that each window is logged once.
         progress: show a progress bar (its rate and ETA start after the first step, which
             compiles the kernels).
-        on_window: called with each window's curve row.
-        stop_after: end this call after that many steps of this call, as an interruption
-            would (tests).
-        overrides: fields of :class:`TrainConfig`.
+        on_window: None, or a callable called with each window's curve row (a row of
+            :attr:`TrainResult.curve`).
+        stop_after: None, or an int >= 1: end this call after that many steps of this call,
+            as an interruption would (with ``out``, a checkpoint is saved there; tests).
+        overrides: fields of :class:`TrainConfig` (``task=``, ``steps=``, ...).
 
     Returns:
-        A :class:`TrainResult`: the config, the curve, the policy and loss, the seconds.
+        A :class:`TrainResult`: the config, the curve, the trained policy and loss, the
+        seconds and the run folder.
 
-    The run uses one intra-op thread (its tensors are small) and restores the caller's setting.
-    Bad settings (see :meth:`TrainConfig.check`) raise before any env is built, as do a
-    ``resume``, ``force`` or ``progress`` that is not True or False, an ``on_window`` that is
-    not callable (or None) and a ``stop_after`` that is not an int >= 1 (or None). A checkpoint
-    that cannot be resumed (damaged, truncated, a shipped pretrained file) raises
-    ``CheckpointError``.
+    Raises:
+        ValueError: a bad setting (see :meth:`TrainConfig.check`); a ``resume``, ``force`` or
+            ``progress`` that is not True or False, or both ``resume`` and ``force``;
+            ``resume`` without ``out``; an ``on_window`` that is not callable (or None); a
+            ``stop_after`` that is not an int >= 1 (or None); a ``logger`` that is not a
+            ``Logger``, None, ``"csv"``, ``"tensorboard"`` or ``"none"``, or a named one
+            without ``out``. During the run: an update that diverged (its TD error is NaN or
+            inf).
+        TypeError: an override that is not a field of :class:`TrainConfig`.
+        ImportError: ``logger="tensorboard"`` without the ``tensorboard`` package.
+        RunFolderError: ``out`` holds another run and neither ``resume`` nor ``force`` was
+            given, or another process is training into it.
+        ResumeError: ``resume`` with no checkpoint in ``out``, or with one trained with other
+            settings or already past ``steps``.
+        CheckpointError: a checkpoint in ``out`` that cannot be resumed (damaged, truncated,
+            for another task or algorithm, a shipped pretrained file).
+        OSError: a checkpoint or curve that could not be written (the previous one is kept).
 
     Example:
         >>> from rrcc_torch.trainers import train

@@ -14,8 +14,21 @@ __all__ = ["TASKS", "Task", "get_task"]
 
 @dataclass(frozen=True)
 class Task:
-    """A named environment with the paper's grid resolution for it (D9); the paper's figures
-    name their tasks in :mod:`rrcc_torch.trainers.paper.figures`.
+    """A named environment with the paper's grid resolution for it (docs/algorithm.md, D9);
+    the paper's figures name their tasks in :mod:`rrcc_torch.trainers.paper.figures`.
+
+    Attributes:
+        name: the task's name, its key in :data:`TASKS` (e.g. ``"crawler-4"``).
+        make_env: builds a fresh env of the task from a seed (None or an int >= 0): a TorchRL
+            ``EnvBase`` (``CrawlerEnv``, ``ArmEnv`` or the toy ``TargetEnv``).
+        cells: cells per axis of the regular grid on each action axis (and each continuous
+            state axis): 100 for ``crawler-1`` to ``crawler-3`` and ``arm-4``, 10 for
+            ``crawler-4`` and ``arm-8``, 20 for ``target-2``.
+        renders: whether the env has ``render()`` (an RGB frame), as ``rrcc render`` needs;
+            False only for ``target-2``.
+        unit: what one decision step's reward measures, as ``rrcc eval`` reports it:
+            ``"cm per decision step"`` for the crawlers, ``"goals reached per decision step"``
+            for the arms.
 
     Example:
         >>> from rrcc_torch.trainers import get_task
@@ -35,6 +48,24 @@ class Task:
     unit: str = "reward per decision step"  # what one step's reward measures (rrcc eval)
 
     def env(self, seed: int | None = None) -> EnvBase:
+        """A fresh env of the task (``make_env(seed)``); close it when done.
+
+        Args:
+            seed: None or an int >= 0, passed to the env's constructor.
+
+        Returns:
+            The env, a TorchRL ``EnvBase`` with ``batch_size []``.
+
+        Raises:
+            ValueError: ``seed`` is not None or an int >= 0 (the PyBullet envs check it).
+
+        Example:
+            >>> from rrcc_torch.trainers import get_task
+            >>> env = get_task("arm-4").env(seed=0)
+            >>> env.observation_spec["joint_angles"].shape
+            torch.Size([4])
+            >>> env.close()
+        """
         return self.make_env(seed)
 
 
@@ -73,10 +104,34 @@ TASKS: dict[str, Task] = {
     "target-2": Task("target-2", _target, 20, renders=False,
                      unit="reward (1 at the target) per decision step"),
 }
+"""The tasks by name: ``crawler-1`` to ``crawler-4``, the crawler with 1 to 4 legs (Sec. 5.1,
+rewards in cm per decision step); ``arm-4`` and ``arm-8``, the redundant arm with 4 and 8 links
+(Sec. 5.2, rewards count goals reached); ``target-2``, the 2-D toy task
+``rrcc_torch.toy.TargetEnv`` (no physics: a few hundred steps train in about a second)."""
 
 
 def get_task(name: str) -> Task:
-    """The task called ``name``; ``ValueError`` naming the known tasks otherwise."""
+    """The task called ``name``.
+
+    Args:
+        name: a key of :data:`TASKS`, e.g. ``"crawler-2"`` or ``"arm-8"``.
+
+    Returns:
+        The :class:`Task`.
+
+    Raises:
+        ValueError: ``name`` is not a known task (the message lists the known ones).
+
+    Example:
+        >>> from rrcc_torch.trainers import get_task
+        >>> task = get_task("arm-8")
+        >>> task.cells, task.unit
+        (10, 'goals reached per decision step')
+        >>> get_task("arm-5")
+        Traceback (most recent call last):
+        ...
+        ValueError: unknown task 'arm-5'; choose one of [...]
+    """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}")
     return TASKS[name]
