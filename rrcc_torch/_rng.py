@@ -54,7 +54,17 @@ class OwnGenerator:
 
     def manual_seed(self, seed: int):
         """Seed the module's own draws (``generator``) with ``seed`` and make this process its
-        home, where torch's global RNG plays no part."""
+        home, where torch's global RNG plays no part.
+
+        Args:
+            seed: an int in ``[0, 2**64 - 1]``.
+
+        Returns:
+            module (OwnGenerator): the module itself.
+
+        Raises:
+            ValueError: if ``seed`` is not an int in ``[0, 2**64 - 1]``.
+        """
         self.generator.manual_seed(as_seed(seed, maximum=TORCH_MAX_SEED, optional=False))
         self._home = _PROCESS[0]
         return self

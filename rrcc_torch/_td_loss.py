@@ -236,7 +236,22 @@ class LinearTDLoss(LossModule):
             "weights (the paper's online update); it takes no TorchRL value estimator")
 
     def transition(self, tensordict: TensorDictBase) -> Transition:
-        """Read and check one batch of transitions."""
+        """Read and check one batch of transitions.
+
+        Args:
+            tensordict: a batch of transitions of any batch size ``[*B]``, with the entries
+                the loss's ``forward`` reads.
+
+        Returns:
+            The batch flattened to ``B`` transitions in feature-index form: the active
+                features of ``s`` and ``s'`` (``[B, T_s]`` long), of the action (``[B, T_a]``),
+                the action cells (``[B, D]``), the reward and the bootstrap factor (``[B]``
+                float32, 0 where the episode terminated, else 1).
+
+        Raises:
+            KeyError: if an entry the loss reads is missing.
+            ValueError: on an empty batch, or entries of the wrong shape, dtype or range.
+        """
         fast = self._transition_numpy(tensordict) if _kernels.AVAILABLE else None
         if fast is not None:
             return fast

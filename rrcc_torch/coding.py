@@ -87,19 +87,42 @@ class _GridCoding(nn.Module):
 
     @property
     def in_dim(self) -> int:
+        """``d``, the number of input dimensions."""
         return self._in_dim
 
     def cell_index(self, x: torch.Tensor) -> torch.Tensor:
         """Grid cell of each input component, ``[*B, d]`` long.
 
         Values outside ``[low, high]`` are clamped to the boundary cell.
+
+        Args:
+            x: inputs ``[*B, d]``, a floating dtype, finite.
+
+        Returns:
+            The cell index of each component, ``[*B, d]`` long, in ``[0, cells)`` per axis.
+
+        Raises:
+            ValueError: if ``x`` is not a floating tensor ``[*B, d]`` or holds NaN or inf.
         """
         x = as_float_input(x, self.in_dim).to(torch.float32)
         f = ((x - self.low) * self.scale).clamp_min(0)  # clamped before the long: no overflow
         return torch.floor(torch.minimum(f, (self.cells - 1).to(f.dtype))).long()
 
     def cell_centres(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
-        """Centre of grid cells ``[*B, d]`` (long) in input units, float32."""
+        """Centre of grid cells ``[*B, d]`` (long) in input units, float32.
+
+        Args:
+            cells: cell indices ``[*B, d]``, an integer dtype, ``0 <= cell < cells`` per axis.
+            check: check ``cells``' dtype, shape and range; ``False`` skips that for cells
+                known to be valid. Defaults to ``True``.
+
+        Returns:
+            The centre of each cell in input units, ``[*B, d]`` float32.
+
+        Raises:
+            ValueError: with ``check``, if ``cells`` are not integer cells ``[*B, d]`` on the
+                grid.
+        """
         if check:
             cells = as_cell_input(cells, self.cells)
         if _kernels.AVAILABLE and cells.device.type == "cpu" and cells.ndim > 0:
@@ -131,15 +154,26 @@ class RectangularCoarseCoding(_GridCoding):
     dimension, integer dtype, NaN or inf) raises ``ValueError``.
 
     Args:
-        low, high: the input box, scalars or per-dimension sequences/tensors.
-        n_features: ``T``, the number of rectangles.
-        cells: grid cells per dimension (int or per-dimension); rectangle edges lie on grid lines.
-        activation: expected fraction of inputs inside a rectangle under uniform input.
-        max_sensitive: the largest number of sensitive dimensions per rectangle
-            (default ``min(d, 4)``).
-        complement: add the complement features of Eq. 6/7.
+        low: the lower corner of the input box, in input units: a scalar (every dimension) or a
+            per-dimension sequence/tensor, finite (stored as float32). The input dimension
+            ``d`` is the largest number of entries of ``low``, ``high`` and ``cells``.
+        high: the upper corner of the input box, like ``low``; ``high > low`` on every
+            dimension.
+        n_features: ``T``, the number of rectangles (an int >= 1). Defaults to ``200``.
+        cells: grid cells per dimension (an int >= 1, or one per dimension); rectangle edges
+            lie on grid lines. Defaults to ``100``.
+        activation: expected fraction of inputs inside a rectangle under uniform input, in
+            ``(0, 1)``. Defaults to ``0.1``.
+        max_sensitive: the largest number of sensitive dimensions per rectangle, in
+            ``[1, d]``. Defaults to ``None``: ``min(d, 4)``.
+        complement: add the complement features of Eq. 6/7. Defaults to ``True``.
         seed: seed of the rectangles (an int in ``[0, 2**64 - 1]``, what torch's generators
-            take); ``None`` draws from torch's global generator.
+            take); ``None`` draws from torch's global generator. Defaults to ``None``.
+
+    Raises:
+        ValueError: if an argument is out of its range (``high <= low`` on some dimension,
+            bounds that are not finite, a bound or cell count with the wrong number of
+            entries, ...).
 
     The rectangles (``lower``/``upper`` cell bounds, inclusive/exclusive) are buffers, so they
     travel in the ``state_dict``.
@@ -230,6 +264,17 @@ class RectangularCoarseCoding(_GridCoding):
 
         Cells must lie on the grid (``0 <= cell < cells`` per axis), else ``ValueError``;
         ``check=False`` skips that check for cells known to be valid.
+
+        Args:
+            cells: cell indices ``[*B, d]``, an integer dtype.
+            check: check ``cells``' dtype, shape and range. Defaults to ``True``.
+
+        Returns:
+            Whether each rectangle contains each input, ``[*B, T]`` bool.
+
+        Raises:
+            ValueError: with ``check``, if ``cells`` are not integer cells ``[*B, d]`` on the
+                grid.
         """
         if check:
             cells = as_cell_input(cells, self.cells)
@@ -249,16 +294,50 @@ class RectangularCoarseCoding(_GridCoding):
         return ((self.lower <= c) & (c < self.upper)).all(-1)
 
     def active(self, x: torch.Tensor) -> torch.Tensor:
-        """``f_j(x)`` for all rectangles: ``[*B, T]`` bool."""
+        """``f_j(x)`` for all rectangles: ``[*B, T]`` bool.
+
+        Args:
+            x: inputs ``[*B, d]``, a floating dtype, finite; values outside ``[low, high]`` are
+                clamped to the boundary cell.
+
+        Returns:
+            Whether each rectangle contains each input, ``[*B, T]`` bool.
+
+        Raises:
+            ValueError: if ``x`` is not a floating tensor ``[*B, d]`` or holds NaN or inf.
+        """
         return self.active_from_cells(self.cell_index(x), check=False)  # on the grid
 
     def indices_from_active(self, active: torch.Tensor) -> torch.Tensor:
-        """Active feature indices of Eq. 6/7 from the rectangle activity ``[*B, T]``."""
+        """Active feature indices of Eq. 6/7 from the rectangle activity ``[*B, T]``.
+
+        Args:
+            active: whether each rectangle is active, ``[*B, T]`` bool (as :meth:`active`
+                returns it).
+
+        Returns:
+            The index of each rectangle's active feature, ``[*B, T]`` long: ``j`` where
+                rectangle ``j`` is active, else ``T + j`` (its complement).
+        """
         j = torch.arange(self.n_features, device=active.device)
         return torch.where(active, j, j + self.n_features)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Indices of the ``T`` active features of Eq. 6/7, ``[*B, T]`` long."""
+        """Indices of the ``T`` active features of Eq. 6/7, ``[*B, T]`` long.
+
+        Args:
+            x: inputs ``[*B, d]``, a floating dtype, finite; values outside ``[low, high]`` are
+                clamped to the boundary cell.
+
+        Returns:
+            The active feature indices, ``[*B, T]`` long: ``j`` where rectangle ``j``
+                contains the input, else ``T + j``.
+
+        Raises:
+            ValueError: with ``complement=False`` (the number of active features varies:
+                use :meth:`active` or :meth:`dense`), or if ``x`` is not a floating tensor
+                ``[*B, d]`` or holds NaN or inf.
+        """
         if not self.complement:
             raise ValueError(
                 "forward returns a fixed number of active indices only with complement=True; "
@@ -285,6 +364,18 @@ class RectangularCoarseCoding(_GridCoding):
 
         Cells must lie on the grid (``0 <= cell < cells`` per axis), else ``ValueError``;
         ``check=False`` skips that check for cells known to be valid.
+
+        Args:
+            cells: cell indices ``[*B, d]``, an integer dtype.
+            check: check ``cells``' dtype, shape and range. Defaults to ``True``.
+
+        Returns:
+            The active feature indices, ``[*B, T]`` long: ``j`` where rectangle ``j``
+                contains the cell, else ``T + j``.
+
+        Raises:
+            ValueError: with ``check``, if ``cells`` are not integer cells ``[*B, d]`` on the
+                grid.
         """
         if check:
             cells = as_cell_input(cells, self.cells)
@@ -293,11 +384,24 @@ class RectangularCoarseCoding(_GridCoding):
         return self.indices_from_active(self.active_from_cells(cells, check=False))
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:
-        """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32."""
+        """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32.
+
+        Args:
+            x: inputs ``[*B, d]``, a floating dtype, finite; values outside ``[low, high]`` are
+                clamped to the boundary cell.
+
+        Returns:
+            ``[f, 1 - f]`` along the last dimension, ``[*B, 2T]`` float32 (``f``, ``[*B, T]``,
+                with ``complement=False``).
+
+        Raises:
+            ValueError: if ``x`` is not a floating tensor ``[*B, d]`` or holds NaN or inf.
+        """
         f = self.active(x).float()
         return torch.cat([f, 1.0 - f], dim=-1) if self.complement else f
 
     def extra_repr(self) -> str:
+        """The coding's sizes and settings, for ``repr``."""
         return (
             f"in_dim={self.in_dim}, n_features={self.n_features}, activation={self.activation}, "
             f"max_sensitive={self.max_sensitive}, complement={self.complement}"
@@ -309,7 +413,21 @@ class RegularGridCoding(_GridCoding):
 
     Every grid cell is a feature; exactly one is active per input. Same interface as
     :class:`RectangularCoarseCoding`: :meth:`forward` returns the active index ``[*B, 1]`` and
-    :meth:`dense` the one-hot vector ``[*B, prod(cells)]``.
+    :meth:`dense` the one-hot vector ``[*B, prod(cells)]``. Cells are numbered row-major (the
+    last dimension varies fastest); inputs outside ``[low, high]`` are clamped to the boundary
+    cell.
+
+    Args:
+        low: the lower corner of the input box, in input units: a scalar (every dimension) or a
+            per-dimension sequence/tensor, finite (stored as float32). The input dimension
+            ``d`` is the largest number of entries of ``low``, ``high`` and ``cells``.
+        high: the upper corner of the input box, like ``low``; ``high > low`` on every
+            dimension.
+        cells: grid cells per dimension (an int >= 1, or one per dimension).
+
+    Raises:
+        ValueError: if an argument is out of its range, or if ``prod(cells)`` exceeds
+            ``2**63 - 1`` (a LongTensor index).
 
     Example:
         >>> import torch
@@ -338,7 +456,22 @@ class RegularGridCoding(_GridCoding):
     def with_features(cls, low: Bounds, high: Bounds, n_features: int, dim: int
                       ) -> RegularGridCoding:
         """A grid of ``m**dim`` cells with ``m = round(n_features ** (1/dim))`` (at least 1);
-        ``n_features`` and ``dim`` must be ints >= 1."""
+        ``n_features`` and ``dim`` must be ints >= 1.
+
+        Args:
+            low: the lower corner of the input box: a scalar or ``dim`` values.
+            high: the upper corner of the input box: a scalar or ``dim`` values.
+            n_features: the wanted number of features (an int >= 1); the grid has about as
+                many.
+            dim: ``d``, the number of input dimensions (an int >= 1).
+
+        Returns:
+            The coding, with ``m`` cells on each of the ``dim`` dimensions.
+
+        Raises:
+            ValueError: if ``n_features`` or ``dim`` is not an int >= 1, or the bounds do not
+                fit ``dim``.
+        """
         n_features = as_int(n_features, "n_features")
         dim = as_int(dim, "dim")
         m = max(1, round(n_features ** (1.0 / dim)))
@@ -347,12 +480,34 @@ class RegularGridCoding(_GridCoding):
 
     @property
     def out_features(self) -> int:
+        """Length of the one-hot feature vector: ``prod(cells)``."""
         return int(self.cells.prod().item())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Index of the active cell, ``[*B, 1]`` long."""
+        """Index of the active cell, ``[*B, 1]`` long.
+
+        Args:
+            x: inputs ``[*B, d]``, a floating dtype, finite.
+
+        Returns:
+            The row-major index of each input's cell, ``[*B, 1]`` long, in
+                ``[0, prod(cells))``.
+
+        Raises:
+            ValueError: if ``x`` is not a floating tensor ``[*B, d]`` or holds NaN or inf.
+        """
         return (self.cell_index(x) * self.strides).sum(-1, keepdim=True)
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:
-        """One-hot features ``[*B, prod(cells)]``, float32."""
+        """One-hot features ``[*B, prod(cells)]``, float32.
+
+        Args:
+            x: inputs ``[*B, d]``, a floating dtype, finite.
+
+        Returns:
+            A 1 at each input's cell and 0 elsewhere, ``[*B, prod(cells)]`` float32.
+
+        Raises:
+            ValueError: if ``x`` is not a floating tensor ``[*B, d]`` or holds NaN or inf.
+        """
         return torch.nn.functional.one_hot(self(x).squeeze(-1), self.out_features).float()

@@ -52,12 +52,19 @@ class GibbsSampler(nn.Module):
     """Systematic-scan Gibbs sampler, coordinate ascent and an exact flat sampler.
 
     Args:
-        coding: the action coding whose grid (``coding.cells``) defines the discrete actions.
+        coding: the action coding whose grid (``coding.cells``) defines the discrete actions
+            and whose ``T`` rectangles are the ``g_k``.
         max_exact_cells: the largest joint grid the exact (flat) methods will enumerate (an
-            int >= 0).
+            int >= 0). Defaults to ``100_000``.
         backend: ``"numba"`` runs the scan as a compiled loop (fast at small batches),
             ``"torch"`` as batched tensor operations; ``"auto"`` picks numba when it imports.
             Both draw the same noise from the same generator and give the same samples.
+            Defaults to ``"auto"``.
+
+    Raises:
+        TypeError: if ``coding`` is not a :class:`~rrcc_torch.RectangularCoarseCoding`.
+        ValueError: on an unknown ``backend``, ``backend="numba"`` without numba, or a
+            ``max_exact_cells`` that is not an int >= 0.
 
     The methods take any batch shape ``*B``: ``v`` is ``[*B, T]`` (float32 or float64, finite),
     ``scale`` is ``[*B]``, a one-element tensor or a Python number (broadcast to every row);
@@ -108,10 +115,12 @@ class GibbsSampler(nn.Module):
 
     @property
     def action_dim(self) -> int:
+        """``D``, the number of action axes (the coding's input dimension)."""
         return self.coding.in_dim
 
     @property
     def n_features(self) -> int:
+        """``T``, the number of rectangles of the coding (the length of ``v``)."""
         return self.coding.n_features
 
     def _build_tables(self) -> None:
@@ -153,7 +162,16 @@ class GibbsSampler(nn.Module):
 
     # ------------------------------------------------------------------ helpers
     def uniform_cells(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Uniformly random cells ``[batch, D]`` (``batch`` an int >= 0)."""
+        """Uniformly random cells ``[batch, D]`` (``batch`` an int >= 0).
+
+        Args:
+            batch: the number of cells to draw (an int >= 0).
+            generator: the generator to draw from; ``None``: torch's global one. Defaults to
+                ``None``.
+
+        Returns:
+            Cells ``[batch, D]`` long, each axis uniform over its ``cells``.
+        """
         batch = as_int(batch, "batch", minimum=0)
         u = torch.rand(batch, self.action_dim, generator=generator)
         if self.backend == "numba":
@@ -164,11 +182,29 @@ class GibbsSampler(nn.Module):
 
     def active(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
         """``g_k(a)`` for actions given as cells ``[*B, D]``: ``[*B, T]`` bool (``check=False``:
-        the cells are known to lie on the grid)."""
+        the cells are known to lie on the grid).
+
+        Args:
+            cells: actions as integer cells ``[*B, D]``.
+            check: check that ``cells`` are integer cells on the grid. Defaults to ``True``.
+
+        Returns:
+            Whether each rectangle contains each action, ``[*B, T]`` bool.
+        """
         return self.coding.active_from_cells(cells, check=check)
 
     def energy(self, v: torch.Tensor, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
-        """``Σ_k g_k(a) v_k`` for ``v [*B, T]`` and cells ``[*B, D]`` (or ``[*B, S, D]``)."""
+        """``Σ_k g_k(a) v_k`` for ``v [*B, T]`` and cells ``[*B, D]`` (or ``[*B, S, D]``).
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64.
+            cells: actions as integer cells ``[*B, D]``, or ``S`` actions per row
+                ``[*B, S, D]``.
+            check: check that ``cells`` are integer cells on the grid. Defaults to ``True``.
+
+        Returns:
+            The energy of each action, ``[*B]`` (``[*B, S]``), in ``v``'s dtype.
+        """
         g = self.active(cells, check).to(v.dtype)
         if g.ndim == v.ndim + 1:
             v = v.unsqueeze(-2)
@@ -274,7 +310,18 @@ class GibbsSampler(nn.Module):
     def gumbel_noise(self, sweeps: int, batch: int,
                      generator: torch.Generator | None = None) -> torch.Tensor:
         """Gumbel-max noise for ``sweeps`` scans of ``batch`` chains, all drawn at once:
-        ``[sweeps, D, batch, max cells]`` float32."""
+        ``[sweeps, D, batch, max cells]`` float32.
+
+        Args:
+            sweeps: the number of scans.
+            batch: the number of chains.
+            generator: the generator to draw from; ``None``: torch's global one. Defaults to
+                ``None``.
+
+        Returns:
+            Standard Gumbel noise ``-log(-log(u))``, ``[sweeps, D, batch, max(cells)]``
+                float32, one value per scan, axis, chain and cell.
+        """
         u = torch.rand(sweeps, self.action_dim, batch, self.outside_table.shape[1],
                        generator=generator)
         return u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
@@ -336,6 +383,22 @@ class GibbsSampler(nn.Module):
 
         One sweep resamples every axis once from its conditional (Eq. 9). ``start`` (cells
         ``[*B, D]`` on the grid) defaults to uniformly random cells.
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64, finite.
+            scale: the inverse temperature, ``[*B]``, one element or a Python number.
+            sweeps: the number of systematic scans (an int >= 1).
+            start: the chains' first cells, integer ``[*B, D]`` on the grid; ``None``:
+                uniformly random cells. Defaults to ``None``.
+            generator: the generator of the start and the noise; ``None``: torch's global
+                one. Defaults to ``None``.
+
+        Returns:
+            The cells after the last scan, ``[*B, D]`` long.
+
+        Raises:
+            ValueError: on a wrong shape or dtype, NaN or inf in ``v`` or ``scale``, a
+                ``start`` off the grid, or ``sweeps`` not an int >= 1.
         """
         flat, batch_shape = self._check_weights(v)
         scale = self._check_scale(scale, batch_shape, flat.shape[0], flat.dtype)
@@ -356,6 +419,19 @@ class GibbsSampler(nn.Module):
         Each start moves one axis at a time to its conditional maximiser until a sweep changes
         nothing (or ``max_sweeps``, an int >= 1). Returns the best local maximiser per row
         ``[*B, D]`` and its energy ``[*B]``.
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64, finite.
+            starts: ``S >= 1`` start cells per row, integer ``[*B, S, D]`` on the grid.
+            max_sweeps: the most sweeps per start (an int >= 1). Defaults to ``50``.
+
+        Returns:
+            cells: the best local maximiser of each row, ``[*B, D]`` long.
+            energy: its energy ``Σ_k g_k(a) v_k``, ``[*B]`` in ``v``'s dtype.
+
+        Raises:
+            ValueError: on a wrong shape or dtype, NaN or inf in ``v``, ``starts`` off the
+                grid, or ``max_sweeps`` not an int >= 1.
         """
         v, batch_shape = self._check_weights(v)
         starts = self._check_cells(starts, "starts", batch_shape, per_row=True)
@@ -389,7 +465,14 @@ class GibbsSampler(nn.Module):
     # ------------------------------------------------------------------ exact, small grids
     def grid(self) -> torch.Tensor:
         """Every cell of the joint grid ``[C, D]`` (row-major), for grids up to
-        ``max_exact_cells``."""
+        ``max_exact_cells``.
+
+        Returns:
+            The ``C = prod(cells)`` cells, ``[C, D]`` long, the last axis varying fastest.
+
+        Raises:
+            ValueError: if ``C`` exceeds ``max_exact_cells``.
+        """
         total = math.prod(self.coding.cells.tolist())  # Python ints: no int64 wrap
         if total > self.max_exact_cells:
             raise ValueError(
@@ -414,25 +497,73 @@ class GibbsSampler(nn.Module):
         return (v @ self._grid_features.to(v.dtype).T) * scale[:, None], batch_shape
 
     def exact_logits(self, v: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
-        """Unnormalised log-probabilities of every grid cell, ``[*B, C]`` (Eq. 4)."""
+        """Unnormalised log-probabilities of every grid cell, ``[*B, C]`` (Eq. 4).
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64, finite.
+            scale: the inverse temperature, ``[*B]``, one element or a Python number.
+
+        Returns:
+            ``scale · Σ_k g_k(a) v_k`` for every cell ``a`` of :meth:`grid`, ``[*B, C]``; a
+                tensor ``scale`` promotes the dtype with ``v``'s, a number takes ``v``'s.
+
+        Raises:
+            ValueError: on bad ``v`` or ``scale``, or a grid larger than ``max_exact_cells``.
+        """
         logits, batch_shape = self._exact_logits(v, scale)
         return logits.reshape(*batch_shape, -1)
 
     def exact_probs(self, v: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
-        """The exact Boltzmann distribution over the flat grid, ``[*B, C]`` (Eq. 4)."""
+        """The exact Boltzmann distribution over the flat grid, ``[*B, C]`` (Eq. 4).
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64, finite.
+            scale: the inverse temperature, ``[*B]``, one element or a Python number.
+
+        Returns:
+            The probability of every cell of :meth:`grid`, ``[*B, C]`` (the softmax of
+                :meth:`exact_logits`), summing to 1 per row.
+
+        Raises:
+            ValueError: on bad ``v`` or ``scale``, or a grid larger than ``max_exact_cells``.
+        """
         return torch.softmax(self.exact_logits(v, scale), dim=-1)
 
     def exact_sample(
         self, v: torch.Tensor, scale: torch.Tensor | float,
         generator: torch.Generator | None = None
     ) -> torch.Tensor:
-        """Exact samples ``[*B, D]`` by flat enumeration (Eq. 4)."""
+        """Exact samples ``[*B, D]`` by flat enumeration (Eq. 4).
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64, finite.
+            scale: the inverse temperature, ``[*B]``, one element or a Python number.
+            generator: the generator to draw from; ``None``: torch's global one. Defaults to
+                ``None``.
+
+        Returns:
+            One cell per row drawn from :meth:`exact_probs`, ``[*B, D]`` long.
+
+        Raises:
+            ValueError: on bad ``v`` or ``scale``, or a grid larger than ``max_exact_cells``.
+        """
         logits, batch_shape = self._exact_logits(v, scale)
         probs = torch.softmax(logits, dim=-1)
         flat = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
         return self.grid()[flat].reshape(*batch_shape, self.action_dim)
 
     def exact_mode(self, v: torch.Tensor) -> torch.Tensor:
-        """The most probable cell ``[*B, D]`` by flat enumeration."""
+        """The most probable cell ``[*B, D]`` by flat enumeration.
+
+        Args:
+            v: per-rectangle weights ``[*B, T]``, float32 or float64, finite.
+
+        Returns:
+            The cell maximising ``Σ_k g_k(a) v_k`` per row (the first one in :meth:`grid`'s
+                order on a tie), ``[*B, D]`` long.
+
+        Raises:
+            ValueError: on bad ``v``, or a grid larger than ``max_exact_cells``.
+        """
         logits, batch_shape = self._exact_logits(v, None)
         return self.grid()[logits.argmax(-1)].reshape(*batch_shape, self.action_dim)

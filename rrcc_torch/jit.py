@@ -7,7 +7,9 @@ library's functions use that folder; numba's setting for other code is left as i
 numba is not installed, :func:`njit` returns the function unchanged and :data:`AVAILABLE` is
 False (the core then runs its torch paths).
 
-Example (``njit`` decorates functions of source files: numba caches nothing else):
+Example:
+    ``njit`` decorates functions of source files (numba caches nothing else):
+
     >>> from rrcc_torch.jit import cache_dir
     >>> cache_dir().name
     'numba'
@@ -35,7 +37,13 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 
 def cache_dir() -> Path:
-    """Where this library's compiled functions are cached (see the module docstring)."""
+    """Where this library's compiled functions are cached (see the module docstring).
+
+    Returns:
+        ``$NUMBA_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/rrcc-torch/numba``
+            (``~/.cache/rrcc-torch/numba`` when ``XDG_CACHE_HOME`` is unset or empty); the
+            folder may not exist yet.
+    """
     if os.environ.get("NUMBA_CACHE_DIR"):
         return Path(os.environ["NUMBA_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
@@ -61,7 +69,17 @@ def _our_cache() -> Iterator[None]:
 
 
 def njit(fn: F) -> F:
-    """``numba.njit(cache=True, nogil=True)`` with the cache in :func:`cache_dir`."""
+    """``numba.njit(cache=True, nogil=True)`` with the cache in :func:`cache_dir`.
+
+    Where the folder cannot be created, numba's own default cache folder is used.
+
+    Args:
+        fn: the function to compile, defined in a source file.
+
+    Returns:
+        numba's compiled dispatcher for ``fn`` (compiled lazily, on its first call), or
+            ``fn`` itself where numba is not installed.
+    """
     if numba is None:  # pragma: no cover - exercised only without numba
         return fn
     with _our_cache():

@@ -40,6 +40,21 @@ class NGACLoss(LinearTDLoss):
 
     A batch of transitions is mean-reduced: the update is the mean of the per-transition ones.
 
+    Args:
+        actor_network: the actor, a :class:`~rrcc_torch.GibbsBoltzmannPolicy` (or a
+            subclass): its ``theta`` is ``θ`` and its codings give ``F(s)`` and ``G(a)``.
+        gamma: the discount ``γ``, in ``[0, 1]``. Defaults to ``0.9``.
+        alpha: ``α``, the step size of the critic and of ``w`` (a number > 0); the lr of
+            :meth:`make_optimizer`'s group for them. Defaults to ``0.2``.
+        v_init: the initial value of every critic weight, so that ``V(s) = v_init``
+            everywhere (finite). Defaults to ``20.0``.
+        step_size: how ``α`` is read: ``"value"`` or ``"literal"`` (see above). Defaults to
+            ``"value"``.
+
+    Raises:
+        TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`.
+        ValueError: on an unknown ``step_size`` or an argument out of its range.
+
     Example:
         >>> import torch
         >>> from tensordict import TensorDict
@@ -81,11 +96,31 @@ class NGACLoss(LinearTDLoss):
         self._advantage_scale = float(n_s * n_a) if value_steps else 1.0
 
     def state_value(self, state_idx: torch.Tensor) -> torch.Tensor:
-        """V(s) of Eq. 3: the mean of the critic weights of the ``T_s`` active features."""
+        """V(s) of Eq. 3: the mean of the critic weights of the ``T_s`` active features.
+
+        Args:
+            state_idx: active state features ``[*B, T_s]`` long, in ``[0, 2T_s)``.
+
+        Returns:
+            ``V(s)``, ``[*B]`` in ``critic_weights``' dtype, differentiable with respect to
+                ``critic_weights``.
+        """
         return self.critic_weights[state_idx].mean(-1)
 
     def advantage(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
-        """Â(s, a) = ψᵀ w (Fig. 3 step 2): the mean of ``w`` over the active pairs."""
+        """Â(s, a) = ψᵀ w (Fig. 3 step 2): the mean of ``w`` over the active pairs.
+
+        Args:
+            state_idx: active state features ``[*B, T_s]`` long, in ``[0, 2T_s)``.
+            action_idx: active action features ``[*B, T_a]`` long, in ``[0, 2T_a)``.
+
+        Returns:
+            ``Â(s, a)``, ``[*B]`` in ``advantage_weights``' dtype, differentiable with respect
+                to ``advantage_weights``.
+
+        Raises:
+            ValueError: if ``state_idx`` and ``action_idx`` have different batch shapes.
+        """
         if state_idx.shape[:-1] != action_idx.shape[:-1]:
             raise ValueError(f"state and action features need the same batch shape, got "
                              f"{tuple(state_idx.shape)} and {tuple(action_idx.shape)}")
@@ -110,6 +145,46 @@ class NGACLoss(LinearTDLoss):
                                inplace=inplace)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The three losses of Fig. 3 and the diagnostics, for a batch of transitions.
+
+        Args:
+            tensordict: a batch of transitions of any batch size ``[*B]`` (at least one), as
+                a collector writes it, holding (default keys; ``.set_keys(...)`` renames
+                them):
+
+                * the actor's ``in_keys`` at the root (``s``) and under ``"next"`` (``s'``);
+                * ``"action_cells"``: the cells of the action taken, integer ``[*B, D]`` on
+                  the action grid;
+                * ``"state_features"`` and ``"action_features"`` (optional): the active
+                  features the actor wrote, long ``[*B, T_s]`` and ``[*B, T_a]``; where they
+                  are absent (or not such indices) the loss codes ``s`` and the cells itself;
+                * ``("next", "reward")``: one finite value per transition;
+                * ``("next", "terminated")``, else ``("next", "done")``: one flag per
+                  transition; ``V(s') = 0`` where it is set.
+
+        Returns:
+            A tensordict of batch size ``[]`` holding scalar tensors, with
+                ``δ = r + γ V(s') - V(s)`` (``V(s')`` detached) and ``Â = ψᵀ w``:
+
+                * ``"loss_critic"``: the batch mean of ``½ c δ²`` (``c = T_s`` with
+                  ``step_size="value"``, else 1); differentiable with respect to
+                  ``critic_weights`` only;
+                * ``"loss_advantage"``: the batch mean of ``½ c (δ - Â)²`` with ``δ`` detached
+                  (``c = T_s T_a`` with ``step_size="value"``, else 1); differentiable with
+                  respect to ``advantage_weights`` only;
+                * ``"loss_actor"``: ``-Σ θ ⊙ w_new``, with ``w_new`` (detached) the
+                  ``advantage_weights`` after an SGD step of lr ``alpha`` on
+                  ``loss_advantage``; differentiable with respect to ``theta`` only (a sum
+                  over ``θ``'s entries, the batch mean being in ``w_new``);
+                * ``"td_error"``: the batch mean of ``δ``, detached;
+                * ``"advantage"``: the batch mean of ``Â``, detached;
+                * ``"state_value"``: the batch mean of ``V(s)``, detached.
+
+        Raises:
+            KeyError: if an entry the loss reads is missing.
+            ValueError: on an empty batch, or entries of the wrong shape, dtype or range
+                (NaN or inf rewards or observations, cells off the grid, ...).
+        """
         tr = self.transition(tensordict)
         value, target, adv = self._terms(tr)
         td_error = (target - value).detach()
@@ -130,7 +205,19 @@ class NGACLoss(LinearTDLoss):
         )
 
     def make_optimizer(self, alpha_p: float = 0.001) -> torch.optim.SGD:
-        """Plain SGD that, stepped on the summed ``loss_*``, performs Fig. 3 exactly."""
+        """Plain SGD that, stepped on the summed ``loss_*``, performs Fig. 3 exactly.
+
+        Args:
+            alpha_p: ``α_p``, the actor's step size: the lr on ``theta`` (a number >= 0).
+                Defaults to ``0.001``.
+
+        Returns:
+            ``torch.optim.SGD`` with two parameter groups: ``critic_weights`` and
+                ``advantage_weights`` at lr ``alpha``, the actor's ``theta`` at lr ``alpha_p``.
+
+        Raises:
+            ValueError: if ``alpha_p`` is not a finite number >= 0.
+        """
         alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
         return torch.optim.SGD(
             [
@@ -142,7 +229,25 @@ class NGACLoss(LinearTDLoss):
 
     @torch.no_grad()
     def step(self, tensordict: TensorDictBase, alpha_p: float = 0.001) -> TensorDictBase:
-        """Fig. 3 steps 2-5 in place, without autograd; returns the diagnostics."""
+        """Fig. 3 steps 2-5 in place, without autograd; returns the diagnostics.
+
+        Updates ``critic_weights``, ``advantage_weights`` and the actor's ``theta`` as one step
+        of :meth:`make_optimizer`'s SGD on the summed ``loss_*`` of :meth:`forward` does.
+
+        Args:
+            tensordict: a batch of transitions, as :meth:`forward` reads it.
+            alpha_p: ``α_p``, the actor's step size (a number >= 0). Defaults to ``0.001``.
+
+        Returns:
+            A tensordict of batch size ``[]`` holding the scalar diagnostics of
+                :meth:`forward`, from the weights before the update: ``"td_error"`` (the batch
+                mean of ``δ``), ``"advantage"`` (of ``Â``) and ``"state_value"`` (of ``V(s)``).
+
+        Raises:
+            ValueError: if the TD error is NaN or inf (the weights diverged), if ``alpha_p``
+                is not a finite number >= 0, or on a bad batch (as :meth:`forward`).
+            KeyError: if an entry the loss reads is missing.
+        """
         alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
         tr = self.transition(tensordict)
         batch, n_s = tr.state_idx.shape

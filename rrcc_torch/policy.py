@@ -59,8 +59,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     feature ``j`` where rectangle ``j`` contains the input, else its complement ``T + j``). The
     losses read those instead of coding the state and the action again.
     Batched observations ``[*B, d]`` run independent chains; an empty batch writes empty
-    outputs. ``action_dtype`` (``from_specs``: the action spec's) is the dtype of the action
-    written (None: the action coding's, float32 at least).
+    outputs.
 
     The policy draws from its own ``generator`` (seeded by ``seed``, saved by the trainers'
     checkpoints), not from torch's global one. It can be sent to other processes (TorchRL's
@@ -74,6 +73,43 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     torch's global RNG plays no part (seeding ``generator`` itself there is overridden at the
     next call).
     ``state_dict`` carries no generator state (the trainers' checkpoints save it themselves).
+
+    Args:
+        state_coding: ``F``, the complemented (``complement=True``) coding of the observation
+            (Eq. 6); its input dimension is the length ``d_s`` of the concatenated ``in_keys``.
+        action_coding: ``G``, the complemented coding of the action (Eq. 7); its box is the
+            action box and its ``cells`` the action grid (``D`` axes).
+        in_keys: the observation entries, concatenated along the last dimension in this order
+            (a single key may be given as a string). Defaults to ``("observation",)``.
+        out_keys: two keys: where the action and the action cells are written. Defaults to
+            ``("action", "action_cells")``. The module's ``out_keys`` attribute lists these
+            two and the ``feature_keys``.
+        feature_keys: two keys: where the active state and action features are written.
+            Defaults to ``("state_features", "action_features")``.
+        sweeps: Gibbs scans per action (an int >= 1). Defaults to ``None``: ``5 D``
+            (Sec. 5.1).
+        sampler: ``"gibbs"`` (Gibbs scans of Eq. 9) or ``"exact"`` (the flat Eq. 4
+            distribution and the exact mode, for grids of at most the sampler's
+            ``max_exact_cells``, 100 000, cells). Defaults to ``"gibbs"``.
+        warm_start: start each Gibbs chain from the cells it last sampled (if the batch shape
+            has not changed since) instead of a uniformly random cell. Defaults to ``False``.
+        mode_starts: the number of fixed starts of the coordinate-ascent mode (an int >= 1),
+            drawn uniformly from ``generator`` at construction and kept in the
+            ``mode_starts`` buffer (``[mode_starts, D]`` long). Defaults to ``20``.
+        exact_mode_cells: the largest grid (an int >= 0) on which the mode is found exactly,
+            by enumeration. Defaults to ``4096``.
+        theta_init: the initial value of every entry of ``theta`` (finite). Defaults to
+            ``0.0``.
+        seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
+            draws one from torch's global generator. Defaults to ``None``.
+        action_dtype: the floating-point dtype of the action written; ``None``: the action
+            coding's (float32 at least). :meth:`from_specs` passes the action spec's.
+            Defaults to ``None``.
+
+    Raises:
+        ValueError: if a coding has no complements, on an unknown ``sampler``, ``out_keys``
+            or ``feature_keys`` that are not two keys, an ``action_dtype`` that is not a
+            floating-point dtype, or an argument out of its range.
 
     Example:
         >>> import torch
@@ -172,6 +208,53 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         axis; the action is written in its dtype. The specs of a batched env (``ArmBatchEnv``,
         ``SerialEnv``, ...) give the same policy as one env's: the ``Composite``'s shape is the
         batch. ``seed`` fixes both codings and the sampler.
+
+        Args:
+            observation_spec: the env's observation spec: a ``Composite`` or a single
+                ``Bounded``, ``Binary``, ``Categorical`` or ``MultiCategorical`` spec (see
+                :func:`~rrcc_torch.specs.bounds_from_spec`).
+            action_spec: the env's action spec: a floating-point ``Bounded`` spec
+                ``[*batch, D]``, or a ``Composite`` holding one at ``action_key``.
+            cells: the action grid's cells per axis (an int >= 1), and the state coding's
+                unless ``state_cells`` is given. Defaults to ``100``.
+            n_state_features: ``T_s``, the number of rectangles of the state coding. Defaults
+                to ``200``.
+            n_action_features: ``T_a``, the number of rectangles of the action coding.
+                Defaults to ``200``.
+            sweeps: Gibbs scans per action; ``None``: ``5 D`` (Sec. 5.1). Defaults to
+                ``None``.
+            seed: an int in ``[0, 2**62]``; the state coding is seeded with ``3 seed``, the
+                action coding with ``3 seed + 1`` and the policy's ``generator`` with
+                ``3 seed + 2``. ``None`` draws all three from torch's global generator.
+                Defaults to ``None``.
+            observation_keys: the entries of a ``Composite`` observation spec to read, in this
+                order; ``None``: every leaf except those under ``"info"`` and
+                :data:`~rrcc_torch.specs.BOOKKEEPING_KEYS`. A spec that is not a
+                ``Composite`` is read at ``"observation"``. Defaults to ``None``.
+            state_cells: the state coding's cells per dimension of ``Bounded`` entries (an
+                int >= 1); ``None``: ``cells``. Defaults to ``None``.
+            activation: both codings' expected activation, in ``(0, 1)``. Defaults to
+                ``0.1``.
+            max_sensitive: the largest number of sensitive dimensions per rectangle of the
+                state coding (in ``[1, d_s]``) and of the action coding (capped at ``D``);
+                ``None``: ``min(d, 4)`` for each coding. Defaults to ``None``.
+            action_key: the key of the action in a ``Composite`` action spec and in the
+                tensordict (``out_keys[0]``). Defaults to ``"action"``.
+            **kwargs (Any): further keyword arguments of the constructor (``feature_keys``,
+                ``sampler``, ``warm_start``, ``mode_starts``, ``exact_mode_cells``,
+                ``theta_init``, ``action_dtype``, and a subclass's own, such as
+                :class:`QBoltzmannPolicy`'s ``temperature``); ``action_dtype`` defaults to the
+                action spec's dtype.
+
+        Returns:
+            The policy, an instance of the class this is called on, reading the observation
+                keys of ``observation_spec`` and writing ``action_key``, ``"action_cells"``
+                and the ``feature_keys``.
+
+        Raises:
+            ValueError: if a spec cannot be read (an action spec that is not a floating-point
+                ``Bounded`` one ``[*batch, D]``, an observation entry with no bounded box,
+                bounds that differ across the batch, ...) or an argument is out of its range.
         """
         cells = as_int(cells, "cells")
         state_cells = None if state_cells is None else as_int(state_cells, "state_cells")
@@ -219,21 +302,30 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     # ------------------------------------------------------------------ features
     @property
     def n_state_features(self) -> int:
+        """``T_s``, the number of rectangles of the state coding."""
         return self.state_coding.n_features
 
     @property
     def n_action_features(self) -> int:
+        """``T_a``, the number of rectangles of the action coding."""
         return self.action_coding.n_features
 
     @property
     def action_dim(self) -> int:
+        """``D``, the number of action axes."""
         return self.action_coding.in_dim
 
     @property
     def output_spec(self) -> Composite:
         """The entries :meth:`forward` writes, for one element of the batch: the action (in the
         action box), the cells (``MultiCategorical`` over each axis's cells) and the active
-        state and action features (long indices in ``[0, 2T)``)."""
+        state and action features (long indices in ``[0, 2T)``).
+
+        A ``Composite`` of shape ``[]``: at ``out_keys[0]`` a ``Bounded`` ``[D]`` of
+        ``action_dtype`` (None: the action coding's, float32 at least); at ``out_keys[1]`` a
+        ``MultiCategorical`` ``[D]`` long; at ``feature_keys`` ``Bounded`` ``[T_s]`` and
+        ``[T_a]`` long.
+        """
         coding, n_s, n_a = self.action_coding, self.n_state_features, self.n_action_features
         dtype = self.action_dtype or torch.promote_types(coding.low.dtype, torch.float32)
         spec = Composite()
@@ -246,7 +338,20 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
     def observation(self, tensordict: TensorDictBase) -> torch.Tensor:
         """The concatenated observation ``[*B, d_s]`` read from the ``in_keys`` (the state
-        coding checks it)."""
+        coding checks it).
+
+        Args:
+            tensordict: a tensordict of batch size ``[*B]`` holding the ``in_keys``, each
+                ``[*B]`` or ``[*B, ...]`` (flattened past the batch).
+
+        Returns:
+            The entries concatenated along the last dimension in ``in_keys`` order,
+                ``[*B, d_s]``; entries that are not floating point are cast to float32.
+
+        Raises:
+            KeyError: if the tensordict lacks one of the ``in_keys``.
+            ValueError: if the entries do not hold ``d_s`` values per element of the batch.
+        """
         parts = []
         batch = tensordict.batch_size
         for key in self.in_keys:
@@ -269,21 +374,55 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         return obs
 
     def state_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """Active state features of Eq. 6 ``[*B, T_s]`` for the tensordict's observation."""
+        """Active state features of Eq. 6 ``[*B, T_s]`` for the tensordict's observation.
+
+        Args:
+            tensordict: a tensordict of batch size ``[*B]`` holding the ``in_keys``.
+
+        Returns:
+            The state coding's active feature indices, ``[*B, T_s]`` long, in ``[0, 2T_s)``.
+        """
         return self.state_coding(self.observation(tensordict))
 
     def action_indices(self, cells: torch.Tensor) -> torch.Tensor:
-        """Active action features of Eq. 7 ``[*B, T_a]`` for actions given as cells."""
+        """Active action features of Eq. 7 ``[*B, T_a]`` for actions given as cells.
+
+        Args:
+            cells: actions as integer cells ``[*B, D]`` on the action grid.
+
+        Returns:
+            The action coding's active feature indices, ``[*B, T_a]`` long, in ``[0, 2T_a)``.
+
+        Raises:
+            ValueError: if ``cells`` are not integer cells ``[*B, D]`` on the grid.
+        """
         return self.action_coding.indices_from_cells(cells)
 
     def state_action_weights(self, state_idx: torch.Tensor) -> torch.Tensor:
-        """``u = F(s)ᵀ θ``: ``[*B, 2T_a]``, the sum of θ's rows of the active state features."""
+        """``u = F(s)ᵀ θ``: ``[*B, 2T_a]``, the sum of θ's rows of the active state features.
+
+        Args:
+            state_idx: active state features ``[*B, T_s]`` long, in ``[0, 2T_s)``.
+
+        Returns:
+            ``u``, ``[*B, 2T_a]`` in ``theta``'s dtype, differentiable with respect to
+                ``theta``.
+        """
         flat = state_idx.reshape(-1, state_idx.shape[-1])
         u = nn.functional.embedding_bag(flat, self.theta, mode="sum")
         return u.reshape(*state_idx.shape[:-1], -1)
 
     def theta_value(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
-        """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
+        """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``.
+
+        Args:
+            state_idx: active state features ``[*B, T_s]`` long, in ``[0, 2T_s)``.
+            action_idx: active action features ``[*B, T_a]`` long, in ``[0, 2T_a)``.
+
+        Returns:
+            ``Σ θ_jk / (T_s T_a)`` over the active pairs ``(j, k)``, ``[*B]`` in ``theta``'s
+                dtype.
+        """
         norm = self.n_state_features * self.n_action_features
         if self._compiled():
             self._check_theta()
@@ -310,7 +449,16 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
     def energy_weights(self, state_idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(v, c0)`` with ``Θ(s, a) = c0 + Σ_k g_k(a) v_k`` (Eq. 8 with the complements of
-        Eq. 7 folded in): ``v [*B, T_a]``, ``c0 [*B]``."""
+        Eq. 7 folded in): ``v [*B, T_a]``, ``c0 [*B]``.
+
+        Args:
+            state_idx: active state features ``[*B, T_s]`` long, in ``[0, 2T_s)``.
+
+        Returns:
+            v: ``(u_k - u_{T_a+k}) / (T_s T_a)`` with ``u = F(s)ᵀ θ``, ``[*B, T_a]`` in
+                ``theta``'s dtype: the weights of the sampler's energy.
+            c0: ``Σ_k u_{T_a+k} / (T_s T_a)``, ``[*B]``: Θ of the action inside no rectangle.
+        """
         n_a = self.n_action_features
         norm = self.n_state_features * n_a
         if self._compiled():
@@ -327,12 +475,33 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         return (u[..., :n_a] - u[..., n_a:]) / norm, u[..., n_a:].sum(-1) / norm
 
     def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
-        """Inverse temperature of each state's Boltzmann distribution ``[B]``: 1 (Eq. 4)."""
+        """Inverse temperature of each state's Boltzmann distribution ``[B]``: 1 (Eq. 4).
+
+        Args:
+            v: the energy weights of :meth:`energy_weights` for flat states, ``[B, T_a]``.
+            c0: their constants, ``[B]``.
+
+        Returns:
+            Ones, ``[B]`` in ``v``'s dtype.
+        """
         return torch.ones(v.shape[0], dtype=v.dtype)
 
     # ------------------------------------------------------------------ acting
     def select_cells(self, state_idx: torch.Tensor, greedy: bool = False) -> torch.Tensor:
-        """Choose action cells ``[B, D]`` for flat state features ``[B, T_s]``."""
+        """Choose action cells ``[B, D]`` for flat state features ``[B, T_s]``.
+
+        Runs without autograd. Sampling draws from ``generator`` and, with ``warm_start``,
+        keeps the cells as the next call's start.
+
+        Args:
+            state_idx: active state features ``[B, T_s]`` long, in ``[0, 2T_s)``.
+            greedy: return the maximiser of Θ (exact on grids of at most ``exact_mode_cells``
+                cells or with ``sampler="exact"``, else the best coordinate-ascent maximiser
+                from the ``mode_starts``) instead of a sample. Defaults to ``False``.
+
+        Returns:
+            The chosen cells, ``[B, D]`` long.
+        """
         with torch.no_grad():
             v, c0 = self.energy_weights(state_idx)
             batch = v.shape[0]
@@ -408,6 +577,33 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Code the observation, choose the action and write it with its cells and features.
+
+        Samples under ``ExplorationType.RANDOM`` or when no exploration type is set; under any
+        other it writes the maximiser of Θ (see the class docstring).
+
+        Args:
+            tensordict: a tensordict of batch size ``[*B]`` holding the ``in_keys`` (see
+                :meth:`observation`).
+
+        Returns:
+            ``tensordict`` itself, with the ``out_keys`` written:
+
+                * ``out_keys[0]`` (``"action"``): the chosen cells' centres in the action box,
+                  ``[*B, D]`` of ``action_dtype`` (None: the action coding's, float32 at
+                  least);
+                * ``out_keys[1]`` (``"action_cells"``): the per-axis cell indices,
+                  ``[*B, D]`` long;
+                * ``feature_keys[0]`` (``"state_features"``): the active state features of
+                  Eq. 6, ``[*B, T_s]`` long, in ``[0, 2T_s)``;
+                * ``feature_keys[1]`` (``"action_features"``): the active action features of
+                  Eq. 7, ``[*B, T_a]`` long, in ``[0, 2T_a)``.
+
+        Raises:
+            KeyError: if the tensordict lacks one of the ``in_keys``.
+            ValueError: if the observation has the wrong number of values or holds NaN or
+                inf.
+        """
         self.follow_global_rng_away_from_home()
         obs = self.observation(tensordict)
         batch_shape = obs.shape[:-1]
@@ -451,6 +647,24 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
     over ``n_width_actions`` uniformly drawn actions (D7); ``width`` is floored at
     ``min_width``. Sampling uses the same Gibbs sampler (the offset cancels in Eq. 9).
 
+    Args:
+        state_coding: the complemented state coding, as for :class:`GibbsBoltzmannPolicy`.
+        action_coding: the complemented action coding, as for :class:`GibbsBoltzmannPolicy`.
+        temperature: ``T`` of Eq. 10 (a number > 0). Defaults to ``0.4``.
+        n_width_actions: the number of uniformly drawn actions per state over which the
+            offset and width are taken (an int >= 1). Defaults to ``20``.
+        min_width: the floor of ``width(s)`` (a number > 0). Defaults to ``1e-3``.
+        q_init: the initial ``Q(s, a)`` everywhere: every entry of ``theta``, unless
+            ``theta_init`` is given (finite). Defaults to ``20.0``.
+        **kwargs (Any): the other keyword arguments of :class:`GibbsBoltzmannPolicy`
+            (``in_keys``, ``out_keys``, ``feature_keys``, ``sweeps``, ``sampler``,
+            ``warm_start``, ``mode_starts``, ``exact_mode_cells``, ``theta_init``, ``seed``,
+            ``action_dtype``).
+
+    Raises:
+        ValueError: on an argument out of its range, or as :class:`GibbsBoltzmannPolicy`
+            raises.
+
     Example:
         >>> import torch
         >>> from tensordict import TensorDict
@@ -481,7 +695,18 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         self.min_width = as_real(min_width, "min_width", above=0.0)
 
     def offset_width(self, v: torch.Tensor, c0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean and standard deviation of Q over uniformly drawn actions, ``[B]`` each."""
+        """Mean and standard deviation of Q over uniformly drawn actions, ``[B]`` each.
+
+        Draws ``n_width_actions`` uniform cells per state from ``generator``.
+
+        Args:
+            v: the energy weights of :meth:`energy_weights` for flat states, ``[B, T_a]``.
+            c0: their constants, ``[B]``.
+
+        Returns:
+            offset: the mean of ``Q(s, ·)`` over the drawn actions, ``[B]`` in ``v``'s dtype.
+            width: their standard deviation (population, not floored), ``[B]``.
+        """
         batch = v.shape[0]
         cells = self.gibbs.uniform_cells(batch * self.n_width_actions, self.generator)
         cells = cells.reshape(batch, self.n_width_actions, -1)
@@ -495,7 +720,16 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         return q.mean(-1), q.std(-1, correction=0)
 
     def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
-        """``1 / (T · width(s))`` of Eq. 10."""
+        """``1 / (T · width(s))`` of Eq. 10.
+
+        Args:
+            v: the energy weights of :meth:`energy_weights` for flat states, ``[B, T_a]``.
+            c0: their constants, ``[B]``.
+
+        Returns:
+            ``1 / (temperature · max(width, min_width))``, ``[B]`` in ``v``'s dtype, with
+                ``width`` from :meth:`offset_width` (a fresh draw of actions).
+        """
         _, width = self.offset_width(v, c0)
         return 1.0 / (self.temperature * width.clamp_min(self.min_width))
 

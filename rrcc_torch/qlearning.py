@@ -25,6 +25,25 @@ class QLearningLoss(LinearTDLoss):
     by ``α (target - Q)``; ``step_size="literal"`` is the plain gradient step, ``T_s T_a`` times
     smaller. :meth:`step` does the same in place without autograd.
 
+    A batch of transitions is mean-reduced: the update is the mean of the per-transition ones.
+
+    Args:
+        actor_network: the actor, a :class:`~rrcc_torch.QBoltzmannPolicy` (any
+            :class:`~rrcc_torch.GibbsBoltzmannPolicy` is accepted); its ``theta`` are the Q
+            weights, and the max draws its uniform starts from the actor's ``generator``.
+        gamma: the discount ``γ``, in ``[0, 1]``. Defaults to ``0.9``.
+        alpha: ``α``, the step size (a number > 0); the lr of :meth:`make_optimizer`.
+            Defaults to ``0.2``.
+        step_size: how ``α`` is read: ``"value"`` or ``"literal"`` (see above). Defaults to
+            ``"value"``.
+        n_max_starts: the number of uniformly drawn starts of the ascent for
+            ``max_a' Q(s', a')``, besides the action taken (an int >= 0). Defaults to ``20``.
+        max_sweeps: the most sweeps of each ascent (an int >= 1). Defaults to ``50``.
+
+    Raises:
+        TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`.
+        ValueError: on an unknown ``step_size`` or an argument out of its range.
+
     Example:
         >>> import torch
         >>> from tensordict import TensorDict
@@ -62,7 +81,17 @@ class QLearningLoss(LinearTDLoss):
 
     @torch.no_grad()
     def max_next_value(self, tr: Transition) -> torch.Tensor:
-        """``max_a' Q(s', a')`` by coordinate ascent from the taken and uniform actions."""
+        """``max_a' Q(s', a')`` by coordinate ascent from the taken and uniform actions.
+
+        Runs without autograd; the ``n_max_starts`` uniform starts per transition are drawn
+        from the actor's ``generator``.
+
+        Args:
+            tr: a batch of ``B`` transitions as :meth:`transition` reads it.
+
+        Returns:
+            The best local maximum of ``Q(s', ·)`` found per transition, ``[B]``.
+        """
         actor = self.actor_network
         v, c0 = actor.energy_weights(tr.next_state_idx)
         batch = v.shape[0]
@@ -81,6 +110,38 @@ class QLearningLoss(LinearTDLoss):
         return q, target
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The Q-learning loss and its diagnostics, for a batch of transitions.
+
+        Args:
+            tensordict: a batch of transitions of any batch size ``[*B]`` (at least one), as
+                a collector writes it, holding (default keys; ``.set_keys(...)`` renames
+                them):
+
+                * the actor's ``in_keys`` at the root (``s``) and under ``"next"`` (``s'``);
+                * ``"action_cells"``: the cells of the action taken, integer ``[*B, D]`` on
+                  the action grid;
+                * ``"state_features"`` and ``"action_features"`` (optional): the active
+                  features the actor wrote, long ``[*B, T_s]`` and ``[*B, T_a]``; where they
+                  are absent (or not such indices) the loss codes ``s`` and the cells itself;
+                * ``("next", "reward")``: one finite value per transition;
+                * ``("next", "terminated")``, else ``("next", "done")``: one flag per
+                  transition; no bootstrap where it is set.
+
+        Returns:
+            A tensordict of batch size ``[]`` holding scalar tensors, with the target
+                ``y = r + γ max_a' Q(s', a')`` (:meth:`max_next_value`, no gradient):
+
+                * ``"loss_qvalue"``: the batch mean of ``½ c (y - Q(s, a))²`` (``c = T_s T_a``
+                  with ``step_size="value"``, else 1); differentiable with respect to the
+                  actor's ``theta``;
+                * ``"td_error"``: the batch mean of ``y - Q(s, a)``, detached;
+                * ``"q_value"``: the batch mean of ``Q(s, a)``, detached.
+
+        Raises:
+            KeyError: if an entry the loss reads is missing.
+            ValueError: on an empty batch, or entries of the wrong shape, dtype or range
+                (NaN or inf rewards or observations, cells off the grid, ...).
+        """
         tr = self.transition(tensordict)
         q, target = self._terms(tr)
         loss = 0.5 * self._scale * (target - q).pow(2)
@@ -94,12 +155,34 @@ class QLearningLoss(LinearTDLoss):
         )
 
     def make_optimizer(self) -> torch.optim.SGD:
-        """Plain SGD with lr ``alpha`` on the Q weights."""
+        """Plain SGD with lr ``alpha`` on the Q weights.
+
+        Returns:
+            ``torch.optim.SGD`` over the actor's ``theta`` at lr ``alpha``; stepped on
+                ``loss_qvalue``, it performs the Q-learning update.
+        """
         return torch.optim.SGD([self.actor_network.theta], lr=self.alpha)
 
     @torch.no_grad()
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """The Q-learning update in place, without autograd; returns the diagnostics."""
+        """The Q-learning update in place, without autograd; returns the diagnostics.
+
+        Updates the actor's ``theta`` as one step of :meth:`make_optimizer`'s SGD on
+        ``loss_qvalue`` does.
+
+        Args:
+            tensordict: a batch of transitions, as :meth:`forward` reads it.
+
+        Returns:
+            A tensordict of batch size ``[]`` holding the scalar diagnostics of
+                :meth:`forward`, from the weights before the update: ``"td_error"`` (the batch
+                mean of ``y - Q(s, a)``) and ``"q_value"`` (of ``Q(s, a)``).
+
+        Raises:
+            ValueError: if the TD error is NaN or inf (the weights diverged), or on a bad
+                batch (as :meth:`forward`).
+            KeyError: if an entry the loss reads is missing.
+        """
         tr = self.transition(tensordict)
         q, target = self._terms(tr)
         batch, n_s = tr.state_idx.shape

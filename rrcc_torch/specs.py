@@ -32,7 +32,27 @@ BOOKKEEPING_KEYS = ("step_count", "is_init", "episode_reward")
 
 def element_values(key: NestedKey, values: torch.Tensor, batch: torch.Size, n: int) -> torch.Tensor:
     """One batch element's ``n`` values of a spec tensor ``[*batch, *shape]``; ``ValueError``
-    if the elements of the batch differ (one policy serves them all)."""
+    if the elements of the batch differ (one policy serves them all).
+
+    Args:
+        key: the spec entry's key, named in the error message.
+        values: the spec's values (bounds, category counts, ...), ``[*batch, *shape]``.
+        batch: the spec's batch shape, named in the error message.
+        n: the number of values of one element, ``prod(shape)``.
+
+    Returns:
+        The first element's values, flattened: ``[n]`` in ``values``' dtype.
+
+    Raises:
+        ValueError: if the elements of the batch hold different values.
+
+    Example:
+        >>> import torch
+        >>> from rrcc_torch.specs import element_values
+        >>> element_values("angle", torch.tensor([[-1.0, -2.0], [-1.0, -2.0]]),
+        ...                torch.Size([2]), 2)
+        tensor([-1., -2.])
+    """
     rows = values.reshape(-1, n)
     if rows.shape[0] > 1 and not bool((rows == rows[:1]).all()):
         raise ValueError(f"{key!r}: its bounds differ across the spec's batch {tuple(batch)}; "
@@ -75,6 +95,33 @@ def bounds_from_spec(
     ``Categorical`` and ``MultiCategorical`` entries one cell per category. A ``Composite``'s
     own shape is a batch (a batched env's spec): the bounds are one element's (they must agree
     across the batch); a plain spec is one element's.
+
+    Args:
+        spec: an observation spec: a ``Composite``, or a single ``Bounded``, ``Binary``,
+            ``Categorical`` or ``MultiCategorical`` spec.
+        cells: the cells per dimension of ``Bounded`` entries.
+        keys: the ``Composite``'s entries to read, in this order (``None``: the default above;
+            a spec that is not a ``Composite`` ignores them). Defaults to ``None``.
+
+    Returns:
+        keys: the entries read, in order (``["observation"]`` for a plain spec).
+        low: the lower bound of each flattened dimension (``-0.5`` for ``Binary`` and
+            categorical entries, whose cells are centred on the integers).
+        high: the upper bound of each dimension (``1.5`` for ``Binary``, ``k - 0.5`` for
+            ``k`` categories).
+        cells: the cells of each dimension.
+
+    Raises:
+        ValueError: if a key is not in the spec, an entry has no bounded box (``Unbounded``,
+            ...), or its bounds differ across the batch.
+
+    Example:
+        >>> from torchrl.data import Bounded, Categorical
+        >>> from rrcc_torch.specs import bounds_from_spec
+        >>> bounds_from_spec(Bounded(0.0, 1.0, shape=(2,)), cells=5)
+        (['observation'], [0.0, 0.0], [1.0, 1.0], [5, 5])
+        >>> bounds_from_spec(Categorical(3), cells=5)[1:]
+        ([-0.5], [2.5], [3])
     """
     if not isinstance(spec, Composite):
         leaves = {"observation": spec}
