@@ -7,14 +7,23 @@ import pytest
 
 from rrcc_torch.trainers.cli import _parser, main
 
-COMMANDS = ["train", "eval", "render", "reproduce"]
+COMMANDS = ["train", "eval", "render", "reproduce", "paper report", "paper longer",
+            "paper pretrain"]
+
+
+def _subparser(command):
+    parser = _parser()
+    for word in command.split():
+        parser = next(a for a in parser._actions if a.dest in ("command", "paper_command")
+                      ).choices[word]
+    return parser
 
 
 def test_help_of_every_command_loads_neither_torch_nor_torchrl():
     script = (
         "import sys\n"
         "from rrcc_torch.trainers.cli import main\n"
-        f"for argv in [['--help']] + [[c, '--help'] for c in {COMMANDS!r}]:\n"
+        f"for argv in [['--help']] + [[*c.split(), '--help'] for c in {COMMANDS!r}]:\n"
         "    try:\n"
         "        main(argv)\n"
         "    except SystemExit:\n"
@@ -31,7 +40,7 @@ def test_help_of_every_command_loads_neither_torch_nor_torchrl():
 
 @pytest.mark.parametrize("command", COMMANDS)
 def test_every_option_has_help_stating_its_default(command):
-    sub = next(a for a in _parser()._actions if a.dest == "command").choices[command]
+    sub = _subparser(command)
     for action in sub._actions:
         if action.dest == "help" or not action.option_strings:
             continue

@@ -1,6 +1,6 @@
 """Fig. 2 (Sec. 3): the distinction rate and the random-coding-vs-grid comparison.
 
-What the full run (``python -m rrcc_torch.trainers.paper.fig2``, ``results/fig2.csv``) shows, and
+What the full run (``rrcc reproduce fig2``, ``results/fig2.csv``) shows, and
 what these fast checks pin down:
 
 * 8-D: the random coding distinguishes nearby inputs far better than a grid with the same

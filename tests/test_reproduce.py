@@ -189,10 +189,11 @@ def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(
 
 def test_collecting_longer_runs_from_a_missing_folder_names_it_and_writes_nothing(tmp_path,
                                                                                   capsys):
-    from rrcc_torch.trainers.paper.longer import main
+    from rrcc_torch.trainers.cli import main
 
     with pytest.raises(SystemExit) as exit_info:
-        main(["--runs", str(tmp_path / "no-runs"), "--results", str(tmp_path / "results")])
+        main(["paper", "longer", "--runs", str(tmp_path / "no-runs"), "--results",
+              str(tmp_path / "results")])
     assert exit_info.value.code == 2
     assert f"no folder {tmp_path / 'no-runs'} of longer runs" in capsys.readouterr().err
     assert not (tmp_path / "results").exists()

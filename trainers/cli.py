@@ -5,6 +5,7 @@
     rrcc eval CHECKPOINT_OR_NAME [--steps 1000] [--seed S] [--greedy]
     rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40] [--seed S]
     rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2] [--results runs/reproduce]
+    rrcc paper report|longer|pretrain [...]
 
 Only the standard library and the project's torch-free modules load at start, so ``--help``
 answers at once; each command imports torch and TorchRL when it runs.
@@ -179,6 +180,37 @@ def _parser() -> argparse.ArgumentParser:
                     "finished runs count as done)")
     rp.add_argument("--work", type=_out_dir, default=None,
                     help="the folder for the runs' checkpoints (default: <results>/work)")
+
+    pa = sub.add_parser("paper", help="the paper's pipeline after a sweep: the results page, "
+                        "the longer runs, the shipped policies")
+    steps = pa.add_subparsers(dest="paper_command", required=True)
+    rep = steps.add_parser("report", help="redraw each figure from its runs and write the "
+                           "results page")
+    rep.add_argument("--results", type=Path, default=Path("results"),
+                     help="the results folder to read (default: results)")
+    rep.add_argument("--out", type=Path, default=Path("docs/results.md"),
+                     help="the page to write (default: docs/results.md)")
+    rep.add_argument("--readme", type=Path, default=None,
+                     help="also refresh this README's results block (default: none; e.g. "
+                          "README.md)")
+    lon = steps.add_parser("longer", help="collect runs trained past the sweep's length")
+    lon.add_argument("--runs", type=Path, default=Path("runs/long"),
+                     help="their run folders (default: runs/long)")
+    lon.add_argument("--results", type=Path, default=Path("results"),
+                     help="the results folder; they go to <results>/long (default: results)")
+    pre = steps.add_parser("pretrain", help="export each task's best finished sweep run as "
+                           "the shipped pretrained policy")
+    pre.add_argument("--work", type=Path, default=Path("results/work"),
+                     help="the sweep's work folder (default: results/work, where `rrcc "
+                          "reproduce curves --results results` trains)")
+    pre.add_argument("--eval-steps", type=_positive, default=1000,
+                     help="decision steps of each exported policy's evaluation (default: 1,000)")
+    pre.add_argument("--extra", type=Path, nargs="*", default=[],
+                     help="folders of other runs (rrcc train --out DIR/NAME) to consider too "
+                          "(default: none)")
+    pre.add_argument("--tasks", nargs="+", choices=sorted(set(FIGURES.values())), default=None,
+                     help="re-export only these tasks, keeping the other shipped policies "
+                          "(default: every task)")
     return parser
 
 
@@ -325,10 +357,31 @@ def _reproduce(args: argparse.Namespace) -> None:
               results=args.results, work=args.work, progress=True)
 
 
+def _paper(args: argparse.Namespace) -> None:
+    if args.paper_command == "report":
+        from rrcc_torch.trainers.paper.report import write_report
+
+        print(f"wrote {write_report(args.results, args.out, readme=args.readme)}")
+    elif args.paper_command == "longer":
+        from rrcc_torch.trainers.paper.longer import collect
+
+        try:
+            written = collect(args.runs, args.results)
+        except FileNotFoundError as err:
+            raise UsageError(str(err)) from None
+        for path in written:
+            print(f"wrote {path}")
+    else:
+        from rrcc_torch.trainers.paper.pretrain import export_best
+
+        export_best(args.work, eval_steps=args.eval_steps, extra=args.extra, tasks=args.tasks)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = _parser()
     args = parser.parse_args(argv)
-    run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce}
+    run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce,
+           "paper": _paper}
     try:
         run[args.command](args)
     except (ValueError, OSError) as err:  # bad input past argparse, or a failed write

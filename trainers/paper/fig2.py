@@ -18,17 +18,15 @@ complemented coding has ``2T`` weights per output), the run also reports the ran
 ``2T = m^d`` (``method="random_2T"``, ``T = m^d / 2``), so the comparison can be read either
 way.
 
-Run ``python -m rrcc_torch.trainers.paper.fig2 [--out results] [--pairs N] [--seeds K]``; it writes
+Run ``rrcc reproduce fig2 [--results results]`` (or :func:`run_fig2`); it writes
 ``results/fig2.csv`` and ``results/fig2.png`` (two panels, 2-D and 8-D) in about a minute on
 one core.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -37,7 +35,7 @@ from torch import nn
 
 from rrcc_torch.coding import RectangularCoarseCoding, RegularGridCoding
 
-__all__ = ["draw_pairs", "features_differ", "distinction_rate", "run_fig2", "main"]
+__all__ = ["draw_pairs", "features_differ", "distinction_rate", "run_fig2"]
 
 NOISE_STD = 0.1  # Sec. 3: the deviation of x' around x
 #: grid cells per axis swept for each dimension (the grid's feature count is m**d)
@@ -212,25 +210,3 @@ def plot_fig2(rows: Sequence[dict[str, float | int | str]], path: str | Path) ->
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m rrcc_torch.trainers.paper.fig2``: the full Fig. 2 run."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="results", help="output folder (default: results)")
-    parser.add_argument("--pairs", type=int, default=10_000, help="input pairs per point")
-    parser.add_argument("--seeds", type=int, default=5, help="random codings per point")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the input pairs")
-    parser.add_argument("--cells", type=int, default=100,
-                        help="grid lines per axis for the random rectangles' edges")
-    args = parser.parse_args(argv)
-    torch.set_num_threads(1)
-    t0 = time.perf_counter()
-    run_fig2(args.out, n_pairs=args.pairs, seed=args.seed, n_seeds=args.seeds, cells=args.cells)
-    print(f"wrote {Path(args.out) / 'fig2.csv'} and fig2.png in "
-          f"{time.perf_counter() - t0:.0f} s")
-
-
-if __name__ == "__main__":
-    main()

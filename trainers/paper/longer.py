@@ -6,16 +6,15 @@ run a straight one of that length would), e.g.::
 
     rrcc train --task crawler-4 --algo ngac --alpha-p 0.001 --seed 0 --steps 500000 \\
         --out runs/long/crawler-4-ngac-0.001-s0
-    python -m rrcc_torch.trainers.paper.longer --runs runs/long --results results
+    rrcc paper longer --runs runs/long --results results
 
 copies each run's curve to ``results/long/<task>-<label>_seed<k>.csv`` (the name from the
 run's own checkpoint), and plots them all in ``results/long.png``; the results page
-(``python -m rrcc_torch.trainers.paper.report``) then lists them beside the sweep's length.
+(``rrcc paper report``) then lists them beside the sweep's length.
 """
 
 from __future__ import annotations
 
-import argparse
 import shutil
 from pathlib import Path
 
@@ -61,20 +60,3 @@ def read_long(results: str | Path = "results") -> dict[str, list[dict[str, float
     if not folder.is_dir():
         return {}
     return {path.stem: read_curve(path) for path in sorted(folder.glob("*.csv"))}
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=Path, default=Path("runs/long"))
-    parser.add_argument("--results", type=Path, default=Path("results"))
-    args = parser.parse_args(argv)
-    try:
-        written = collect(args.runs, args.results)
-    except FileNotFoundError as err:
-        parser.error(str(err))
-    for path in written:
-        print(f"wrote {path}")
-
-
-if __name__ == "__main__":
-    main()

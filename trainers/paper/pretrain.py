@@ -8,7 +8,7 @@ no action log, no critic) is exported to ``trainers/pretrained/<task>-<algo>.pt`
 ``manifest.json`` records where each shipped policy came from and how it evaluated, and why each
 task without one has none.
 
-    python -m rrcc_torch.trainers.paper.pretrain [--work results/work] [--eval-steps 1000]
+    rrcc paper pretrain [--work results/work] [--eval-steps 1000]
         [--extra runs/long] [--tasks arm-8 ...]
 
 ``--extra`` adds the runs found in other folders (each a ``rrcc train --out`` folder), such as
@@ -19,7 +19,6 @@ they are (``runs/`` is a scratch folder: the checkpoints behind them may be gone
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -159,21 +158,3 @@ def export_best(work: str | Path = "results/work", out: str | Path = PRETRAINED_
                 **{name: manifest[name] for name in names if name in manifest}}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--work", type=Path, default=Path("results/work"),
-                        help="the sweep's work folder (default: results/work, where "
-                             "`rrcc reproduce curves --results results` trains)")
-    parser.add_argument("--eval-steps", type=int, default=1000)
-    parser.add_argument("--extra", type=Path, nargs="*", default=[],
-                        help="folders of other runs (rrcc train --out DIR/NAME) to consider too")
-    parser.add_argument("--tasks", nargs="+", choices=TASKS, default=None,
-                        help="re-export only these tasks; keep the other shipped policies")
-    args = parser.parse_args(argv)
-    export_best(args.work, eval_steps=args.eval_steps, extra=args.extra, tasks=args.tasks)
-
-
-if __name__ == "__main__":
-    main()

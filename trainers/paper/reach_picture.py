@@ -1,16 +1,15 @@
 """Fig. 11-12: a learned reach of the redundant arm, one panel per decision step.
 
-    python -m rrcc_torch.trainers.paper.reach_picture arm-4 --out results/fig11.png
-    python -m rrcc_torch.trainers.paper.reach_picture arm-8 --out results/fig12.png
+    rrcc reproduce fig11 --results results    # arm-4
+    rrcc reproduce fig12 --results results    # arm-8
 
 The pretrained policy acts (sampling, as during training) from the start pose until the tip
-reaches the goal or ``--max-steps`` decisions pass; each panel is the env's own render of the
+reaches the goal or ``max_steps`` decisions pass; each panel is the env's own render of the
 pose at a decision point, as the paper's figures mark the decision poses.
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import torch
@@ -63,19 +62,3 @@ def reach_picture(name: str, out: str | Path, max_steps: int = 12, seed: int = 0
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out, (len(frames) - 1) if best else -1
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("name", help="a pretrained arm policy, e.g. arm-4 or arm-8-ngac")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-steps", type=int, default=12)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    path, steps = reach_picture(args.name, args.out, args.max_steps, args.seed)
-    outcome = f"goal reached in {steps} decisions" if steps >= 0 else "no reach"
-    print(f"wrote {path} ({outcome})")
-
-
-if __name__ == "__main__":
-    main()
