@@ -6,14 +6,13 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
-from rrcc_torch import _kernels
 from rrcc_torch._checks import as_cell_input, as_real
+from rrcc_torch.backend import TorchBackend
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
 STEP_SIZES = ("value", "literal")
@@ -29,55 +28,29 @@ class Transition(NamedTuple):
     reward: torch.Tensor  # [B]
     bootstrap: torch.Tensor  # [B] float: 0 where the episode terminated, else 1
 
-    def outer_update(self, target: torch.Tensor, coef: torch.Tensor, inplace: bool = False
-                     ) -> torch.Tensor:
+    def outer_update(self, target: torch.Tensor, coef: torch.Tensor,
+                     backend: TorchBackend | None = None) -> torch.Tensor:
         """``target + Σ_b coef_b F(s_b) G(a_b)ᵀ`` (each active pair of transition ``b`` moves by
-        ``coef_b``), as one dense rank-B update (in place: a compiled loop over the active
-        pairs, where numba is there); ``target`` is ``[2T_s, 2T_a]``."""
-        if inplace and _kernels.AVAILABLE and target.device.type == "cpu" \
-                and target.is_contiguous():
-            _kernels.pair_add(self.state_idx.contiguous().numpy(),
-                              self.action_idx.contiguous().numpy(),
-                              coef.to(target.dtype).contiguous().numpy(), target.detach().numpy())
-            return target
-        f = _indicator(self.state_idx, target.shape[0], target.dtype)
-        g = _indicator(self.action_idx, target.shape[1], target.dtype)
-        if inplace:
-            return target.addmm_((f * coef[:, None]).T, g)
+        ``coef_b``), ``target`` ``[2T_s, 2T_a]``: out of place as one dense rank-B update, or
+        in place on ``backend`` when one is given (a compiled loop over the active pairs on
+        numba)."""
+        if backend is not None:
+            return backend.pair_add(self, target, coef)
+        f = indicator(self.state_idx, target.shape[0], target.dtype)
+        g = indicator(self.action_idx, target.shape[1], target.dtype)
         return torch.addmm(target, (f * coef[:, None]).T, g)
 
 
-def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: TensorDictBase
-                       ) -> np.ndarray | None:
-    """The policy's observation as float32 ``[B, d_s]`` NumPy (a view for one entry), or None
-    where the plain path must read it (an entry missing, off the CPU, not float32, ...)."""
-    rows = tensordict.batch_size.numel()
-    if rows == 0:
-        return None
-    parts = []
-    for key in actor.in_keys:
-        value = tensordict.get(key, None)
-        if value is None or value.dtype != torch.float32 or value.device.type != "cpu" \
-                or value.requires_grad:
-            return None
-        parts.append(value.numpy().reshape(rows, -1))
-    obs = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-    return obs if obs.shape[1] == actor.state_coding.in_dim else None
-
-
-def _features(tensordict: TensorDictBase, key: NestedKey, batch: int, n: int
-              ) -> torch.Tensor | None:
+def written_features(tensordict: TensorDictBase, key: NestedKey, batch: int, n: int,
+                     backend: TorchBackend) -> torch.Tensor | None:
     """The feature indices ``[batch, n]`` a policy wrote at ``key`` (long, on the CPU, each in
     ``[0, 2n)``), or None where they are absent or not such indices (the loss then codes)."""
     idx = tensordict.get(key, None)
     if (idx is None or idx.dtype != torch.long or idx.device.type != "cpu"
             or idx.ndim == 0 or idx.shape[-1] != n or idx.numel() != batch * n):
         return None
-    idx = idx.reshape(batch, n)
-    if _kernels.AVAILABLE:
-        idx = idx.contiguous()
-        return idx if _kernels.in_range(idx.numpy(), 2 * n) else None
-    return idx if bool(((idx >= 0) & (idx < 2 * n)).all()) else None
+    idx = idx.reshape(batch, n).contiguous()
+    return idx if backend.in_range(idx, 2 * n) else None
 
 
 def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tensor:
@@ -90,7 +63,7 @@ def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tens
     return value.reshape(batch)
 
 
-def _indicator(idx: torch.Tensor, size: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+def indicator(idx: torch.Tensor, size: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """Dense 0/1 rows ``[B, size]`` with ones at ``idx [B, T]``."""
     return torch.zeros(idx.shape[0], size, dtype=dtype).scatter_(1, idx, 1.0)
 
@@ -153,61 +126,6 @@ class LinearTDLoss(LossModule):
         self.step_size = step_size
         self._in_keys: list[NestedKey] | None = None
 
-    def _transition_numpy(self, tensordict: TensorDictBase) -> Transition | None:
-        """:meth:`transition` in a few NumPy and compiled calls for CPU batches (small torch ops
-        cost ~5-20 µs each here, ~0.25 ms per one-frame batch on the plain path); the same
-        numbers. None when anything is off: the plain path then reads it and names the problem."""
-        keys, actor = self.tensor_keys, self.actor_network
-        nxt = tensordict.get("next", None)
-        cells = tensordict.get(keys.action_cells, None)
-        if nxt is None or cells is None or cells.dtype != torch.long or cells.device.type != "cpu":
-            return None
-        reward = nxt.get(keys.reward, None)
-        ended = nxt.get(keys.terminated, None)
-        if ended is None:
-            ended = nxt.get(keys.done, None)
-        obs, next_obs = _observation_numpy(actor, tensordict), _observation_numpy(actor, nxt)
-        if reward is None or ended is None or obs is None or next_obs is None:
-            return None
-        batch, dim = obs.shape[0], actor.action_dim
-        if not (batch > 0 and next_obs.shape[0] == batch and cells.ndim > 0
-                and cells.shape[-1] == dim and cells.numel() == batch * dim
-                and reward.numel() == batch and ended.numel() == batch
-                and reward.dtype in (torch.float32, torch.float64) and ended.dtype == torch.bool
-                and reward.device.type == "cpu" and ended.device.type == "cpu"
-                and not reward.requires_grad):
-            return None
-        c = cells.numpy().reshape(batch, dim)
-        n_cells = _kernels.views(actor.action_coding, "cells")[0]
-        if c.min() < 0 or (c >= n_cells).any():
-            return None
-        r = reward.numpy().reshape(batch).astype(np.float32)
-        if not math.isfinite(r.sum(dtype=np.float64)):
-            return None
-        coding, n_s = actor.state_coding, actor.n_state_features
-        written = _features(tensordict, keys.state_features, batch, n_s)
-        # code s' (and s, unless the policy wrote its features) in one call
-        todo = next_obs if written is not None else np.concatenate([obs, next_obs])
-        todo = np.ascontiguousarray(todo)
-        idx = np.empty((todo.shape[0], n_s), dtype=np.int64)
-        if not _kernels.grid_indices(
-                todo, *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"), idx):
-            return None  # NaN or inf: the plain path says which
-        coded = torch.from_numpy(idx)
-        state_idx = written if written is not None else coded[:batch]
-        c = np.ascontiguousarray(c)
-        a_idx = _features(tensordict, keys.action_features, batch, actor.n_action_features)
-        if a_idx is None:
-            a_idx = torch.empty(batch, actor.n_action_features, dtype=torch.long)
-            _kernels.cell_indices(c, *_kernels.views(actor.action_coding, "lower", "upper"),
-                                  a_idx.numpy())
-        bootstrap = np.float32(1.0) - ended.numpy().reshape(batch).astype(np.float32)
-        return Transition(
-            state_idx=state_idx, action_idx=a_idx,
-            action_cells=torch.from_numpy(c), next_state_idx=coded[-batch:],
-            reward=torch.from_numpy(r), bootstrap=torch.from_numpy(bootstrap),
-        )
-
     def _set_in_keys(self) -> None:
         keys = self.tensor_keys
         obs = list(self.actor_network.in_keys)
@@ -252,7 +170,7 @@ class LinearTDLoss(LossModule):
             KeyError: if an entry the loss reads is missing.
             ValueError: on an empty batch, or entries of the wrong shape, dtype or range.
         """
-        fast = self._transition_numpy(tensordict) if _kernels.AVAILABLE else None
+        fast = self.actor_network.backend.transition(self, tensordict)
         if fast is not None:
             return fast
         keys = self.tensor_keys
@@ -286,13 +204,15 @@ class LinearTDLoss(LossModule):
         if next_obs.shape[0] != batch:
             raise ValueError(f"'next' holds {next_obs.shape[0]} observation(s) for {batch} "
                              "transition(s)")
-        state_idx = _features(tensordict, keys.state_features, batch, actor.n_state_features)
+        state_idx = written_features(tensordict, keys.state_features, batch,
+                                     actor.n_state_features, actor.backend)
         if state_idx is None:
             both = state_coding(torch.cat([obs, next_obs]))
             state_idx, next_idx = both[:batch], both[batch:]
         else:
             next_idx = state_coding(next_obs)
-        action_idx = _features(tensordict, keys.action_features, batch, actor.n_action_features)
+        action_idx = written_features(tensordict, keys.action_features, batch,
+                                      actor.n_action_features, actor.backend)
         return Transition(
             state_idx=state_idx,
             action_idx=actor.action_indices(cells) if action_idx is None else action_idx,

@@ -15,7 +15,6 @@ from typing import Any
 import torch
 from torch import nn
 
-from rrcc_torch import _kernels
 from rrcc_torch._checks import (
     TORCH_MAX_SEED,
     as_cell_input,
@@ -26,6 +25,7 @@ from rrcc_torch._checks import (
     as_seed,
     per_dim,
 )
+from rrcc_torch.backend import TorchBackend, get_backend
 
 __all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
 
@@ -56,8 +56,10 @@ class _GridCoding(nn.Module):
     high: torch.Tensor
     cells: torch.Tensor
 
-    def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor):
+    def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor,
+                 backend: str | TorchBackend = "auto"):
         super().__init__()
+        self.backend = get_backend(backend)  # where the hot loops run (rrcc_torch.backend)
         dim = max(_entries(b, name) for b, name in ((low, "low"), (high, "high"),
                                                     (cells, "cells")))
         if dim == 0:
@@ -125,15 +127,7 @@ class _GridCoding(nn.Module):
         """
         if check:
             cells = as_cell_input(cells, self.cells)
-        if _kernels.AVAILABLE and cells.device.type == "cpu" and cells.ndim > 0:
-            flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
-            out = torch.empty(flat.shape, dtype=torch.promote_types(self.low.dtype,
-                                                                    torch.float32))
-            _kernels.cell_centres(flat.numpy(), *_kernels.views(self, "low", "high", "cells"),
-                                  out.numpy())
-            return out.reshape(cells.shape)
-        width = (self.high - self.low) / self.cells
-        return self.low + (cells.float() + 0.5) * width
+        return self.backend.cell_centres(self, cells)
 
 
 class RectangularCoarseCoding(_GridCoding):
@@ -169,6 +163,9 @@ class RectangularCoarseCoding(_GridCoding):
         complement: add the complement features of Eq. 6/7. Defaults to ``True``.
         seed: seed of the rectangles (an int in ``[0, 2**64 - 1]``, what torch's generators
             take); ``None`` draws from torch's global generator. Defaults to ``None``.
+        backend: where the coding runs, ``"auto"``, ``"numba"`` or ``"torch"`` (or a backend
+            of :mod:`rrcc_torch.backend`): the same indices either way. Defaults to
+            ``"auto"``: numba where it imports.
 
     Raises:
         ValueError: if an argument is out of its range (``high <= low`` on some dimension,
@@ -203,8 +200,9 @@ class RectangularCoarseCoding(_GridCoding):
         max_sensitive: int | None = None,
         complement: bool = True,
         seed: int | None = None,
+        backend: str | TorchBackend = "auto",
     ):
-        super().__init__(low, high, cells)
+        super().__init__(low, high, cells, backend)
         dim = self.in_dim
         self.n_features = as_int(n_features, "n_features")
         self.activation = as_real(activation, "activation", above=0.0, below=1.0)
@@ -278,20 +276,7 @@ class RectangularCoarseCoding(_GridCoding):
         """
         if check:
             cells = as_cell_input(cells, self.cells)
-        if _kernels.AVAILABLE and cells.device.type == "cpu":
-            return self._per_rectangle(_kernels.active_cells, cells, torch.bool)
-        return self._active_from_cells_torch(cells)
-
-    def _per_rectangle(self, kernel, cells: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
-        """``kernel(cells, lower, upper, out)`` over a flat batch: ``[*B, T]`` of ``dtype``."""
-        flat = cells.reshape(-1, self.in_dim).to(torch.long).contiguous()
-        out = torch.empty(flat.shape[0], self.n_features, dtype=dtype)
-        kernel(flat.numpy(), *_kernels.views(self, "lower", "upper"), out.numpy())
-        return out.reshape(*cells.shape[:-1], self.n_features)
-
-    def _active_from_cells_torch(self, cells: torch.Tensor) -> torch.Tensor:
-        c = cells.unsqueeze(-2)  # [*B, 1, d]
-        return ((self.lower <= c) & (c < self.upper)).all(-1)
+        return self.backend.active_from_cells(self, cells)
 
     def active(self, x: torch.Tensor) -> torch.Tensor:
         """``f_j(x)`` for all rectangles: ``[*B, T]`` bool.
@@ -344,19 +329,7 @@ class RectangularCoarseCoding(_GridCoding):
                 "use active() or dense() for complement=False"
             )
         x = as_float_input(x, self.in_dim, finite=False)
-        if not _kernels.AVAILABLE or x.device.type != "cpu":
-            return self.indices_from_active(self.active(x))
-        flat = x.reshape(-1, self.in_dim).to(torch.float32).contiguous()
-        out = torch.empty(flat.shape[0], self.n_features, dtype=torch.long)
-        ok = _kernels.grid_indices(
-            flat.numpy(), *_kernels.views(self, "low", "scale", "cells", "lower", "upper"),
-            out.numpy())
-        if not ok:  # NaN or inf: raises, naming which
-            as_float_input(x, self.in_dim)
-            # finite, but a float64 beyond float32's range became inf in the cast: clamp it to
-            # the boundary cell as active() and dense() do
-            return self.indices_from_active(self.active(x))
-        return out.reshape(*x.shape[:-1], self.n_features)
+        return self.backend.indices(self, x)
 
     def indices_from_cells(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
         """Indices of the active features of Eq. 6/7 for inputs given as grid cells ``[*B, d]``
@@ -379,9 +352,7 @@ class RectangularCoarseCoding(_GridCoding):
         """
         if check:
             cells = as_cell_input(cells, self.cells)
-        if _kernels.AVAILABLE and cells.device.type == "cpu":
-            return self._per_rectangle(_kernels.cell_indices, cells, torch.long)
-        return self.indices_from_active(self.active_from_cells(cells, check=False))
+        return self.backend.indices_from_cells(self, cells)
 
     def dense(self, x: torch.Tensor) -> torch.Tensor:
         """The 0/1 feature vector ``[*B, 2T]`` (``[*B, T]`` without complements), float32.
@@ -424,6 +395,8 @@ class RegularGridCoding(_GridCoding):
         high: the upper corner of the input box, like ``low``; ``high > low`` on every
             dimension.
         cells: grid cells per dimension (an int >= 1, or one per dimension).
+        backend: where the coding runs (see :class:`RectangularCoarseCoding`). Defaults to
+            ``"auto"``.
 
     Raises:
         ValueError: if an argument is out of its range, or if ``prod(cells)`` exceeds
@@ -441,8 +414,9 @@ class RegularGridCoding(_GridCoding):
 
     strides: torch.Tensor
 
-    def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor):
-        super().__init__(low, high, cells)
+    def __init__(self, low: Bounds, high: Bounds, cells: int | Sequence[int] | torch.Tensor,
+                 backend: str | TorchBackend = "auto"):
+        super().__init__(low, high, cells, backend)
         total = math.prod(self.cells.tolist())
         if total > MAX_INT64:  # the cell indices (and out_features) would wrap in int64
             raise ValueError(f"the grid has prod(cells) = {total} cells, more than a LongTensor "

@@ -19,15 +19,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from rrcc_torch import _kernels
 from rrcc_torch._checks import as_int, as_real
 from rrcc_torch._threads import single_thread
+from rrcc_torch.backend import TorchBackend, get_backend
 from rrcc_torch.coding import RectangularCoarseCoding
 
 __all__ = ["GibbsSampler"]
 
-BACKENDS = ("auto", "numba", "torch")
-_NO_NOISE = torch.zeros(0, 1, 1, 1)  # the compiled scan's noise argument when greedy
 _WEIGHT_DTYPES = (torch.float32, torch.float64)  # what both backends compute in
 
 
@@ -57,9 +55,9 @@ class GibbsSampler(nn.Module):
         max_exact_cells: the largest joint grid the exact (flat) methods will enumerate (an
             int >= 0). Defaults to ``100_000``.
         backend: ``"numba"`` runs the scan as a compiled loop (fast at small batches),
-            ``"torch"`` as batched tensor operations; ``"auto"`` picks numba when it imports.
-            Both draw the same noise from the same generator and give the same samples.
-            Defaults to ``"auto"``.
+            ``"torch"`` as batched tensor operations; ``"auto"`` picks numba when it imports
+            (or a backend of :mod:`rrcc_torch.backend`). Both draw the same noise from the same
+            generator and give the same samples. Defaults to ``None``: the coding's.
 
     Raises:
         TypeError: if ``coding`` is not a :class:`~rrcc_torch.RectangularCoarseCoding`.
@@ -91,18 +89,12 @@ class GibbsSampler(nn.Module):
     cell_mask: torch.Tensor
 
     def __init__(self, coding: RectangularCoarseCoding, max_exact_cells: int = 100_000,
-                 backend: str = "auto"):
+                 backend: str | TorchBackend | None = None):
         super().__init__()
         if not isinstance(coding, RectangularCoarseCoding):
             raise TypeError(f"coding must be a RectangularCoarseCoding, got "
                             f"{type(coding).__name__}")
-        if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
-        if backend == "numba" and not _kernels.AVAILABLE:
-            raise ValueError("backend='numba' needs the numba package")
-        if backend == "auto":
-            backend = "numba" if _kernels.AVAILABLE else "torch"
-        self.backend = backend
+        self.backend = coding.backend if backend is None else get_backend(backend)
         self.coding = coding
         self.max_exact_cells = as_int(max_exact_cells, "max_exact_cells", minimum=0)
         self._build_tables()
@@ -174,11 +166,7 @@ class GibbsSampler(nn.Module):
         """
         batch = as_int(batch, "batch", minimum=0)
         u = torch.rand(batch, self.action_dim, generator=generator)
-        if self.backend == "numba":
-            out = torch.empty(batch, self.action_dim, dtype=torch.long)
-            _kernels.uniform_cells(u.numpy(), *_kernels.views(self.coding, "cells"), out.numpy())
-            return out
-        return torch.minimum((u * self.coding.cells).long(), self.coding.cells - 1)
+        return self.backend.uniform_cells(self, u)
 
     def active(self, cells: torch.Tensor, check: bool = True) -> torch.Tensor:
         """``g_k(a)`` for actions given as cells ``[*B, D]``: ``[*B, T]`` bool (``check=False``:
@@ -209,18 +197,6 @@ class GibbsSampler(nn.Module):
         if g.ndim == v.ndim + 1:
             v = v.unsqueeze(-2)
         return (g * v).sum(-1)
-
-    def _outside_counts(self, cells: torch.Tensor) -> torch.Tensor:
-        coding = self.coding
-        if self.backend == "numba":
-            out = torch.empty(cells.shape[0], coding.n_features + 1, dtype=torch.long)
-            _kernels.outside_counts(cells.numpy(), coding.lower.numpy(), coding.upper.numpy(),
-                                    out.numpy())
-            return out
-        c = cells.unsqueeze(-2)  # [B, 1, D]
-        out = (c < coding.lower) | (c >= coding.upper)  # [B, T, D]
-        counts = out.sum(-1)
-        return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)  # + dummy
 
     # ------------------------------------------------------------------ the scan
     def _check_weights(self, v: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
@@ -265,11 +241,6 @@ class GibbsSampler(nn.Module):
             _refuse_non_finite(scale, "scale")
         return scale
 
-    def _tables(self) -> tuple:
-        """The compiled scan's tables: rectangles, per-axis bit sets, cells per axis."""
-        lower, upper, cells = _kernels.views(self.coding, "lower", "upper", "cells")
-        return (lower, upper, *_kernels.views(self, "inside_bits", "sensitive_bits"), cells)
-
     def _check_cells(self, cells: torch.Tensor, name: str, batch_shape: torch.Size,
                      per_row: bool = False) -> torch.Tensor:
         """Start cells ``[*B, D]`` (``[*B, S, D]`` with ``per_row``) as a contiguous int64 copy
@@ -293,16 +264,24 @@ class GibbsSampler(nn.Module):
         if len(batch_shape) != 1:  # [*B] flattened
             cells = cells.reshape((-1, cells.shape[-2], dim) if per_row else (-1, dim))
         cells = cells.to(torch.long).contiguous().clone()
-        if self.backend != "numba":  # the compiled scan checks the grid itself (_off_grid)
+        if self.backend.checks_grid():  # else the compiled scan checks the grid itself
             flat = cells.reshape(-1, dim)
             if not bool(((flat >= 0) & (flat < self.coding.cells)).all()):
-                self._off_grid(name)
+                self.refuse_off_grid(name)
         return cells
 
     def _cells_shape(self, per_row: bool) -> str:
         return f"[*batch, {'S, ' if per_row else ''}{self.action_dim}]"
 
-    def _off_grid(self, name: str) -> None:
+    def refuse_off_grid(self, name: str) -> None:
+        """Raise the ``ValueError`` for start cells ``name`` off the grid.
+
+        Args:
+            name: what the cells are called in the message (``"start"``, ``"starts"``).
+
+        Raises:
+            ValueError: always.
+        """
         raise ValueError(f"{name} must lie on the grid: 0 <= cell < "
                          f"{self.coding.cells.tolist()} per axis")
 
@@ -339,37 +318,8 @@ class GibbsSampler(nn.Module):
         """``sweeps`` scans of checked, flat input: ``v [B, T]`` (float32/float64), ``scale
         [B]`` of ``v``'s dtype, a fresh copy of ``cells [B, D]`` on the grid (updated in place
         and returned)."""
-        batch, dim = cells.shape
-        noise = None if greedy else self.gumbel_noise(sweeps, batch, generator)
-        if self.backend == "numba":
-            if not _kernels.scan(
-                cells.numpy(), v.contiguous().numpy(), scale.numpy(),
-                *self._tables(), (_NO_NOISE if noise is None else noise).numpy(), sweeps, greedy,
-            ):
-                self._off_grid("start")
-            return cells
-        counts = self._outside_counts(cells)
-        v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
-        v_axis = v_ext[:, self.axis_features] * scale[:, None, None]  # [B, D, M]
-        for sweep in range(sweeps):
-            changed = False
-            for n in range(dim):  # Eq. 9: resample axis n given the others
-                feats = self.axis_features[n]
-                outside_n = self.outside_table[n]
-                others = counts[:, feats] - outside_n[cells[:, n]]  # [B, M]
-                free = (others == 0).to(v.dtype) * v_axis[:, n]
-                inside = self.inside_table[n].to(v.dtype)  # float32: itself, no copy
-                logits = free @ inside.T + self.cell_mask[n]  # [B, N]
-                if noise is not None:
-                    logits = logits + noise[sweep, n]
-                new = logits.argmax(-1)
-                if greedy and not changed:
-                    changed = bool((new != cells[:, n]).any())
-                counts[:, feats] = others + outside_n[new]
-                cells[:, n] = new
-            if greedy and not changed:
-                break
-        return cells
+        noise = None if greedy else self.gumbel_noise(sweeps, cells.shape[0], generator)
+        return self.backend.scan(self, v, scale, cells, sweeps, noise, greedy)
 
     def sample(
         self,
@@ -441,26 +391,12 @@ class GibbsSampler(nn.Module):
             return cells.reshape(*batch_shape, self.action_dim), energy.reshape(batch_shape)
         return cells, energy
 
+    @single_thread()
     def _ascend(self, v: torch.Tensor, starts: torch.Tensor, max_sweeps: int
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`ascend` of checked, flat input: ``v [B, T]``, a fresh copy of ``starts [B, S,
         D]``."""
-        batch, n_starts, dim = starts.shape
-        if self.backend == "numba":
-            cells = torch.empty(batch, dim, dtype=torch.long)
-            best = torch.empty(batch, dtype=torch.float64)
-            if not _kernels.ascend(v.contiguous().numpy(), starts.numpy(),
-                                   *self._tables(), max_sweeps, cells.numpy(), best.numpy()):
-                self._off_grid("starts")
-            return cells, best.to(v.dtype)
-        flat_v = v.repeat_interleave(n_starts, dim=0)
-        ones = torch.ones(batch * n_starts, dtype=v.dtype)
-        ends = self._scan(flat_v, ones, starts.reshape(-1, dim), max_sweeps, None, greedy=True)
-        ends = ends.reshape(batch, n_starts, dim)
-        energy = self.energy(v, ends, check=False)  # [B, S], on the grid
-        best = energy.argmax(-1)
-        rows = torch.arange(batch)
-        return ends[rows, best], energy[rows, best]
+        return self.backend.ascend(self, v, starts, max_sweeps)
 
     # ------------------------------------------------------------------ exact, small grids
     def grid(self) -> torch.Tensor:

@@ -6,7 +6,6 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
-from rrcc_torch import _kernels
 from rrcc_torch._checks import as_real
 from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
 from rrcc_torch.policy import GibbsBoltzmannPolicy
@@ -142,7 +141,7 @@ class NGACLoss(LinearTDLoss):
         n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
         per_pair = self.alpha * self._advantage_scale / (n_s * n_a) * (td_error - adv.detach())
         return tr.outer_update(self.advantage_weights.detach(), per_pair / td_error.shape[0],
-                               inplace=inplace)
+                               backend=self.actor_network.backend if inplace else None)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """The three losses of Fig. 3 and the diagnostics, for a batch of transitions.
@@ -252,18 +251,10 @@ class NGACLoss(LinearTDLoss):
         tr = self.transition(tensordict)
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]
-        params = (self.critic_weights, self.advantage_weights, self.actor_network.theta)
-        if self.actor_network._compiled() and all(p.is_contiguous() for p in params):
-            self.actor_network._check_theta()
-            diag = torch.empty(batch, 3, dtype=torch.float64)  # δ, Â, V(s) per transition
-            _kernels.ngac_step(
-                tr.state_idx.numpy(), tr.action_idx.numpy(), tr.next_state_idx.numpy(),
-                tr.reward.numpy(), tr.bootstrap.numpy(),
-                *_kernels.views(self, "critic_weights", "advantage_weights"),
-                *_kernels.views(self.actor_network, "theta"),
-                self.gamma, self.alpha * self._critic_scale / n_s,
-                self.alpha * self._advantage_scale / (n_s * n_a), float(alpha_p), diag.numpy(),
-            )
+        diag = self.actor_network.backend.ngac_step(  # δ, Â, V(s) per transition, or None
+            self, tr, self.alpha * self._critic_scale / n_s,
+            self.alpha * self._advantage_scale / (n_s * n_a), float(alpha_p))
+        if diag is not None:
             check_finite_update(float(diag[:, 0].sum()))
             td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
             return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},

@@ -17,7 +17,6 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Bounded, Composite, MultiCategorical, TensorSpec
 
-from rrcc_torch import _kernels
 from rrcc_torch._checks import (
     as_flag,
     as_float_input,
@@ -26,6 +25,7 @@ from rrcc_torch._checks import (
     as_seed,
 )
 from rrcc_torch._rng import OwnGenerator
+from rrcc_torch.backend import TorchBackend, get_backend
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 from rrcc_torch.specs import BOOKKEEPING_KEYS, bounds_from_spec, element_values
@@ -105,6 +105,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         action_dtype: the floating-point dtype of the action written; ``None``: the action
             coding's (float32 at least). :meth:`from_specs` passes the action spec's.
             Defaults to ``None``.
+        backend: where the policy runs, shared with its codings and sampler (``"auto"``,
+            ``"numba"``, ``"torch"`` or a backend of :mod:`rrcc_torch.backend`). Defaults to
+            ``None``: the action coding's.
 
     Raises:
         ValueError: if a coding has no complements, on an unknown ``sampler``, ``out_keys``
@@ -141,6 +144,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         theta_init: float = 0.0,
         seed: int | None = None,
         action_dtype: torch.dtype | None = None,
+        backend: str | TorchBackend | None = None,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -164,6 +168,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         self.state_coding = state_coding
         self.action_coding = action_coding
         self.gibbs = GibbsSampler(action_coding)
+        self.use_backend(action_coding.backend if backend is None else backend)
         action_dim = action_coding.in_dim
         self.sweeps = 5 * action_dim if sweeps is None else as_int(sweeps, "sweeps")  # Sec. 5.1
         self.sampler = sampler
@@ -196,6 +201,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         activation: float = 0.1,
         max_sensitive: int | None = None,
         action_key: NestedKey = "action",
+        backend: str | TorchBackend = "auto",
         **kwargs,
     ) -> GibbsBoltzmannPolicy:
         """Build the policy from an env's specs.
@@ -288,16 +294,35 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
         state_coding = RectangularCoarseCoding(
             s_low, s_high, n_state_features, s_cells, activation, max_sensitive,
-            seed=sub_seed(0),
+            seed=sub_seed(0), backend=backend,
         )
         a_sens = None if max_sensitive is None else min(max_sensitive, a_low.numel())
         action_coding = RectangularCoarseCoding(
-            a_low, a_high, n_action_features, cells, activation, a_sens, seed=sub_seed(1)
+            a_low, a_high, n_action_features, cells, activation, a_sens, seed=sub_seed(1),
+            backend=backend,
         )
         return cls(
             state_coding, action_coding, in_keys=keys, out_keys=(action_key, "action_cells"),
             sweeps=sweeps, seed=sub_seed(2), **kwargs,
         )
+
+    def use_backend(self, backend: str | TorchBackend) -> GibbsBoltzmannPolicy:
+        """Run the policy, its codings and its sampler on ``backend`` (one shared object).
+
+        Args:
+            backend: ``"auto"``, ``"numba"`` or ``"torch"``, or a backend of
+                :mod:`rrcc_torch.backend`. The actions and updates are the same on both.
+
+        Returns:
+            The policy itself.
+
+        Raises:
+            ValueError: on an unknown backend, or ``"numba"`` without the numba package.
+        """
+        self.backend = get_backend(backend)
+        for module in (self.state_coding, self.action_coding, self.gibbs):
+            module.backend = self.backend
+        return self
 
     # ------------------------------------------------------------------ features
     @property
@@ -423,29 +448,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             ``Σ θ_jk / (T_s T_a)`` over the active pairs ``(j, k)``, ``[*B]`` in ``theta``'s
                 dtype.
         """
-        norm = self.n_state_features * self.n_action_features
-        if self._compiled():
-            self._check_theta()
-            if state_idx.shape[:-1] != action_idx.shape[:-1]:
-                raise ValueError(f"state and action features need the same batch shape, got "
-                                 f"{tuple(state_idx.shape)} and {tuple(action_idx.shape)}")
-            (theta,) = _kernels.views(self, "theta")
-            s_idx = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
-            a_idx = action_idx.reshape(-1, action_idx.shape[-1]).to(torch.long).contiguous()
-            if not (_kernels.in_range(s_idx.numpy(), theta.shape[0])
-                    and _kernels.in_range(a_idx.numpy(), theta.shape[1])):
-                raise IndexError(f"feature indices must lie in [0, {theta.shape[0]}) (state) "
-                                 f"and [0, {theta.shape[1]}) (action)")
-            out = torch.empty(state_idx.shape[:-1], dtype=torch.float64)
-            _kernels.pair_sum(s_idx.numpy(), a_idx.numpy(), theta, out.reshape(-1).numpy())
-            return (out / norm).to(self.theta.dtype)
-        u = self.state_action_weights(state_idx)
-        return u.gather(-1, action_idx).sum(-1) / norm
-
-    def _compiled(self) -> bool:
-        """Whether the compiled kernels serve this call (numba, CPU, no gradient to track)."""
-        return (self.gibbs.backend == "numba" and self.theta.device.type == "cpu"
-                and not (torch.is_grad_enabled() and self.theta.requires_grad))
+        return self.backend.theta_value(self, state_idx, action_idx)
 
     def energy_weights(self, state_idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(v, c0)`` with ``Θ(s, a) = c0 + Σ_k g_k(a) v_k`` (Eq. 8 with the complements of
@@ -459,20 +462,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``theta``'s dtype: the weights of the sampler's energy.
             c0: ``Σ_k u_{T_a+k} / (T_s T_a)``, ``[*B]``: Θ of the action inside no rectangle.
         """
-        n_a = self.n_action_features
-        norm = self.n_state_features * n_a
-        if self._compiled():
-            self._check_theta()
-            flat = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
-            (theta,) = _kernels.views(self, "theta")
-            v = torch.empty(flat.shape[0], n_a, dtype=self.theta.dtype)
-            c0 = torch.empty(flat.shape[0], dtype=self.theta.dtype)
-            if not _kernels.energy_weights(flat.numpy(), theta, n_a, float(norm),
-                                           v.numpy(), c0.numpy()):
-                raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
-            return v.reshape(*state_idx.shape[:-1], n_a), c0.reshape(state_idx.shape[:-1])
-        u = self.state_action_weights(state_idx)
-        return (u[..., :n_a] - u[..., n_a:]) / norm, u[..., n_a:].sum(-1) / norm
+        return self.backend.energy_weights(self, state_idx)
 
     def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
         """Inverse temperature of each state's Boltzmann distribution ``[B]``: 1 (Eq. 4).
@@ -523,21 +513,25 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             return cells
 
     def _fused(self, greedy: bool) -> bool:
-        """Whether one compiled call can act (``_kernels.act``): a Gibbs sample from a uniform
-        start, on the compiled backend, by this library's own classes (a subclass may override
-        any step, so it acts step by step)."""
+        """Whether one backend call can act (``backend.act``): a Gibbs sample from a uniform
+        start, where the backend fuses the steps, by this library's own classes (a subclass
+        may override any step, so it acts step by step)."""
         return (not greedy and self.sampler == "gibbs" and not self.warm_start
-                and type(self) in _FUSED and self._compiled())
+                and type(self) in _FUSED and self.backend.fuses(self))
 
-    def _check_theta(self) -> None:
-        """``theta`` must be ``[2T_s, 2T_a]`` before compiled code indexes it."""
+    def check_theta(self) -> None:
+        """Raise ``ValueError`` unless ``theta`` is ``[2T_s, 2T_a]`` (compiled code indexes it).
+
+        Raises:
+            ValueError: if ``theta`` has another shape (e.g. after a bad ``load_state_dict``).
+        """
         shape = (2 * self.n_state_features, 2 * self.n_action_features)
         if tuple(self.theta.shape) != shape:
             raise ValueError(f"theta must have shape {list(shape)} (2 T_s, 2 T_a), got "
                              f"{list(self.theta.shape)}")
 
     def _width_draws(self, batch: int) -> tuple[torch.Tensor, float, float]:
-        """The uniforms, temperature and floor of Eq. 10's width for ``_kernels.act``: none
+        """The uniforms, temperature and floor of Eq. 10's width for ``backend.act``: none
         here (inverse temperature 1)."""
         return torch.empty(0, self.action_dim), 1.0, 0.0
 
@@ -546,7 +540,6 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         observations ``[B, d_s]`` in one compiled call; the same random draws, in the same
         order, and the same numbers as ``select_cells``."""
         coding, gibbs = self.state_coding, self.gibbs
-        self._check_theta()
         # checked before any draw, as the step-by-step path rejects it before sampling; a
         # finite float64 beyond float32's range is clamped (as the coding clamps it), not inf
         if obs.dtype == torch.float64:
@@ -557,21 +550,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
         u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
         noise = gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
-        cells = torch.empty(batch, dim, dtype=torch.long)
-        state_idx = torch.empty(batch, self.n_state_features, dtype=torch.long)
-        action = torch.empty(batch, dim, dtype=torch.promote_types(self.action_coding.low.dtype,
-                                                                   torch.float32))
-        (theta,) = _kernels.views(self, "theta")
-        lower, upper, inside, sensitive, n_cells = gibbs._tables()
-        ok = _kernels.act(
-            obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
-            theta, float(self.n_state_features * self.n_action_features), u_width.numpy(),
-            temperature, min_width, u_start.numpy(), n_cells, lower, upper, inside, sensitive,
-            noise.numpy(), self.sweeps,
-            *_kernels.views(self.action_coding, "low", "high"), cells.numpy(), action.numpy(),
-            state_idx.numpy())
-        if not ok:  # not reached: the observation was checked above
-            raise ValueError("observation contains NaN or inf")
+        cells, action, state_idx = self.backend.act(self, obs, {
+            "u_width": u_width, "temperature": temperature, "min_width": min_width,
+            "u_start": u_start, "noise": noise})
         self._last_cells = cells
         return cells, action, state_idx
 
@@ -710,14 +691,7 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         batch = v.shape[0]
         cells = self.gibbs.uniform_cells(batch * self.n_width_actions, self.generator)
         cells = cells.reshape(batch, self.n_width_actions, -1)
-        if self._compiled():
-            out = torch.empty(batch, 2, dtype=torch.float64)
-            _kernels.spread(v.contiguous().numpy(), c0.contiguous().numpy(), cells.numpy(),
-                            *_kernels.views(self.action_coding, "lower", "upper"), out.numpy())
-            out = out.to(v.dtype)
-            return out[:, 0], out[:, 1]
-        q = c0[:, None] + self.gibbs.energy(v, cells)
-        return q.mean(-1), q.std(-1, correction=0)
+        return self.backend.spread(self, v, c0, cells)
 
     def boltzmann_scale(self, v: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
         """``1 / (T · width(s))`` of Eq. 10.
@@ -740,4 +714,4 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
 
 
 
-_FUSED = (GibbsBoltzmannPolicy, QBoltzmannPolicy)  # the classes whose steps _kernels.act does
+_FUSED = (GibbsBoltzmannPolicy, QBoltzmannPolicy)  # the classes whose steps backend.act does

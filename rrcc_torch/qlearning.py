@@ -189,5 +189,5 @@ class QLearningLoss(LinearTDLoss):
         n_a = tr.action_idx.shape[-1]
         check_finite_update(float((target - q).sum()))
         per_pair = self.alpha * self._scale / (n_s * n_a) * (target - q) / batch
-        tr.outer_update(self.actor_network.theta, per_pair, inplace=True)
+        tr.outer_update(self.actor_network.theta, per_pair, backend=self.actor_network.backend)
         return TensorDict({"td_error": (target - q).mean(), "q_value": q.mean()}, batch_size=[])

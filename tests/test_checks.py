@@ -189,9 +189,9 @@ def test_the_numpy_transition_reads_what_the_plain_path_reads(cls, shape, monkey
                              "reward": torch.randn(*shape, 1, dtype=torch.float64),
                              "done": torch.zeros(*shape, 1, dtype=torch.bool),
                              "terminated": torch.rand(*shape, 1) < 0.5}, shape)
-    fast = loss._transition_numpy(td)
+    fast = policy.backend.transition(loss, td)
     assert fast is not None  # this batch takes the NumPy path
-    monkeypatch.setattr(loss, "_transition_numpy", lambda tensordict: None)
+    policy.use_backend("torch")
     plain = loss.transition(td)
     for name, a, b in zip(fast._fields, fast, plain, strict=True):
         assert a.dtype == b.dtype and torch.equal(a, b), name

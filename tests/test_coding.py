@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from rrcc_torch import RectangularCoarseCoding, RegularGridCoding, _kernels
+from rrcc_torch.backend import get_backend
 
 
 def _uniform_inputs(cells: list[int], n: int, seed: int = 0) -> torch.Tensor:
@@ -163,7 +164,7 @@ def test_compiled_and_torch_paths_give_the_same_indices_even_on_grid_lines():
     on_lines = coding.low + cells / coding.scale
     x = torch.cat([coding.low + x * (coding.high - coding.low), on_lines])
     c = coding.cell_index(x)
-    torch_active = coding._active_from_cells_torch(c)  # the uncompiled reference
+    torch_active = get_backend("torch").active_from_cells(coding, c)  # the torch reference
     assert torch.equal(coding.active_from_cells(c), torch_active)
     reference = coding.indices_from_active(torch_active)
     assert torch.equal(coding(x), reference)

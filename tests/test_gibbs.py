@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from rrcc_torch import RectangularCoarseCoding, _kernels
+from rrcc_torch.backend import get_backend
 from rrcc_torch.gibbs import GibbsSampler
 
 
@@ -127,7 +128,8 @@ def test_compiled_outside_counts_match_the_torch_ones():
     coding = RectangularCoarseCoding([-1.0] * 5, [1.0] * 5, 200, cells=7, seed=3)
     fast, ref = GibbsSampler(coding, backend="numba"), GibbsSampler(coding, backend="torch")
     cells = ref.uniform_cells(300)
-    assert torch.equal(fast._outside_counts(cells), ref._outside_counts(cells))
+    assert torch.equal(fast.backend.outside_counts(fast, cells),
+                       ref.backend.outside_counts(ref, cells))
 
 
 def test_scan_bit_sets_mark_exactly_the_rectangles_holding_each_cell():
@@ -146,7 +148,7 @@ def test_scan_bit_sets_mark_exactly_the_rectangles_holding_each_cell():
 @pytest.mark.parametrize("backend", ["numba", "torch"])
 def test_start_cells_off_the_grid_are_rejected_by_name(backend):
     sampler = _sampler(2, 5)
-    sampler.backend = backend
+    sampler.backend = get_backend(backend)
     v = torch.zeros(1, sampler.n_features)
     with pytest.raises(ValueError, match="start must lie on the grid"):
         sampler.sample(v, torch.ones(1), 2, start=torch.tensor([[0, 5]]))

@@ -15,6 +15,7 @@ from rrcc_torch import (
     RectangularCoarseCoding,
     _kernels,
 )
+from rrcc_torch.backend import get_backend
 from rrcc_torch.gibbs import GibbsSampler
 
 pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
@@ -42,8 +43,7 @@ def _batch(policy: GibbsBoltzmannPolicy, n: int, seed: int = 0) -> TensorDict:
 
 def _torch_only(policy: GibbsBoltzmannPolicy, monkeypatch) -> None:
     """From here on, ``policy`` and the losses run their torch code only."""
-    policy.gibbs.backend = "torch"
-    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    policy.use_backend("torch")
 
 
 def test_compiled_energy_weights_and_theta_value_match_the_autograd_path():
@@ -138,7 +138,7 @@ def test_training_with_and_without_the_kernels_takes_the_same_actions(algo, step
     fast = train(task="target-2", algo=algo, steps=steps, seed=3, window=10)
     monkeypatch.setattr(_kernels, "AVAILABLE", False)  # every module takes its torch path
     slow = train(task="target-2", algo=algo, steps=steps, seed=3, window=10)
-    assert slow.policy.gibbs.backend == "torch"
+    assert slow.policy.backend.name == slow.policy.gibbs.backend.name == "torch"
     assert [r["avg_reward"] for r in fast.curve] == [r["avg_reward"] for r in slow.curve]
     torch.testing.assert_close(fast.policy.theta, slow.policy.theta, rtol=1e-4, atol=1e-4)
 
@@ -148,7 +148,7 @@ def test_huge_inputs_land_in_the_boundary_cells_on_both_paths(monkeypatch):
     x = torch.tensor([[1e30, -1e30], [3e38, 0.55]])
     assert coding.cell_index(x).tolist() == [[9, 0], [9, 5]]
     compiled = coding(x)
-    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    coding.backend = get_backend("torch")
     assert torch.equal(compiled, coding(x))
 
 
@@ -191,8 +191,7 @@ def test_cached_views_follow_a_transposed_theta(monkeypatch):
         policy.energy_weights(state_idx)  # fills the cache
         policy.theta.data = policy.theta.data.t()  # same storage, other strides
         compiled = policy.energy_weights(state_idx)[0]
-        monkeypatch.setattr(_kernels, "AVAILABLE", False)
-        policy.gibbs.backend = "torch"
+        policy.use_backend("torch")
         reference = policy.energy_weights(state_idx)[0]
     assert torch.equal(compiled, reference)
 

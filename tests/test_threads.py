@@ -5,6 +5,7 @@ import torch
 
 from rrcc_torch import RectangularCoarseCoding, _kernels
 from rrcc_torch._threads import single_thread
+from rrcc_torch.backend import get_backend
 from rrcc_torch.gibbs import GibbsSampler
 from rrcc_torch.trainers import train
 
@@ -28,7 +29,7 @@ def test_single_thread_restores_the_callers_setting_even_after_an_error(two_thre
 def test_gibbs_sampling_runs_on_one_thread_and_restores_two(two_threads, monkeypatch, backend):
     coding = RectangularCoarseCoding([-1.0] * 3, [1.0] * 3, 50, cells=5, seed=0)
     sampler = GibbsSampler(coding)
-    sampler.backend = backend
+    sampler.backend = get_backend(backend)
     seen = []
     log_ = torch.Tensor.log_
 

@@ -1,0 +1,507 @@
+"""Where the hot loops run: one backend object, chosen when a module is built.
+
+Every dual-path operation of the codings, the Gibbs sampler, the policies and the losses lives
+here once: :class:`TorchBackend` computes with torch ops (any device, autograd), and
+:class:`NumbaBackend` runs the compiled kernels of ``rrcc_torch._kernels`` on NumPy views of the
+modules' CPU buffers, handing any call it cannot serve (a tensor off the CPU, a gradient to
+track) to the torch code, which gives the same numbers. The modules call their backend and
+never ask which one it is.
+
+``backend="auto"`` (every module's default) is numba where it imports, torch otherwise; a
+policy shares its backend with its codings and its sampler
+(:meth:`~rrcc_torch.GibbsBoltzmannPolicy.use_backend` switches them together).
+
+Example:
+    >>> from rrcc_torch.backend import get_backend
+    >>> get_backend("torch").name
+    'torch'
+    >>> get_backend("auto") is get_backend(get_backend("auto").name)
+    True
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from rrcc_torch import _kernels
+
+if TYPE_CHECKING:
+    from rrcc_torch._td_loss import Transition
+    from rrcc_torch.coding import RectangularCoarseCoding, _GridCoding
+    from rrcc_torch.gibbs import GibbsSampler
+    from rrcc_torch.policy import GibbsBoltzmannPolicy
+
+__all__ = ["BACKENDS", "NumbaBackend", "TorchBackend", "get_backend"]
+
+BACKENDS = ("auto", "numba", "torch")
+_NO_NOISE = torch.zeros(0, 1, 1, 1)  # the compiled scan's noise argument when greedy
+
+
+class TorchBackend:
+    """The operations in torch ops: any device, differentiable where the math is.
+
+    Example:
+        >>> from rrcc_torch import RectangularCoarseCoding
+        >>> from rrcc_torch.backend import TorchBackend
+        >>> coding = RectangularCoarseCoding([0.0], [1.0], 10, cells=4, seed=0,
+        ...                                  backend="torch")
+        >>> isinstance(coding.backend, TorchBackend)
+        True
+    """
+
+    name = "torch"
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+    def __reduce__(self) -> tuple:  # one shared instance per process, also after pickling
+        return get_backend, (self.name,)
+
+    # ------------------------------------------------------------------ coding (Eq. 6/7)
+    def cell_centres(self, coding: _GridCoding, cells: torch.Tensor) -> torch.Tensor:
+        """Centres of checked cells ``[*B, d]``, float32 (D8)."""
+        width = (coding.high - coding.low) / coding.cells
+        return coding.low + (cells.float() + 0.5) * width
+
+    def active_from_cells(self, coding: RectangularCoarseCoding, cells: torch.Tensor
+                          ) -> torch.Tensor:
+        """``f_j`` of checked cells ``[*B, d]``: ``[*B, T]`` bool."""
+        c = cells.unsqueeze(-2)  # [*B, 1, d]
+        return ((coding.lower <= c) & (c < coding.upper)).all(-1)
+
+    def indices(self, coding: RectangularCoarseCoding, x: torch.Tensor) -> torch.Tensor:
+        """Active feature indices of Eq. 6/7 of floating inputs ``[*B, d]``: ``[*B, T]``."""
+        return coding.indices_from_active(coding.active(x))
+
+    def indices_from_cells(self, coding: RectangularCoarseCoding, cells: torch.Tensor
+                           ) -> torch.Tensor:
+        """Active feature indices of Eq. 6/7 of checked cells ``[*B, d]``: ``[*B, T]``."""
+        return coding.indices_from_active(self.active_from_cells(coding, cells))
+
+    # ------------------------------------------------------------------ Gibbs sampler (Eq. 9)
+    def uniform_cells(self, sampler: GibbsSampler, u: torch.Tensor) -> torch.Tensor:
+        """Cells ``[B, D]`` from uniforms ``u [B, D]``."""
+        cells = sampler.coding.cells
+        return torch.minimum((u * cells).long(), cells - 1)
+
+    def outside_counts(self, sampler: GibbsSampler, cells: torch.Tensor) -> torch.Tensor:
+        """On how many axes each row of ``cells [B, D]`` lies outside each rectangle,
+        ``[B, T + 1]`` (the last column, a dummy rectangle, is 0)."""
+        coding = sampler.coding
+        c = cells.unsqueeze(-2)  # [B, 1, D]
+        counts = ((c < coding.lower) | (c >= coding.upper)).sum(-1)
+        return torch.cat([counts, counts.new_zeros(counts.shape[0], 1)], dim=-1)
+
+    def checks_grid(self) -> bool:
+        """Whether cells must be checked to lie on the grid before a scan (the compiled scan
+        checks them itself)."""
+        return True
+
+    def scan(self, sampler: GibbsSampler, v: torch.Tensor, scale: torch.Tensor,
+             cells: torch.Tensor, sweeps: int, noise: torch.Tensor | None, greedy: bool
+             ) -> torch.Tensor:
+        """``sweeps`` systematic scans of Eq. 9 from ``cells [B, D]`` (updated in place and
+        returned); ``noise`` the pre-drawn Gumbel noise (None: greedy)."""
+        batch, dim = cells.shape
+        counts = self.outside_counts(sampler, cells)
+        v_ext = torch.cat([v, v.new_zeros(batch, 1)], dim=-1)
+        v_axis = v_ext[:, sampler.axis_features] * scale[:, None, None]  # [B, D, M]
+        for sweep in range(sweeps):
+            changed = False
+            for n in range(dim):  # Eq. 9: resample axis n given the others
+                feats = sampler.axis_features[n]
+                outside_n = sampler.outside_table[n]
+                others = counts[:, feats] - outside_n[cells[:, n]]  # [B, M]
+                free = (others == 0).to(v.dtype) * v_axis[:, n]
+                inside = sampler.inside_table[n].to(v.dtype)  # float32: itself, no copy
+                logits = free @ inside.T + sampler.cell_mask[n]  # [B, N]
+                if noise is not None:
+                    logits = logits + noise[sweep, n]
+                new = logits.argmax(-1)
+                if greedy and not changed:
+                    changed = bool((new != cells[:, n]).any())
+                counts[:, feats] = others + outside_n[new]
+                cells[:, n] = new
+            if greedy and not changed:
+                break
+        return cells
+
+    def ascend(self, sampler: GibbsSampler, v: torch.Tensor, starts: torch.Tensor,
+               max_sweeps: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Coordinate ascent of ``Σ g v`` (``v [B, T]``) from ``starts [B, S, D]``: the best end
+        ``[B, D]`` and its energy ``[B]``."""
+        batch, n_starts, dim = starts.shape
+        flat_v = v.repeat_interleave(n_starts, dim=0)
+        ones = torch.ones(batch * n_starts, dtype=v.dtype)
+        ends = self.scan(sampler, flat_v, ones, starts.reshape(-1, dim), max_sweeps, None,
+                         greedy=True)
+        ends = ends.reshape(batch, n_starts, dim)
+        energy = sampler.energy(v, ends, check=False)  # [B, S], on the grid
+        best = energy.argmax(-1)
+        rows = torch.arange(batch)
+        return ends[rows, best], energy[rows, best]
+
+    # ------------------------------------------------------------------ policy (Eq. 8, 10)
+    def theta_value(self, policy: GibbsBoltzmannPolicy, state_idx: torch.Tensor,
+                    action_idx: torch.Tensor) -> torch.Tensor:
+        """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
+        norm = policy.n_state_features * policy.n_action_features
+        u = policy.state_action_weights(state_idx)
+        return u.gather(-1, action_idx).sum(-1) / norm
+
+    def energy_weights(self, policy: GibbsBoltzmannPolicy, state_idx: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(v [*B, T_a], c0 [*B])`` with ``Θ(s, a) = c0 + Σ_k g_k(a) v_k`` (Eq. 8)."""
+        n_a = policy.n_action_features
+        norm = policy.n_state_features * n_a
+        u = policy.state_action_weights(state_idx)
+        return (u[..., :n_a] - u[..., n_a:]) / norm, u[..., n_a:].sum(-1) / norm
+
+    def spread(self, policy: GibbsBoltzmannPolicy, v: torch.Tensor, c0: torch.Tensor,
+               cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and population std of Q over the cells ``[B, S, D]`` (Eq. 10's offset and
+        width), ``[B]`` each."""
+        q = c0[:, None] + policy.gibbs.energy(v, cells)
+        return q.mean(-1), q.std(-1, correction=0)
+
+    def fuses(self, policy: GibbsBoltzmannPolicy) -> bool:
+        """Whether :meth:`act` can act for ``policy`` in one call (asked before any draw)."""
+        return False
+
+    def act(self, policy: GibbsBoltzmannPolicy, obs: torch.Tensor, draws: dict[str, Any]
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """A whole Gibbs action for checked observations ``[B, d_s]`` and the policy's draws,
+        in one call: cells and actions ``[B, D]`` and state features ``[B, T_s]``."""
+        raise NotImplementedError(f"the {self.name} backend acts step by step")
+
+    # ------------------------------------------------------------------ losses (Fig. 3)
+    def pair_add(self, tr: Transition, target: torch.Tensor, coef: torch.Tensor) -> torch.Tensor:
+        """``target += Σ_b coef_b F(s_b) G(a_b)ᵀ`` in place (``target [2T_s, 2T_a]``)."""
+        from rrcc_torch._td_loss import indicator
+
+        f = indicator(tr.state_idx, target.shape[0], target.dtype)
+        g = indicator(tr.action_idx, target.shape[1], target.dtype)
+        return target.addmm_((f * coef[:, None]).T, g)
+
+    def ngac_step(self, loss: Any, tr: Transition, critic_step: float, advantage_step: float,
+                  alpha_p: float) -> torch.Tensor | None:
+        """Fig. 3 steps 2-5 in one call (each active critic weight moves by ``critic_step · δ``,
+        each active advantage pair by ``advantage_step · (δ - Â)``, ``θ`` by ``α_p w``),
+        returning ``(δ, Â, V(s))`` per transition ``[B, 3]`` float64, or None: the loss then
+        steps in torch ops."""
+        return None
+
+    def in_range(self, idx: torch.Tensor, size: int) -> bool:
+        """Whether every entry of the index tensor ``idx [B, n]`` lies in ``[0, size)``."""
+        return bool(((idx >= 0) & (idx < size)).all())
+
+    def transition(self, loss: Any, tensordict: Any) -> Transition | None:
+        """One batch of transitions read in a few compiled calls, or None: the loss then reads
+        it in torch ops (and names any problem)."""
+        return None
+
+
+class NumbaBackend(TorchBackend):
+    """The operations as compiled kernels on NumPy views of CPU buffers; a call with a tensor
+    off the CPU, or with a gradient to track, runs the torch code instead.
+
+    Example:
+        >>> from rrcc_torch.backend import get_backend
+        >>> from rrcc_torch.jit import AVAILABLE
+        >>> get_backend("numba").name if AVAILABLE else "numba"
+        'numba'
+    """
+
+    name = "numba"
+
+    @staticmethod
+    def _serves(*tensors: torch.Tensor) -> bool:
+        return all(t.device.type == "cpu" for t in tensors)
+
+    @staticmethod
+    def _no_grad(*params: torch.Tensor) -> bool:
+        return not (torch.is_grad_enabled() and any(p.requires_grad for p in params))
+
+    # ------------------------------------------------------------------ coding
+    def cell_centres(self, coding, cells):
+        if not self._serves(cells) or cells.ndim == 0:
+            return super().cell_centres(coding, cells)
+        flat = cells.reshape(-1, coding.in_dim).to(torch.long).contiguous()
+        out = torch.empty(flat.shape, dtype=torch.promote_types(coding.low.dtype, torch.float32))
+        _kernels.cell_centres(flat.numpy(), *_kernels.views(coding, "low", "high", "cells"),
+                              out.numpy())
+        return out.reshape(cells.shape)
+
+    def _per_rectangle(self, kernel, coding, cells, dtype):
+        """``kernel(cells, lower, upper, out)`` over a flat batch: ``[*B, T]`` of ``dtype``."""
+        flat = cells.reshape(-1, coding.in_dim).to(torch.long).contiguous()
+        out = torch.empty(flat.shape[0], coding.n_features, dtype=dtype)
+        kernel(flat.numpy(), *_kernels.views(coding, "lower", "upper"), out.numpy())
+        return out.reshape(*cells.shape[:-1], coding.n_features)
+
+    def active_from_cells(self, coding, cells):
+        if not self._serves(cells):
+            return super().active_from_cells(coding, cells)
+        return self._per_rectangle(_kernels.active_cells, coding, cells, torch.bool)
+
+    def indices(self, coding, x):
+        if not self._serves(x):
+            return super().indices(coding, x)
+        flat = x.reshape(-1, coding.in_dim).to(torch.float32).contiguous()
+        out = torch.empty(flat.shape[0], coding.n_features, dtype=torch.long)
+        ok = _kernels.grid_indices(
+            flat.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
+            out.numpy())
+        if not ok:  # NaN or inf, or a finite float64 beyond float32's range: the torch code
+            return super().indices(coding, x)  # raises, naming which, or clamps
+        return out.reshape(*x.shape[:-1], coding.n_features)
+
+    def indices_from_cells(self, coding, cells):
+        if not self._serves(cells):
+            return super().indices_from_cells(coding, cells)
+        return self._per_rectangle(_kernels.cell_indices, coding, cells, torch.long)
+
+    # ------------------------------------------------------------------ Gibbs sampler
+    @staticmethod
+    def _tables(sampler) -> tuple:
+        """The compiled scan's tables: rectangles, per-axis bit sets, cells per axis."""
+        lower, upper, cells = _kernels.views(sampler.coding, "lower", "upper", "cells")
+        return (lower, upper, *_kernels.views(sampler, "inside_bits", "sensitive_bits"), cells)
+
+    def uniform_cells(self, sampler, u):
+        out = torch.empty(u.shape, dtype=torch.long)
+        _kernels.uniform_cells(u.numpy(), *_kernels.views(sampler.coding, "cells"), out.numpy())
+        return out
+
+    def outside_counts(self, sampler, cells):
+        coding = sampler.coding
+        out = torch.empty(cells.shape[0], coding.n_features + 1, dtype=torch.long)
+        _kernels.outside_counts(cells.numpy(), coding.lower.numpy(), coding.upper.numpy(),
+                                out.numpy())
+        return out
+
+    def checks_grid(self) -> bool:
+        return False
+
+    def scan(self, sampler, v, scale, cells, sweeps, noise, greedy):
+        if not _kernels.scan(
+            cells.numpy(), v.contiguous().numpy(), scale.numpy(), *self._tables(sampler),
+            (_NO_NOISE if noise is None else noise).numpy(), sweeps, greedy,
+        ):
+            sampler.refuse_off_grid("start")
+        return cells
+
+    def ascend(self, sampler, v, starts, max_sweeps):
+        batch, _, dim = starts.shape
+        cells = torch.empty(batch, dim, dtype=torch.long)
+        best = torch.empty(batch, dtype=torch.float64)
+        if not _kernels.ascend(v.contiguous().numpy(), starts.numpy(), *self._tables(sampler),
+                               max_sweeps, cells.numpy(), best.numpy()):
+            sampler.refuse_off_grid("starts")
+        return cells, best.to(v.dtype)
+
+    # ------------------------------------------------------------------ policy
+    def _compiles(self, policy) -> bool:
+        """The policy's kernels serve: ``theta`` on the CPU, no gradient to track."""
+        return self._serves(policy.theta) and self._no_grad(policy.theta)
+
+    def theta_value(self, policy, state_idx, action_idx):
+        if not self._compiles(policy):
+            return super().theta_value(policy, state_idx, action_idx)
+        policy.check_theta()
+        if state_idx.shape[:-1] != action_idx.shape[:-1]:
+            raise ValueError(f"state and action features need the same batch shape, got "
+                             f"{tuple(state_idx.shape)} and {tuple(action_idx.shape)}")
+        (theta,) = _kernels.views(policy, "theta")
+        s_idx = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
+        a_idx = action_idx.reshape(-1, action_idx.shape[-1]).to(torch.long).contiguous()
+        if not (_kernels.in_range(s_idx.numpy(), theta.shape[0])
+                and _kernels.in_range(a_idx.numpy(), theta.shape[1])):
+            raise IndexError(f"feature indices must lie in [0, {theta.shape[0]}) (state) "
+                             f"and [0, {theta.shape[1]}) (action)")
+        out = torch.empty(state_idx.shape[:-1], dtype=torch.float64)
+        _kernels.pair_sum(s_idx.numpy(), a_idx.numpy(), theta, out.reshape(-1).numpy())
+        norm = policy.n_state_features * policy.n_action_features
+        return (out / norm).to(policy.theta.dtype)
+
+    def energy_weights(self, policy, state_idx):
+        if not self._compiles(policy):
+            return super().energy_weights(policy, state_idx)
+        policy.check_theta()
+        n_a = policy.n_action_features
+        norm = policy.n_state_features * n_a
+        flat = state_idx.reshape(-1, state_idx.shape[-1]).to(torch.long).contiguous()
+        (theta,) = _kernels.views(policy, "theta")
+        v = torch.empty(flat.shape[0], n_a, dtype=policy.theta.dtype)
+        c0 = torch.empty(flat.shape[0], dtype=policy.theta.dtype)
+        if not _kernels.energy_weights(flat.numpy(), theta, n_a, float(norm), v.numpy(),
+                                       c0.numpy()):
+            raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
+        return v.reshape(*state_idx.shape[:-1], n_a), c0.reshape(state_idx.shape[:-1])
+
+    def spread(self, policy, v, c0, cells):
+        if not self._compiles(policy):
+            return super().spread(policy, v, c0, cells)
+        out = torch.empty(v.shape[0], 2, dtype=torch.float64)
+        _kernels.spread(v.contiguous().numpy(), c0.contiguous().numpy(), cells.numpy(),
+                        *_kernels.views(policy.action_coding, "lower", "upper"), out.numpy())
+        out = out.to(v.dtype)
+        return out[:, 0], out[:, 1]
+
+    def fuses(self, policy):
+        return self._compiles(policy)
+
+    def act(self, policy, obs, draws):
+        policy.check_theta()
+        coding, gibbs = policy.state_coding, policy.gibbs
+        batch, dim = obs.shape[0], policy.action_dim
+        cells = torch.empty(batch, dim, dtype=torch.long)
+        state_idx = torch.empty(batch, policy.n_state_features, dtype=torch.long)
+        action = torch.empty(batch, dim, dtype=torch.promote_types(
+            policy.action_coding.low.dtype, torch.float32))
+        (theta,) = _kernels.views(policy, "theta")
+        lower, upper, inside, sensitive, n_cells = self._tables(gibbs)
+        ok = _kernels.act(
+            obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
+            theta, float(policy.n_state_features * policy.n_action_features),
+            draws["u_width"].numpy(), draws["temperature"], draws["min_width"],
+            draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
+            draws["noise"].numpy(), policy.sweeps,
+            *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(), action.numpy(),
+            state_idx.numpy())
+        if not ok:  # not reached: the policy checked the observation
+            raise ValueError("observation contains NaN or inf")
+        return cells, action, state_idx
+
+    # ------------------------------------------------------------------ losses
+    def pair_add(self, tr, target, coef):
+        if not (self._serves(target) and target.is_contiguous()):
+            return super().pair_add(tr, target, coef)
+        _kernels.pair_add(tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
+                          coef.to(target.dtype).contiguous().numpy(), target.detach().numpy())
+        return target
+
+    def ngac_step(self, loss, tr, critic_step, advantage_step, alpha_p):
+        params = (loss.critic_weights, loss.advantage_weights, loss.actor_network.theta)
+        if not (self._compiles(loss.actor_network) and all(
+                p.is_contiguous() and self._serves(p) for p in params)):
+            return None
+        loss.actor_network.check_theta()
+        diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)  # δ, Â, V(s) each
+        _kernels.ngac_step(
+            tr.state_idx.numpy(), tr.action_idx.numpy(), tr.next_state_idx.numpy(),
+            tr.reward.numpy(), tr.bootstrap.numpy(),
+            *_kernels.views(loss, "critic_weights", "advantage_weights"),
+            *_kernels.views(loss.actor_network, "theta"),
+            loss.gamma, critic_step, advantage_step, alpha_p, diag.numpy(),
+        )
+        return diag
+
+    def in_range(self, idx, size):
+        return bool(_kernels.in_range(idx.contiguous().numpy(), size))
+
+    def transition(self, loss, tensordict):
+        """The batch read in a few NumPy and compiled calls (small torch ops cost ~5-20 µs each
+        here, ~0.25 ms per one-frame batch in torch ops); the same numbers. None when anything
+        is off: the loss then reads it in torch ops and names the problem."""
+        from rrcc_torch._td_loss import Transition, written_features
+
+        keys, actor = loss.tensor_keys, loss.actor_network
+        nxt = tensordict.get("next", None)
+        cells = tensordict.get(keys.action_cells, None)
+        if nxt is None or cells is None or cells.dtype != torch.long or cells.device.type != "cpu":
+            return None
+        reward = nxt.get(keys.reward, None)
+        ended = nxt.get(keys.terminated, None)
+        if ended is None:
+            ended = nxt.get(keys.done, None)
+        obs, next_obs = _observation_numpy(actor, tensordict), _observation_numpy(actor, nxt)
+        if reward is None or ended is None or obs is None or next_obs is None:
+            return None
+        batch, dim = obs.shape[0], actor.action_dim
+        if not (batch > 0 and next_obs.shape[0] == batch and cells.ndim > 0
+                and cells.shape[-1] == dim and cells.numel() == batch * dim
+                and reward.numel() == batch and ended.numel() == batch
+                and reward.dtype in (torch.float32, torch.float64) and ended.dtype == torch.bool
+                and reward.device.type == "cpu" and ended.device.type == "cpu"
+                and not reward.requires_grad):
+            return None
+        c = cells.numpy().reshape(batch, dim)
+        n_cells = _kernels.views(actor.action_coding, "cells")[0]
+        if c.min() < 0 or (c >= n_cells).any():
+            return None
+        r = reward.numpy().reshape(batch).astype(np.float32)
+        if not math.isfinite(r.sum(dtype=np.float64)):
+            return None
+        coding, n_s = actor.state_coding, actor.n_state_features
+        written = written_features(tensordict, keys.state_features, batch, n_s, self)
+        # code s' (and s, unless the policy wrote its features) in one call
+        todo = next_obs if written is not None else np.concatenate([obs, next_obs])
+        todo = np.ascontiguousarray(todo)
+        idx = np.empty((todo.shape[0], n_s), dtype=np.int64)
+        if not _kernels.grid_indices(
+                todo, *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"), idx):
+            return None  # NaN or inf: the torch reading says which
+        coded = torch.from_numpy(idx)
+        state_idx = written if written is not None else coded[:batch]
+        c = np.ascontiguousarray(c)
+        a_idx = written_features(tensordict, keys.action_features, batch,
+                                 actor.n_action_features, self)
+        if a_idx is None:
+            a_idx = torch.empty(batch, actor.n_action_features, dtype=torch.long)
+            _kernels.cell_indices(c, *_kernels.views(actor.action_coding, "lower", "upper"),
+                                  a_idx.numpy())
+        bootstrap = np.float32(1.0) - ended.numpy().reshape(batch).astype(np.float32)
+        return Transition(
+            state_idx=state_idx, action_idx=a_idx,
+            action_cells=torch.from_numpy(c), next_state_idx=coded[-batch:],
+            reward=torch.from_numpy(r), bootstrap=torch.from_numpy(bootstrap),
+        )
+
+
+def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarray | None:
+    """The policy's observation as float32 ``[B, d_s]`` NumPy (a view for one entry), or None
+    where the torch reading must read it (an entry missing, off the CPU, not float32, ...)."""
+    rows = tensordict.batch_size.numel()
+    if rows == 0:
+        return None
+    parts = []
+    for key in actor.in_keys:
+        value = tensordict.get(key, None)
+        if value is None or value.dtype != torch.float32 or value.device.type != "cpu" \
+                or value.requires_grad:
+            return None
+        parts.append(value.numpy().reshape(rows, -1))
+    obs = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+    return obs if obs.shape[1] == actor.state_coding.in_dim else None
+
+
+_INSTANCES: dict[str, TorchBackend] = {"torch": TorchBackend(), "numba": NumbaBackend()}
+
+
+def get_backend(name: str | TorchBackend = "auto") -> TorchBackend:
+    """The backend called ``name`` (``"auto"``: numba where it imports, else torch), or
+    ``name`` itself when it is a backend already.
+
+    Args:
+        name: ``"auto"``, ``"numba"`` or ``"torch"``, or a backend. Defaults to ``"auto"``.
+
+    Returns:
+        The process's shared instance of that backend.
+
+    Raises:
+        ValueError: on an unknown name, or ``"numba"`` without the numba package.
+    """
+    if isinstance(name, TorchBackend):
+        return name
+    if name not in BACKENDS:
+        raise ValueError(f"unknown backend {name!r}; choose one of {BACKENDS}")
+    if name == "numba" and not _kernels.AVAILABLE:
+        raise ValueError("backend='numba' needs the numba package")
+    if name == "auto":
+        name = "numba" if _kernels.AVAILABLE else "torch"
+    return _INSTANCES[name]
