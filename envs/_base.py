@@ -14,7 +14,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from rrcc_torch._checks import as_int, as_real
+from rrcc_torch.checks import as_int, as_real
 
 
 @dataclass

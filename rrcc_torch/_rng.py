@@ -14,7 +14,7 @@ import uuid
 
 import torch
 
-from rrcc_torch._checks import TORCH_MAX_SEED, as_seed
+from rrcc_torch.checks import TORCH_MAX_SEED, as_seed
 
 __all__ = ["OwnGenerator"]
 

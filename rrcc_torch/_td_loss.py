@@ -11,8 +11,8 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
-from rrcc_torch._checks import as_cell_input, as_real
 from rrcc_torch.backend import TorchBackend
+from rrcc_torch.checks import as_cell_input, as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
 STEP_SIZES = ("value", "literal")

@@ -15,7 +15,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from rrcc_torch._checks import (
+from rrcc_torch.backend import TorchBackend, get_backend
+from rrcc_torch.checks import (
     TORCH_MAX_SEED,
     as_cell_input,
     as_flag,
@@ -25,7 +26,6 @@ from rrcc_torch._checks import (
     as_seed,
     per_dim,
 )
-from rrcc_torch.backend import TorchBackend, get_backend
 
 __all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
 

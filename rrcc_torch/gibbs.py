@@ -19,10 +19,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from rrcc_torch._checks import as_int, as_real
-from rrcc_torch._threads import single_thread
 from rrcc_torch.backend import TorchBackend, get_backend
+from rrcc_torch.checks import as_int, as_real
 from rrcc_torch.coding import RectangularCoarseCoding
+from rrcc_torch.threads import single_thread
 
 __all__ = ["GibbsSampler"]
 

@@ -6,8 +6,8 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
-from rrcc_torch._checks import as_real
 from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
+from rrcc_torch.checks import as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
 __all__ = ["NGACLoss"]

@@ -17,15 +17,15 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Bounded, Composite, MultiCategorical, TensorSpec
 
-from rrcc_torch._checks import (
+from rrcc_torch._rng import OwnGenerator
+from rrcc_torch.backend import TorchBackend, get_backend
+from rrcc_torch.checks import (
     as_flag,
     as_float_input,
     as_int,
     as_real,
     as_seed,
 )
-from rrcc_torch._rng import OwnGenerator
-from rrcc_torch.backend import TorchBackend, get_backend
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
 from rrcc_torch.specs import BOOKKEEPING_KEYS, bounds_from_spec, element_values

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from rrcc_torch._checks import as_int
 from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
+from rrcc_torch.checks import as_int
 from rrcc_torch.policy import QBoltzmannPolicy
 
 __all__ = ["QLearningLoss"]

@@ -4,9 +4,9 @@ import pytest
 import torch
 
 from rrcc_torch import RectangularCoarseCoding, _kernels
-from rrcc_torch._threads import single_thread
 from rrcc_torch.backend import get_backend
 from rrcc_torch.gibbs import GibbsSampler
+from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers import train
 
 

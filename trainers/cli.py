@@ -18,7 +18,7 @@ import math
 import sys
 from pathlib import Path
 
-from rrcc_torch._checks import MAX_SEED
+from rrcc_torch.checks import MAX_SEED
 from rrcc_torch.trainers.config import ALGOS, DEFAULTS, HELP, LOGGERS, UPDATES
 from rrcc_torch.trainers.paper.figures import (
     CURVE_FIGURES,

@@ -74,7 +74,7 @@ class TrainConfig:
             ...
             ValueError: window must be an int >= 1, got 2.5
         """
-        from rrcc_torch._checks import as_int, as_real, as_seed
+        from rrcc_torch.checks import as_int, as_real, as_seed
         from rrcc_torch.trainers.tasks import get_task
 
         get_task(self.task)

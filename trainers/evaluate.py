@@ -11,9 +11,9 @@ import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
-from rrcc_torch._checks import as_int, as_seed
-from rrcc_torch._threads import single_thread
+from rrcc_torch.checks import as_int, as_seed
 from rrcc_torch.policy import GibbsBoltzmannPolicy
+from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
 from rrcc_torch.trainers.online import make_agent
 from rrcc_torch.trainers.tasks import TASKS, Task, get_task

@@ -35,8 +35,8 @@ except ImportError:  # not on Windows: no lock against two runs in one folder
     fcntl = None
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
-from rrcc_torch._checks import as_flag, as_int
-from rrcc_torch._threads import single_thread
+from rrcc_torch.checks import as_flag, as_int
+from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.config import (
     ALGOS,

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from rrcc_torch._checks import as_flag, as_int
+from rrcc_torch.checks import as_flag, as_int
 from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.paper.figures import (
     DEFAULT_STEPS,

@@ -22,7 +22,7 @@ class single_thread:  # noqa: N801 - used like a function: ``with single_thread(
 
     Example:
         >>> import torch
-        >>> from rrcc_torch._threads import single_thread
+        >>> from rrcc_torch.threads import single_thread
         >>> before = torch.get_num_threads()
         >>> with single_thread():
         ...     inside = torch.get_num_threads()
