@@ -8,7 +8,8 @@ exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning bas
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import torch
 from tensordict import TensorDictBase
@@ -18,6 +19,9 @@ from torch import nn
 from torchrl.data import Bounded, Composite, MultiCategorical, TensorSpec
 
 from rrcc_torch._rng import OwnGenerator
+
+if TYPE_CHECKING:
+    from torchrl.envs import EnvBase
 from rrcc_torch.backend import TorchBackend, get_backend
 from rrcc_torch.checks import (
     as_flag,
@@ -28,7 +32,13 @@ from rrcc_torch.checks import (
 )
 from rrcc_torch.coding import RectangularCoarseCoding
 from rrcc_torch.gibbs import GibbsSampler
-from rrcc_torch.specs import BOOKKEEPING_KEYS, bounds_from_spec, element_values
+from rrcc_torch.specs import (
+    BOOKKEEPING_KEYS,
+    bounds_from_spec,
+    element_values,
+    estimate_bounds,
+    given_bounds,
+)
 
 __all__ = ["BOOKKEEPING_KEYS", "GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
 
@@ -202,6 +212,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         max_sensitive: int | None = None,
         action_key: NestedKey = "action",
         backend: str | TorchBackend = "auto",
+        observation_bounds: Mapping[NestedKey, tuple[Any, Any]] | None = None,
+        action_bounds: tuple[Any, Any] | None = None,
         **kwargs,
     ) -> GibbsBoltzmannPolicy:
         """Build the policy from an env's specs.
@@ -246,6 +258,14 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``None``: ``min(d, 4)`` for each coding. Defaults to ``None``.
             action_key: the key of the action in a ``Composite`` action spec and in the
                 tensordict (``out_keys[0]``). Defaults to ``"action"``.
+            backend: where the policy runs (see the class). Defaults to ``"auto"``.
+            observation_bounds: ``key -> (low, high)`` for observation entries whose spec
+                gives no finite box (``Unbounded``, as on MuJoCo envs), each bound one number
+                or one per dimension; values outside are clamped to the boundary cells.
+                :meth:`from_env` estimates them from a warm-up. Defaults to ``None``.
+            action_bounds: ``(low, high)`` of the action box for an action spec without a
+                finite one (or to override it), each one number or one per axis. Defaults to
+                ``None``: the spec's.
             **kwargs (Any): further keyword arguments of the constructor (``feature_keys``,
                 ``sampler``, ``warm_start``, ``mode_starts``, ``exact_mode_cells``,
                 ``theta_init``, ``action_dtype``, and a subclass's own, such as
@@ -269,10 +289,19 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if isinstance(action_spec, Composite):
             batch, action_spec = action_spec.shape, action_spec[action_key]
         batch = torch.Size(batch)
-        if not isinstance(action_spec, Bounded):
+        if action_bounds is not None:  # the user's box, whatever the spec says
+            if not action_spec.dtype.is_floating_point:
+                raise ValueError(f"action_spec must hold floating-point target values (the "
+                                 f"policy writes cell centres), got dtype {action_spec.dtype}")
+            low, high = given_bounds("action_bounds", action_bounds, action_spec.shape[-1])
+            action_spec = Bounded(torch.tensor(low), torch.tensor(high),
+                                  shape=action_spec.shape, dtype=action_spec.dtype)
+        if not (isinstance(action_spec, Bounded) and bool(
+                torch.isfinite(action_spec.space.low).all()
+                and torch.isfinite(action_spec.space.high).all())):
             raise ValueError(
-                f"action_spec must be Bounded (a box of target values), got "
-                f"{type(action_spec).__name__}"
+                f"action_spec must be Bounded with finite bounds (a box of target values), got "
+                f"{type(action_spec).__name__}; pass action_bounds=(low, high) to give the box"
             )
         if not action_spec.dtype.is_floating_point:
             raise ValueError(f"action_spec must hold floating-point target values (the policy "
@@ -283,7 +312,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 f"action_spec must hold one vector of target values per element of the batch "
                 f"{tuple(batch)} (shape [*batch, d]), got shape {tuple(shape)}")
         keys, s_low, s_high, s_cells = bounds_from_spec(
-            observation_spec, state_cells or cells, observation_keys
+            observation_spec, state_cells or cells, observation_keys, observation_bounds
         )
         a_low = element_values(action_key, action_spec.space.low, batch, shape[-1]).float()
         a_high = element_values(action_key, action_spec.space.high, batch, shape[-1]).float()
@@ -305,6 +334,52 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             state_coding, action_coding, in_keys=keys, out_keys=(action_key, "action_cells"),
             sweeps=sweeps, seed=sub_seed(2), **kwargs,
         )
+
+    @classmethod
+    def from_env(cls, env: EnvBase, cells: int = 100, seed: int | None = None, *,
+                 warmup_steps: int = 1000, margin: float = 0.1,
+                 observation_bounds: Mapping[NestedKey, tuple[Any, Any]] | None = None,
+                 **kwargs) -> GibbsBoltzmannPolicy:
+        """Build the policy for ``env``, estimating the box of every observation entry its
+        spec leaves unbounded from a warm-up of random steps (none where the spec bounds
+        them all), so that any TorchRL or gymnasium env works with no code of the user's.
+
+        Args:
+            env: a TorchRL env (e.g. ``GymEnv("Swimmer-v5")``); the warm-up steps it.
+            cells: as :meth:`from_specs`. Defaults to ``100``.
+            seed: as :meth:`from_specs`; it also seeds the warm-up's random actions.
+                Defaults to ``None``.
+            warmup_steps: random decision steps of the warm-up (an int >= 1). Defaults to
+                ``1000``.
+            margin: each estimated box is widened by this fraction of its range on each side
+                (see :func:`~rrcc_torch.specs.estimate_bounds`). Defaults to ``0.1``.
+            observation_bounds: bounds given for some entries (they are not estimated).
+                Defaults to ``None``.
+            **kwargs (Any): further keyword arguments of :meth:`from_specs`.
+
+        Returns:
+            The policy, as :meth:`from_specs` builds it from ``env``'s specs and the bounds.
+
+        Raises:
+            ValueError: as :meth:`from_specs` and
+                :func:`~rrcc_torch.specs.estimate_bounds` (a NaN warm-up observation).
+
+        Example:
+            >>> from torchrl.envs import GymEnv
+            >>> from rrcc_torch import GibbsBoltzmannPolicy
+            >>> env = GymEnv("Swimmer-v5")  # unbounded float64 observations
+            >>> policy = GibbsBoltzmannPolicy.from_env(env, cells=10, seed=0,
+            ...                                        warmup_steps=200)
+            >>> policy(env.reset())["action"].shape
+            torch.Size([2])
+            >>> env.close()
+        """
+        given = dict(observation_bounds or {})
+        estimated = estimate_bounds(env, warmup_steps, margin, seed=0 if seed is None else seed,
+                                    keys=kwargs.get("observation_keys"))
+        bounds = {**{k: v for k, v in estimated.items() if k not in given}, **given}
+        return cls.from_specs(env.observation_spec, env.action_spec, cells, seed=seed,
+                              observation_bounds=bounds or None, **kwargs)
 
     def use_backend(self, backend: str | TorchBackend) -> GibbsBoltzmannPolicy:
         """Run the policy, its codings and its sampler on ``backend`` (one shared object).
