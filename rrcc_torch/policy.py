@@ -289,10 +289,12 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if isinstance(action_spec, Composite):
             batch, action_spec = action_spec.shape, action_spec[action_key]
         batch = torch.Size(batch)
+        if not action_spec.dtype.is_floating_point:
+            raise ValueError(f"action_spec must hold floating-point target values (the policy "
+                             f"writes cell centres of a continuous action box), got "
+                             f"{type(action_spec).__name__} of dtype {action_spec.dtype}: "
+                             "discrete actions are not supported")
         if action_bounds is not None:  # the user's box, whatever the spec says
-            if not action_spec.dtype.is_floating_point:
-                raise ValueError(f"action_spec must hold floating-point target values (the "
-                                 f"policy writes cell centres), got dtype {action_spec.dtype}")
             low, high = given_bounds("action_bounds", action_bounds, action_spec.shape[-1])
             action_spec = Bounded(torch.tensor(low), torch.tensor(high),
                                   shape=action_spec.shape, dtype=action_spec.dtype)
@@ -303,9 +305,6 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 f"action_spec must be Bounded with finite bounds (a box of target values), got "
                 f"{type(action_spec).__name__}; pass action_bounds=(low, high) to give the box"
             )
-        if not action_spec.dtype.is_floating_point:
-            raise ValueError(f"action_spec must hold floating-point target values (the policy "
-                             f"writes cell centres), got dtype {action_spec.dtype}")
         shape = action_spec.shape
         if shape[:len(batch)] != batch or len(shape) != len(batch) + 1:
             raise ValueError(

@@ -103,7 +103,7 @@ def test_bad_observations_raise_value_errors():
         policy(obs)
     with pytest.raises(KeyError, match="touch"):
         policy(TensorDict({"joint_angles": torch.zeros(4)}, []))
-    with pytest.raises(ValueError, match="Bounded"):
+    with pytest.raises(ValueError, match="discrete actions are not supported"):
         GibbsBoltzmannPolicy.from_specs(OBS, Binary(n=2), cells=10)
     with pytest.raises(ValueError, match="unknown sampler"):
         GibbsBoltzmannPolicy.from_specs(OBS, ACT, sampler="metropolis")

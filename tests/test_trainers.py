@@ -80,7 +80,7 @@ def test_checkpoints_load_with_weights_only(tmp_path):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["train", "--task", "crawler-9"], "invalid choice: 'crawler-9' (choose from"),
+        (["train", "--task", "crawler-9"], "unknown task 'crawler-9'; choose one of ['arm-4'"),
         (["train", "--algo", "ppo"], "invalid choice: 'ppo' (choose from"),
         (["reproduce", "fig99"], "invalid choice: 'fig99' (choose from"),
         (["train", "--steps", "many"], "invalid int value"),

@@ -75,6 +75,25 @@ def _not_a_folder_problem(path: Path) -> str | None:
     return None
 
 
+def _finite(text: str) -> float:
+    """argparse type: a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return value
+
+
+def _unit_interval(text: str) -> float:
+    """argparse type: a number in [0, 1]."""
+    value = _finite(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
 def _out_dir(text: str) -> Path:
     """argparse type: a folder to write a run into (new, or an existing folder; not a file)."""
     path = Path(text)
@@ -119,13 +138,18 @@ def _parser() -> argparse.ArgumentParser:
                         "--resume, every setting left out takes its default; with --resume, "
                         "the checkpoint's.")
     types = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
-             "window": _positive, "checkpoint_every": _positive}
-    choices = {"task": sorted(TASKS), "algo": list(ALGOS), "update": list(UPDATES)}
+             "window": _positive, "checkpoint_every": _positive, "cells": _positive,
+             "n_state_features": _positive, "n_action_features": _positive,
+             "sweeps": _positive, "warmup_steps": _positive, "gamma": _unit_interval,
+             "alpha": _positive_real, "v_init": _finite, "temperature": _positive_real}
+    choices = {"algo": list(ALGOS), "update": list(UPDATES)}
     for field, default in DEFAULTS.items():  # one option per TrainConfig field
         shown = f"{default:,}" if isinstance(default, int) else default
-        tr.add_argument(f"--{field.replace('_', '-')}", type=types.get(field),
-                        choices=choices.get(field), default=None,
-                        help=f"{HELP[field]} (default: {shown}; with --resume, the run's own)")
+        flags = [f"--{field.replace('_', '-')}", *(["--env"] if field == "task" else [])]
+        said = "" if default is None else f"default: {shown}; "
+        tr.add_argument(*flags, dest=field, type=types.get(field), choices=choices.get(field),
+                        default=None, help=f"{HELP[field]} ({said}with --resume, the run's "
+                                           "own)")
     tr.add_argument("--out", type=_out_dir, default=None,
                     help="the run's folder (default: runs/<task>-<algo>-s<seed>)")
     again = tr.add_mutually_exclusive_group()
@@ -264,6 +288,12 @@ def _train(args: argparse.Namespace) -> None:
                          "pip install tensorboard (or use --logger csv)")
     given = {field: getattr(args, field) for field in DEFAULTS if getattr(args, field) is not None}
     task, algo = given.get("task", DEFAULTS["task"]), given.get("algo", DEFAULTS["algo"])
+    from rrcc_torch.trainers.tasks import get_task
+
+    try:
+        get_task(task)  # a paper task or a gymnasium id, named in the error otherwise
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     seed = given.get("seed", DEFAULTS["seed"])
     out = args.out or Path("runs") / f"{task}-{algo}-s{seed}"
     problem = _not_a_folder_problem(out)  # --out was checked by argparse, the default not yet
@@ -279,9 +309,9 @@ def _train(args: argparse.Namespace) -> None:
                    progress=not args.no_progress, **config)
     label = f"{config['task']} {config['algo']}"
     plot_curve(result.curve, out / "curve.png", title=f"{label} seed {config['seed']}",
-               ylabel=f"average reward ({TASKS[config['task']].unit})")
+               ylabel=f"average reward ({get_task(config['task']).unit})")
     if result.curve:
-        unit = TASKS[config["task"]].unit
+        unit = get_task(config["task"]).unit
         outcome = f"last window average reward {result.curve[-1]['avg_reward']:.4f} {unit}"
     else:  # steps < window: the curve has no point yet
         outcome = f"no window of {config['window']} steps finished (the curve is empty)"

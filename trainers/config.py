@@ -16,8 +16,9 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 UPDATES = ("step", "sgd")
 LOGGERS = ("csv", "tensorboard", "none")
 CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
-RUN_FIELDS = ("seed", "alpha_p", "window", "update")  # a resumed run must keep these (and steps
-# may only grow: a longer run continues where the checkpoint stopped)
+RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features",
+              "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
+              "warmup_steps")  # a resumed run keeps these (steps may only grow)
 
 
 @dataclass
@@ -43,6 +44,19 @@ class TrainConfig:
             ``CHECKPOINT_EVERY``, 10 000; a run also saves one at its last step).
         update: ``"step"``, the in-place update of Fig. 3, or ``"sgd"``, the same update by
             autograd and ``torch.optim.SGD`` (the same numbers, slower).
+        cells: the action grid's cells per axis (and the state coding's for bounded
+            entries), an int >= 1; ``None``: the task's (the paper's 100 or 10; 20 on a
+            gymnasium env).
+        n_state_features: ``T_s``, rectangles of the state coding, an int >= 1.
+        n_action_features: ``T_a``, rectangles of the action coding, an int >= 1.
+        sweeps: Gibbs scans per action, an int >= 1; ``None``: ``5 D`` (Sec. 5.1).
+        gamma: the discount ``γ``, in ``[0, 1]``.
+        alpha: the critic's (and advantage's) step size ``α``, a number > 0.
+        v_init: NGAC's initial state value ``V`` (Q-learning's initial ``Q``), finite.
+        temperature: Q-learning's Boltzmann temperature ``T`` (Eq. 10), a number > 0; NGAC
+            ignores it.
+        warmup_steps: random decision steps that size the box of observation entries the
+            env leaves unbounded (``GibbsBoltzmannPolicy.from_env``), an int >= 1.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -59,6 +73,16 @@ class TrainConfig:
     window: int = 1000  # decision steps per point of the learning curve (Fig. 7-14)
     checkpoint_every: int = CHECKPOINT_EVERY
     update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
+    # the learner's settings (the paper's by default, Sec. 5.1)
+    cells: int | None = None  # action grid cells per axis; None: the task's
+    n_state_features: int = 200
+    n_action_features: int = 200
+    sweeps: int | None = None  # Gibbs scans per action; None: 5 D
+    gamma: float = 0.9
+    alpha: float = 0.2
+    v_init: float = 20.0  # NGAC's initial V (Q-learning's initial Q)
+    temperature: float = 0.4  # Q-learning's Boltzmann temperature (Eq. 10)
+    warmup_steps: int = 1000  # random steps that size unbounded observations (from_env)
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -82,16 +106,25 @@ class TrainConfig:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {ALGOS}")
         if self.update not in UPDATES:
             raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
-        for name in ("steps", "window", "checkpoint_every"):
+        for name in ("steps", "window", "checkpoint_every", "n_state_features",
+                     "n_action_features", "warmup_steps"):
             setattr(self, name, as_int(getattr(self, name), name))
+        for name in ("cells", "sweeps"):
+            if getattr(self, name) is not None:
+                setattr(self, name, as_int(getattr(self, name), name))
         self.seed = as_seed(self.seed, optional=False)
         self.alpha_p = as_real(self.alpha_p, "alpha_p", above=0.0)
+        self.gamma = as_real(self.gamma, "gamma", at_least=0.0, at_most=1.0)
+        self.alpha = as_real(self.alpha, "alpha", above=0.0)
+        self.v_init = as_real(self.v_init, "v_init")
+        self.temperature = as_real(self.temperature, "temperature", above=0.0)
 
 
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 # each field's help for the command line, with its unit (the default is appended there)
 HELP = {
-    "task": "the environment and its grid",
+    "task": "the environment and its grid: a paper task, target-2, or a gymnasium id such as "
+            "Pendulum-v1 (also --env)",
     "algo": "the learner",
     "steps": "decision steps to train; a larger value with --resume extends the run",
     "seed": "seeds the env, the codings and the policy's draws; an int in [0, 2**62]",
@@ -100,4 +133,14 @@ HELP = {
     "checkpoint_every": "decision steps between checkpoints",
     "update": "'step': the in-place update of Fig. 3; 'sgd': autograd + torch.optim.SGD "
               "(the same numbers, slower)",
+    "cells": "action grid cells per axis (and state cells of bounded entries); default "
+             "the task's: 100 or 10 on the paper's tasks, 20 on a gymnasium env",
+    "n_state_features": "rectangles of the state coding (T_s)",
+    "n_action_features": "rectangles of the action coding (T_a)",
+    "sweeps": "Gibbs scans per action; default 5 x the action dimension",
+    "gamma": "the discount γ, in [0, 1]",
+    "alpha": "the critic's step size α (value units per step)",
+    "v_init": "NGAC's initial state value V (Q-learning's initial Q), in reward units",
+    "temperature": "Q-learning's Boltzmann temperature T (Eq. 10)",
+    "warmup_steps": "random decision steps that size observations the env leaves unbounded",
 }

@@ -41,6 +41,7 @@ from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, sav
 from rrcc_torch.trainers.config import (
     ALGOS,
     CHECKPOINT_EVERY,
+    DEFAULTS,
     LOGGERS,
     RUN_FIELDS,
     UPDATES,
@@ -126,14 +127,16 @@ class TrainResult:
     out: Path | None
 
 
-def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
+def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
+               config: TrainConfig | None = None
                ) -> tuple[GibbsBoltzmannPolicy, NGACLoss | QLearningLoss]:
-    """The paper's agent for ``task``: 200 + 200 rectangles, 5 × D sweeps, γ 0.9, α 0.2.
+    """The agent for ``task``: the paper's (200 + 200 rectangles, 5 × D sweeps, γ 0.9, α 0.2,
+    V or Q starting at 20) unless ``config`` sets other learner settings.
 
-    The policy is built from ``env``'s specs on a grid of ``task.cells`` cells per axis
-    (``from_specs``); policy and loss keep their defaults (the paper's: V of NGAC and Q of
-    Q-learning start at 20). This is the agent :func:`train` trains and :func:`load_policy`
-    fills.
+    The policy is built from ``env``'s specs on a grid of ``config.cells`` (default
+    ``task.cells``) cells per axis (``from_specs``); observation entries the spec leaves
+    unbounded get their box from a warm-up of ``config.warmup_steps`` random steps of ``env``
+    (``from_env``). This is the agent :func:`train` trains and :func:`load_policy` fills.
 
     Args:
         task: the task, for its grid (``task.cells``).
@@ -141,6 +144,9 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
         env: an env of the task: its ``observation_spec`` and ``action_spec`` size the codings.
         seed: seeds both codings and the policy's sampler (None or an int in ``[0, 2**62]``;
             None draws them from torch's global generator).
+        config: the run's settings (the learner's: ``cells``, ``n_state_features``,
+            ``n_action_features``, ``sweeps``, ``gamma``, ``alpha``, ``v_init``,
+            ``temperature``, ``warmup_steps``). Defaults to ``None``: the paper's.
 
     Returns:
         ``(policy, loss)``: a ``GibbsBoltzmannPolicy`` and an ``NGACLoss`` for ``"ngac"``, a
@@ -159,15 +165,23 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None
         >>> policy.action_coding.cells.tolist()
         [20, 20]
     """
-    if algo == "ngac":
-        policy = GibbsBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec,
-                                                 cells=task.cells, seed=seed)
-        return policy, NGACLoss(policy)
+    from rrcc_torch.specs import unboxed_keys
+
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
+    c = config or TrainConfig()
+    policy_cls = GibbsBoltzmannPolicy if algo == "ngac" else QBoltzmannPolicy
+    kwargs = {"cells": c.cells or task.cells, "n_state_features": c.n_state_features,
+              "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed}
     if algo == "qlearning":
-        policy = QBoltzmannPolicy.from_specs(env.observation_spec, env.action_spec,
-                                             cells=task.cells, seed=seed)
-        return policy, QLearningLoss(policy)
-    raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
+        kwargs.update(temperature=c.temperature, q_init=c.v_init)
+    if unboxed_keys(env.observation_spec):
+        policy = policy_cls.from_env(env, warmup_steps=c.warmup_steps, **kwargs)
+    else:
+        policy = policy_cls.from_specs(env.observation_spec, env.action_spec, **kwargs)
+    if algo == "ngac":
+        return policy, NGACLoss(policy, gamma=c.gamma, alpha=c.alpha, v_init=c.v_init)
+    return policy, QLearningLoss(policy, gamma=c.gamma, alpha=c.alpha)
 
 
 def _check_logger(logger: Logger | str | None, out: str | Path | None) -> None:
@@ -396,6 +410,7 @@ def train(
     config: TrainConfig | None = None,
     out: str | Path | None = None,
     *,
+    env: str | None = None,
     resume: bool = False,
     force: bool = False,
     logger: Logger | str | None = None,
@@ -416,6 +431,10 @@ def train(
     Args:
         config: the run's settings (:class:`TrainConfig`; its defaults where None). It is
             not modified: the run uses a checked copy with ``overrides`` applied.
+        env: a gymnasium id (e.g. ``"Pendulum-v1"``, ``"Swimmer-v5"``) to train on instead
+            of ``task``: the same as ``task=env`` (see :func:`~rrcc_torch.trainers.get_task`).
+            Observation entries the env leaves unbounded get their box from a warm-up of
+            ``warmup_steps`` random steps. Defaults to ``None``.
         out: a folder (created if missing) that receives ``checkpoint.pt`` (every
             ``checkpoint_every`` steps and at the end) and ``curve.csv`` (one row per whole
             window: none if ``steps < window``); None writes nothing. A folder that already
@@ -466,6 +485,15 @@ def train(
         >>> [row["step"] for row in result.curve]
         [100.0, 200.0]
     """
+    if env is not None:
+        if not isinstance(env, str):
+            raise ValueError(f"env must be a gymnasium id such as 'Pendulum-v1', got "
+                             f"{type(env).__name__} (an env object trains in your own loop: "
+                             "GibbsBoltzmannPolicy.from_env(env) and NGACLoss)")
+        if overrides.get("task", env) != env:
+            raise ValueError(f"give task or env, not both (task {overrides['task']!r}, env "
+                             f"{env!r})")
+        overrides["task"] = env
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
     resume, progress = as_flag(resume, "resume"), as_flag(progress, "progress")
@@ -507,8 +535,9 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
     checkpoint past ``config.steps``."""
     state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
     saved = state["config"]
-    changed = [f"{key} {saved.get(key)!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
-               if saved.get(key) != getattr(config, key)]
+    known = {key: saved.get(key, DEFAULTS[key]) for key in RUN_FIELDS}  # older: defaults
+    changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
+               if known[key] != getattr(config, key)]
     if changed:
         raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)}); "
                           "resume with the same ones or train into another --out")
@@ -530,7 +559,7 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
 
     torch.manual_seed(config.seed)
     env = task.env(config.seed)
-    policy, loss = make_agent(task, config.algo, env, config.seed)
+    policy, loss = make_agent(task, config.algo, env, config.seed, config)
     optimizer = None
     if config.update == "sgd":
         optimizer = (loss.make_optimizer(config.alpha_p) if config.algo == "ngac"

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the CLI's help reads the task names without importing torchrl
     from torchrl.envs import EnvBase
 
-__all__ = ["TASKS", "Task", "get_task"]
+__all__ = ["GYM_CELLS", "TASKS", "Task", "get_task", "gym_task"]
 
 
 @dataclass(frozen=True)
@@ -110,11 +110,66 @@ rewards in cm per decision step); ``arm-4`` and ``arm-8``, the redundant arm wit
 ``rrcc_torch.toy.TargetEnv`` (no physics: a few hundred steps train in about a second)."""
 
 
-def get_task(name: str) -> Task:
-    """The task called ``name``.
+GYM_CELLS = 20  # action (and bounded state) cells per axis on a gymnasium env's task
+
+
+def _gym_ids() -> set[str]:
+    import gymnasium
+
+    from rrcc_torch.envs import register_gym_envs
+
+    register_gym_envs()
+    return set(gymnasium.envs.registry)
+
+
+def gym_task(env_id: str) -> Task:
+    """A task for the gymnasium env ``env_id``, through TorchRL's ``GymEnv``.
+
+    Its env is ``HeldResetEnv(GymEnv(env_id))`` seeded with the run's seed, so that a run
+    resumes exactly where the env is deterministic given its seed; the grid has
+    :data:`GYM_CELLS` cells per axis; ``rrcc render`` does not draw it.
 
     Args:
-        name: a key of :data:`TASKS`, e.g. ``"crawler-2"`` or ``"arm-8"``.
+        env_id: a registered gymnasium id, e.g. ``"Pendulum-v1"``.
+
+    Returns:
+        The task, named ``env_id``.
+
+    Raises:
+        ValueError: if gymnasium has no env ``env_id``.
+
+    Example:
+        >>> from rrcc_torch.trainers.tasks import gym_task
+        >>> task = gym_task("Pendulum-v1")
+        >>> env = task.env(seed=0)
+        >>> env.action_spec.shape, task.cells
+        (torch.Size([1]), 20)
+        >>> env.close()
+    """
+    if env_id not in _gym_ids():
+        raise ValueError(f"unknown task or gymnasium id {env_id!r}; choose one of "
+                         f"{sorted(TASKS)} or a registered gymnasium id such as 'Pendulum-v1'")
+
+    def make(seed: int | None) -> EnvBase:
+        from torchrl.envs import GymEnv
+
+        from rrcc_torch.trainers.resumable import HeldResetEnv
+
+        env = HeldResetEnv(GymEnv(env_id))
+        if seed is not None:
+            env.set_seed(seed)
+        return env
+
+    return Task(env_id, make, GYM_CELLS, renders=False)
+
+
+def get_task(name: str) -> Task:
+    """The task called ``name``: one of :data:`TASKS`, or a gymnasium env by its id
+    (:func:`gym_task`).
+
+    Args:
+        name: a key of :data:`TASKS`, e.g. ``"crawler-2"`` or ``"arm-8"``, or a registered
+            gymnasium id ``"Name-vN"``, e.g. ``"Pendulum-v1"``.
 
     Returns:
         The :class:`Task`.
@@ -130,8 +185,11 @@ def get_task(name: str) -> Task:
         >>> get_task("arm-5")
         Traceback (most recent call last):
         ...
-        ValueError: unknown task 'arm-5'; choose one of [...]
+        ValueError: unknown task 'arm-5'; choose one of [...] or a gymnasium id such as ...
     """
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}")
-    return TASKS[name]
+    if name in TASKS:
+        return TASKS[name]
+    if isinstance(name, str) and "-v" in name:
+        return gym_task(name)  # a gymnasium id ("Name-vN")
+    raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)} or a gymnasium id "
+                     "such as 'Pendulum-v1'")

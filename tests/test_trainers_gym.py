@@ -1,0 +1,71 @@
+"""train() and the CLI on gymnasium envs (classic control and MuJoCo): curves, checkpoints,
+exact resume, the learner's settings, and bad input named."""
+
+import pytest
+import torch
+
+from rrcc_torch.trainers import ResumeError, load_checkpoint, load_policy, train
+from rrcc_torch.trainers.cli import main as cli_main
+
+
+def _same_run(a, b):
+    assert [r["avg_reward"] for r in a.curve] == [r["avg_reward"] for r in b.curve]
+    assert torch.equal(a.policy.theta, b.policy.theta)
+    assert torch.equal(a.loss.critic_weights, b.loss.critic_weights)
+
+
+@pytest.mark.parametrize("env_id, extra", [
+    ("Pendulum-v1", {}),
+    ("Swimmer-v5", {"warmup_steps": 100, "cells": 5}),  # MuJoCo: unbounded float64 obs
+])
+def test_a_gymnasium_run_writes_its_files_and_resumes_exactly(env_id, extra, tmp_path):
+    run = {"env": env_id, "steps": 300, "window": 100, "checkpoint_every": 100, "seed": 1,
+           **extra}
+    straight = train(**run)
+    out = tmp_path / "run"
+    train(**run, out=out, stop_after=150)  # as a kill between checkpoints would leave it
+    resumed = train(**run, out=out, resume=True)
+    _same_run(straight, resumed)
+    assert {"checkpoint.pt", "curve.csv"} <= {p.name for p in out.iterdir()}
+    config = load_checkpoint(out / "checkpoint.pt")["config"]
+    assert config["task"] == env_id and config.get("cells") == extra.get("cells")
+    policy, task = load_policy(out / "checkpoint.pt")  # what rrcc eval loads
+    assert task.name == env_id and torch.equal(policy.theta, resumed.policy.theta)
+
+
+def test_mountain_car_and_the_learners_settings_are_saved_and_kept_on_resume(tmp_path):
+    out = tmp_path / "car"
+    settings = {"gamma": 0.99, "alpha": 0.1, "v_init": 0.0, "n_state_features": 50,
+                "n_action_features": 20, "sweeps": 3}
+    train(env="MountainCarContinuous-v0", steps=200, window=100, out=out, **settings)
+    saved = load_checkpoint(out / "checkpoint.pt")["config"]
+    assert {k: saved[k] for k in settings} == settings
+    with pytest.raises(ResumeError, match=r"gamma 0.99 -> 0.9"):
+        train(env="MountainCarContinuous-v0", steps=300, window=100, out=out, resume=True,
+              **{**settings, "gamma": 0.9})
+
+
+def test_cli_trains_and_evaluates_a_gymnasium_env(tmp_path, capsys):
+    out = tmp_path / "pendulum"
+    cli_main(["train", "--env", "Pendulum-v1", "--steps", "200", "--window", "100", "--out",
+              str(out), "--no-progress"])
+    cli_main(["eval", str(out / "checkpoint.pt"), "--steps", "50"])
+    said = capsys.readouterr().out
+    assert "Pendulum-v1 ngac: 200 steps" in said
+    assert "Pendulum-v1: average reward over 50 steps, in reward per decision step" in said
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"env": "NoSuchEnv-v0"}, "unknown task or gymnasium id 'NoSuchEnv-v0'"),
+    ({"env": "CartPole-v1"}, "discrete actions are not supported"),
+    ({"env": "Pendulum-v1", "task": "crawler-1"}, "give task or env, not both"),
+    ({"env": object()}, "env must be a gymnasium id"),
+    ({"env": "Pendulum-v1", "gamma": 1.5}, "gamma must be a finite number >= 0 and <= 1"),
+    ({"env": "Pendulum-v1", "cells": 0}, "cells must be an int >= 1, got 0"),
+])
+def test_bad_gymnasium_runs_are_refused_naming_the_problem(kwargs, message, tmp_path):
+    out = tmp_path / "bad"
+    with pytest.raises(ValueError) as info:
+        train(steps=100, window=50, out=out, **kwargs)
+    assert message in str(info.value)
+    assert not out.exists() or not any(p.name != ".lock" for p in out.rglob("*"))
