@@ -212,3 +212,10 @@ def test_the_report_keeps_a_figure_whose_runs_are_of_another_length(results, tmp
     assert _hashes(*figure) == before
     assert lines == [f"fig13: kept {results / 'fig13'}.csv, .json and .png as they were: no "
                      f"finished run of 5,000 steps in {results / 'fig13' / 'runs'}"]
+
+
+def test_force_with_an_env_that_cannot_be_built_keeps_the_old_run(run):
+    before = _hashes(run)
+    with pytest.raises(ValueError, match="discrete actions are not supported"):
+        train(env="CartPole-v1", steps=100, window=50, out=run, force=True)
+    assert _hashes(run) == before

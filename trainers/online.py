@@ -521,12 +521,7 @@ def train(
             _check_folder(out_dir, resume, force, locked=True)  # again, now no one else writes
             if resume:  # read again: the checkpoint the run continues is the one now there
                 state = _resume_state(out_dir / "checkpoint.pt", config)
-            if force:
-                for name in _run_files(out_dir):
-                    path = out_dir / name
-                    shutil.rmtree(path) if path.is_dir() else path.unlink()
-        return _train(config, out_dir, state, make_logger(logger, out_dir), progress,
-                      on_window, stop_after)
+        return _train(config, out_dir, state, force, logger, progress, on_window, stop_after)
 
 
 def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
@@ -548,18 +543,34 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
 
 
 def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None,
-           logger: Logger | None, progress: bool,
+           force: bool, logger: Logger | str | None, progress: bool,
            on_window: Callable[[dict[str, float]], None] | None,
            stop_after: int | None) -> TrainResult:
     """:func:`train` past its checks, with the run folder locked (``state``: the checkpoint
-    to resume from, or None)."""
+    to resume from, or None). The env is closed however the run ends."""
     task = get_task(config.task)
-    ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
-    curve_path = out_dir / "curve.csv" if out_dir else None
-
     torch.manual_seed(config.seed)
     env = task.env(config.seed)
-    policy, loss = make_agent(task, config.algo, env, config.seed, config)
+    try:
+        policy, loss = make_agent(task, config.algo, env, config.seed, config)
+        if force and out_dir is not None:  # the new run can start: only now the old one goes
+            for name in _run_files(out_dir):
+                path = out_dir / name
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
+        return _run(config, out_dir, state, env, task, policy, loss,
+                    make_logger(logger, out_dir), progress, on_window, stop_after)
+    finally:
+        env.close(raise_if_closed=False)
+
+
+def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None,
+         env: EnvBase, task: Task, policy: GibbsBoltzmannPolicy,
+         loss: NGACLoss | QLearningLoss, logger: Logger | None, progress: bool,
+         on_window: Callable[[dict[str, float]], None] | None,
+         stop_after: int | None) -> TrainResult:
+    """The online loop of :func:`train` on a built env and agent."""
+    ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
+    curve_path = out_dir / "curve.csv" if out_dir else None
     optimizer = None
     if config.update == "sgd":
         optimizer = (loss.make_optimizer(config.alpha_p) if config.algo == "ngac"
@@ -619,43 +630,46 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
         first = True
-        for batch in collector:
-            stats = _update(loss, optimizer, batch, config)
-            actions[step] = batch["action_cells"].reshape(-1)
-            step += 1
-            sums["reward"] += float(batch["next", "reward"].sum())
-            sums["td_error"] += float(stats["td_error"])
-            if step % config.window == 0:
-                row = {"step": float(step), "avg_reward": sums["reward"] / config.window,
-                       "td_error": sums["td_error"] / config.window,
-                       "seconds": time.perf_counter() - start}
-                curve.append(row)
-                sums.update(reward=0.0, td_error=0.0)
-                if logger is not None:
-                    for key in ("avg_reward", "td_error"):
-                        logger.log_scalar(key, row[key], step=step)
-                if on_window is not None:
-                    on_window(row)
+        try:
+            for batch in collector:
+                stats = _update(loss, optimizer, batch, config)
+                actions[step] = batch["action_cells"].reshape(-1)
+                step += 1
+                sums["reward"] += float(batch["next", "reward"].sum())
+                sums["td_error"] += float(stats["td_error"])
+                if step % config.window == 0:
+                    row = {"step": float(step), "avg_reward": sums["reward"] / config.window,
+                           "td_error": sums["td_error"] / config.window,
+                           "seconds": time.perf_counter() - start}
+                    curve.append(row)
+                    sums.update(reward=0.0, td_error=0.0)
+                    if logger is not None:
+                        for key in ("avg_reward", "td_error"):
+                            logger.log_scalar(key, row[key], step=step)
+                    if on_window is not None:
+                        on_window(row)
+                    if bar is not None:
+                        bar.set_postfix(avg_reward=f"{row['avg_reward']:.3f}")
                 if bar is not None:
-                    bar.set_postfix(avg_reward=f"{row['avg_reward']:.3f}")
+                    if first:  # the kernels are compiled: the rate (and ETA) starts from here
+                        bar.reset()
+                        bar.n = bar.last_print_n = step
+                        bar.set_description_str(name)
+                    else:
+                        bar.update(1)
+                first = False
+                if step % config.checkpoint_every == 0 or step == config.steps:
+                    elapsed = time.perf_counter() - start
+                    checkpoint()
+        finally:  # an error or Ctrl-C in the loop still stops the collector and the bar
+            collector.shutdown()
             if bar is not None:
-                if first:  # the kernels are compiled: the rate (and ETA) starts from here
-                    bar.reset()
-                    bar.n = bar.last_print_n = step
-                    bar.set_description_str(name)
-                else:
-                    bar.update(1)
-            first = False
-            if step % config.checkpoint_every == 0 or step == config.steps:
-                elapsed = time.perf_counter() - start
-                checkpoint()
-        collector.shutdown()
+                bar.close()
     if bar is not None:
         bar.close()
     elapsed = time.perf_counter() - start
     if step % config.checkpoint_every != 0 and step != config.steps:
         checkpoint()  # interrupted on purpose (stop_after): save where we are
-    env.close()
     return TrainResult(config, curve, policy, loss, elapsed, out_dir)
 
 

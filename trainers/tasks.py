@@ -114,7 +114,10 @@ GYM_CELLS = 20  # action (and bounded state) cells per axis on a gymnasium env's
 
 
 def _gym_ids() -> set[str]:
-    import gymnasium
+    try:
+        import gymnasium
+    except ImportError:  # pragma: no cover - gymnasium is a dependency
+        return set()
 
     from rrcc_torch.envs import register_gym_envs
 

@@ -111,17 +111,19 @@ def _state(job: Job) -> tuple[str, str]:
     ckpt = job.work_dir / "checkpoint.pt"
     if ckpt.is_file():
         from rrcc_torch.trainers.checkpoint import load_checkpoint
+        from rrcc_torch.trainers.config import DEFAULTS, RUN_FIELDS
 
-        config = load_checkpoint(ckpt)["config"]
+        saved = load_checkpoint(ckpt)
+        config = saved["config"]
         algo, alpha_p = LABELS[job.label]
-        wanted = {"task": FIGURES[job.figure], "algo": algo, "alpha_p": alpha_p,
-                  "seed": job.seed, "window": WINDOW}
-        other = [f"{k} {config.get(k)!r}" for k, v in wanted.items() if config.get(k) != v]
+        wanted = {**{k: DEFAULTS[k] for k in RUN_FIELDS}, "task": FIGURES[job.figure],
+                  "algo": algo, "alpha_p": alpha_p, "seed": job.seed, "window": WINDOW}
+        other = [f"{k} {config.get(k, DEFAULTS.get(k))!r}" for k, v in wanted.items()
+                 if config.get(k, DEFAULTS.get(k)) != v]
         if other:
             return "conflict", f"{ckpt} is a checkpoint of another run ({', '.join(other)})"
-        at = int(load_checkpoint(ckpt)["step"])
-        if at > job.steps:
-            return "conflict", f"{ckpt} is already at step {at:,}"
+        if int(saved["step"]) > job.steps:
+            return "conflict", f"{ckpt} is already at step {int(saved['step']):,}"
     return "todo", ""
 
 
@@ -319,9 +321,12 @@ def _kept_because(figure: str, results: Path, runs: dict[str, list], steps: int 
         before = json.loads(path.read_text()).get("labels", {})
     except (json.JSONDecodeError, AttributeError):
         return None  # not a summary of ours: rewrite it
+    if not isinstance(before, dict):
+        return None  # not a summary of ours: rewrite it
     fewer = [f"{label} {len(runs.get(label, []))} of {entry.get('runs')}"
-             for label, entry in before.items()
-             if entry.get("steps") == steps and len(runs.get(label, [])) < entry.get("runs", 0)]
+             for label, entry in before.items() if isinstance(entry, dict)
+             and entry.get("steps") == steps and isinstance(entry.get("runs"), int)
+             and len(runs.get(label, [])) < entry["runs"]]
     if fewer:
         return f"{path} summarises more runs of {length} than are left ({', '.join(fewer)})"
     return None
