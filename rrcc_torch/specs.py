@@ -265,8 +265,8 @@ def estimate_bounds(env: Any, steps: int = 1000, margin: float = 0.1, seed: int 
     The env runs ``steps`` decision steps under a uniform random policy (resetting when an
     episode ends); each unboxed entry's box is the range of what it showed, widened by
     ``margin`` times that range on each side (a dimension that never moved gets
-    ``± margin · max(1, |value|)``, or ``± 1`` with ``margin=0``). Observations the learner later meets outside this box are
-    clamped to its boundary cells. The random draws come from their own stream (``seed``);
+    ``± margin · max(1, |value|)``, or ``± 1`` with ``margin=0``). Observations the learner
+    later meets outside this box are clamped to its boundary cells. The random draws come from their own stream (``seed``);
     torch's global generator is left as it was. The env is left where the warm-up ended.
 
     Args:
