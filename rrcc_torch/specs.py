@@ -266,8 +266,9 @@ def estimate_bounds(env: Any, steps: int = 1000, margin: float = 0.1, seed: int 
     episode ends); each unboxed entry's box is the range of what it showed, widened by
     ``margin`` times that range on each side (a dimension that never moved gets
     ``± margin · max(1, |value|)``, or ``± 1`` with ``margin=0``). Observations the learner
-    later meets outside this box are clamped to its boundary cells. The random draws come from their own stream (``seed``);
-    torch's global generator is left as it was. The env is left where the warm-up ended.
+    later meets outside this box are clamped to its boundary cells. The random draws come
+    from their own stream (``seed``); torch's global generator is left as it was. The env is
+    left where the warm-up ended.
 
     Args:
         env: a TorchRL env (``EnvBase``).
