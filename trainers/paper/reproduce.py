@@ -20,6 +20,7 @@ import shutil
 import statistics
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -270,17 +271,20 @@ def _run_jobs(todo: list[Job], workers: int, log: Callable[[str], None],
             return
         ctx = mp.get_context("spawn")
         reports = ctx.Queue()
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(reports,)) as pool:
-            pending = {pool.apply_async(_run, (job,)): job for job in todo}
+        # a worker that dies (killed, out of memory) breaks the pool: the sweep stops with
+        # BrokenProcessPool instead of waiting for its run forever; rerun it to continue
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(reports,)) as pool:
+            pending = {pool.submit(_run, job): job for job in todo}
             while pending:
                 try:
                     name, step = reports.get(timeout=0.5)
                     advance(name, step)
                 except queue.Empty:
                     pass
-                for result in [r for r in pending if r.ready()]:
-                    job = pending.pop(result)
-                    result.get()  # a run's error stops the sweep, with its traceback
+                for future in [f for f in pending if f.done()]:
+                    job = pending.pop(future)
+                    future.result()  # a run's error stops the sweep, with its traceback
                     finish(job)
     finally:
         bar.close()
