@@ -69,3 +69,22 @@ def test_bad_gymnasium_runs_are_refused_naming_the_problem(kwargs, message, tmp_
         train(steps=100, window=50, out=out, **kwargs)
     assert message in str(info.value)
     assert not out.exists() or not any(p.name != ".lock" for p in out.rglob("*"))
+
+
+def test_an_env_object_or_a_factory_trains_resumes_exactly_and_stays_open(tmp_path):
+    from torchrl.envs import GymEnv
+
+    def pendulum(seed):
+        return GymEnv("Pendulum-v1")
+
+    run = {"steps": 200, "window": 100, "checkpoint_every": 100, "seed": 2}
+    straight = train(env=pendulum, **run)
+    out = tmp_path / "factory"
+    train(env=pendulum, out=out, stop_after=150, **run)
+    _same_run(straight, train(env=pendulum, out=out, resume=True, **run))
+    assert load_checkpoint(out / "checkpoint.pt")["config"]["task"] == "env:pendulum"
+    mine = GymEnv("Pendulum-v1")
+    again = train(env=mine, **run)
+    assert [r["avg_reward"] for r in again.curve] == [r["avg_reward"] for r in straight.curve]
+    assert not mine.is_closed  # the caller's env is left open
+    mine.close()

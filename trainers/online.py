@@ -410,7 +410,7 @@ def train(
     config: TrainConfig | None = None,
     out: str | Path | None = None,
     *,
-    env: str | None = None,
+    env: str | EnvBase | Callable[[int | None], EnvBase] | None = None,
     resume: bool = False,
     force: bool = False,
     logger: Logger | str | None = None,
@@ -431,8 +431,11 @@ def train(
     Args:
         config: the run's settings (:class:`TrainConfig`; its defaults where None). It is
             not modified: the run uses a checked copy with ``overrides`` applied.
-        env: a gymnasium id (e.g. ``"Pendulum-v1"``, ``"Swimmer-v5"``) to train on instead
-            of ``task``: the same as ``task=env`` (see :func:`~rrcc_torch.trainers.get_task`).
+        env: what to train on instead of ``task``: a gymnasium id (e.g. ``"Pendulum-v1"``,
+            ``"Swimmer-v5"``; the same as ``task=env``), a TorchRL env, or a callable
+            ``seed -> env``. An env or callable is registered as the task ``"env:<its name>"``
+            (:func:`~rrcc_torch.trainers.tasks.register_task`), which its checkpoints name:
+            resuming or evaluating one in a new process needs the same registration.
             Observation entries the env leaves unbounded get their box from a warm-up of
             ``warmup_steps`` random steps. Defaults to ``None``.
         out: a folder (created if missing) that receives ``checkpoint.pt`` (every
@@ -486,14 +489,11 @@ def train(
         [100.0, 200.0]
     """
     if env is not None:
-        if not isinstance(env, str):
-            raise ValueError(f"env must be a gymnasium id such as 'Pendulum-v1', got "
-                             f"{type(env).__name__} (an env object trains in your own loop: "
-                             "GibbsBoltzmannPolicy.from_env(env) and NGACLoss)")
-        if overrides.get("task", env) != env:
+        name = _env_task(env)
+        if overrides.get("task", name) != name:
             raise ValueError(f"give task or env, not both (task {overrides['task']!r}, env "
-                             f"{env!r})")
-        overrides["task"] = env
+                             f"{name!r})")
+        overrides["task"] = name
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
     resume, progress = as_flag(resume, "resume"), as_flag(progress, "progress")
@@ -522,6 +522,26 @@ def train(
             if resume:  # read again: the checkpoint the run continues is the one now there
                 state = _resume_state(out_dir / "checkpoint.pt", config)
         return _train(config, out_dir, state, force, logger, progress, on_window, stop_after)
+
+
+def _env_task(env: Any) -> str:
+    """The task name of :func:`train`'s ``env``: a gymnasium id as it is; an env object or a
+    callable ``seed -> env`` registered as the task ``"env:<its name>"``."""
+    from rrcc_torch.trainers.tasks import GYM_CELLS, Task, register_task
+
+    if isinstance(env, str):
+        return env
+    if isinstance(env, EnvBase):  # the caller's: trained on, never closed here
+        from rrcc_torch.trainers.resumable import HeldResetEnv
+
+        name, make = f"env:{type(env).__name__}", (lambda seed: HeldResetEnv(env, owns=False))
+    elif callable(env):
+        name, make = f"env:{getattr(env, '__name__', type(env).__name__)}", env
+    else:
+        raise ValueError(f"env must be a gymnasium id, a TorchRL env or a callable seed -> env, "
+                         f"got {type(env).__name__}")
+    register_task(Task(name, make, GYM_CELLS, renders=False))
+    return name
 
 
 def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:

@@ -27,6 +27,8 @@ class HeldResetEnv(EnvBase):
 
     Args:
         env: a TorchRL env (e.g. ``GymEnv("Pendulum-v1")``).
+        owns: close ``env`` when the wrapper closes (``False`` for an env the caller keeps).
+            Defaults to ``True``.
 
     Example:
         >>> import torch
@@ -42,9 +44,10 @@ class HeldResetEnv(EnvBase):
         >>> env.close()
     """
 
-    def __init__(self, env: EnvBase):
+    def __init__(self, env: EnvBase, owns: bool = True):
         super().__init__(device=env.device, batch_size=env.batch_size)
         self.env = env
+        self.owns = owns
         self.observation_spec = env.observation_spec.clone()
         self.action_spec = env.action_spec.clone()
         self.reward_spec = env.reward_spec.clone()
@@ -74,10 +77,11 @@ class HeldResetEnv(EnvBase):
         return self.env.set_seed(seed)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
-        """Close the wrapped env.
+        """Close the wrapper, and the wrapped env if the wrapper owns it.
 
         Args:
             raise_if_closed: as TorchRL's ``EnvBase.close``. Defaults to ``True``.
         """
-        self.env.close(raise_if_closed=raise_if_closed)
+        if self.owns:
+            self.env.close(raise_if_closed=raise_if_closed)
         super().close(raise_if_closed=raise_if_closed)

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the CLI's help reads the task names without importing torchrl
     from torchrl.envs import EnvBase
 
-__all__ = ["GYM_CELLS", "TASKS", "Task", "get_task", "gym_task"]
+__all__ = ["GYM_CELLS", "TASKS", "Task", "get_task", "gym_task", "register_task"]
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,9 @@ TASKS: dict[str, Task] = {
 """The tasks by name: ``crawler-1`` to ``crawler-4``, the crawler with 1 to 4 legs (Sec. 5.1,
 rewards in cm per decision step); ``arm-4`` and ``arm-8``, the redundant arm with 4 and 8 links
 (Sec. 5.2, rewards count goals reached); ``target-2``, the 2-D toy task
-``rrcc_torch.toy.TargetEnv`` (no physics: a few hundred steps train in about a second)."""
+``rrcc_torch.toy.TargetEnv`` (no physics: a few hundred steps train in about a second);
+and any registered with :func:`register_task`."""
+_BUILT_IN = frozenset(TASKS)
 
 
 GYM_CELLS = 20  # action (and bounded state) cells per axis on a gymnasium env's task
@@ -164,6 +166,48 @@ def gym_task(env_id: str) -> Task:
         return env
 
     return Task(env_id, make, GYM_CELLS, renders=False)
+
+
+def register_task(task: Task) -> Task:
+    """Add ``task`` to :data:`TASKS` (in this process), so that :func:`train`, checkpoints,
+    resume and evaluation find it by name, as gymnasium's ``register`` does for env ids.
+
+    Its ``make_env(seed)`` should return a TorchRL env seeded with ``seed``; an env without
+    ``hold_next_reset`` is wrapped in :class:`~rrcc_torch.trainers.resumable.HeldResetEnv`
+    so that its runs resume exactly where it is deterministic given its seed.
+
+    Args:
+        task: the task; its name must not be one of the paper's tasks.
+
+    Returns:
+        The task as registered.
+
+    Raises:
+        ValueError: if the name is one of the built-in tasks.
+
+    Example:
+        >>> from torchrl.envs import GymEnv
+        >>> from rrcc_torch.trainers.tasks import Task, get_task, register_task
+        >>> _ = register_task(Task("my-pendulum", lambda seed: GymEnv("Pendulum-v1"), 10,
+        ...                        renders=False))
+        >>> get_task("my-pendulum").cells
+        10
+    """
+    if task.name in _BUILT_IN:
+        raise ValueError(f"{task.name!r} is a built-in task; register yours under another name")
+
+    def make(seed: int | None) -> EnvBase:
+        from rrcc_torch.trainers.resumable import HeldResetEnv
+
+        env = task.make_env(seed)
+        if not hasattr(env, "hold_next_reset"):
+            env = HeldResetEnv(env)
+        if seed is not None:
+            env.set_seed(seed)
+        return env
+
+    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit)
+    return TASKS[task.name]
 
 
 def get_task(name: str) -> Task:
