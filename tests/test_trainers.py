@@ -353,9 +353,9 @@ def test_cli_render_of_a_task_without_a_renderer_is_a_usage_error(tmp_path, caps
 
 
 def test_every_task_says_truly_whether_its_env_renders():
-    from rrcc_torch.trainers import TASKS
+    from rrcc_torch.trainers.tasks import BUILT_IN, TASKS
 
-    for task in TASKS.values():
+    for task in (TASKS[name] for name in sorted(BUILT_IN)):
         env = task.env(0)
         try:
             assert callable(getattr(env, "render", None)) == task.renders, task.name

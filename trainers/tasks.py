@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the CLI's help reads the task names without importing torchrl
     from torchrl.envs import EnvBase
 
-__all__ = ["GYM_CELLS", "TASKS", "Task", "get_task", "gym_task", "register_task"]
+__all__ = ["BUILT_IN", "GYM_CELLS", "TASKS", "Task", "get_task", "gym_task", "register_task"]
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,8 @@ rewards in cm per decision step); ``arm-4`` and ``arm-8``, the redundant arm wit
 (Sec. 5.2, rewards count goals reached); ``target-2``, the 2-D toy task
 ``rrcc_torch.toy.TargetEnv`` (no physics: a few hundred steps train in about a second);
 and any registered with :func:`register_task`."""
-_BUILT_IN = frozenset(TASKS)
+BUILT_IN = frozenset(TASKS)
+"""The names of the built-in tasks (those :func:`register_task` cannot replace)."""
 
 
 GYM_CELLS = 20  # action (and bounded state) cells per axis on a gymnasium env's task
@@ -192,8 +193,10 @@ def register_task(task: Task) -> Task:
         ...                        renders=False))
         >>> get_task("my-pendulum").cells
         10
+        >>> from rrcc_torch.trainers.tasks import TASKS
+        >>> del TASKS["my-pendulum"]  # registrations last for the process
     """
-    if task.name in _BUILT_IN:
+    if task.name in BUILT_IN:
         raise ValueError(f"{task.name!r} is a built-in task; register yours under another name")
 
     def make(seed: int | None) -> EnvBase:
@@ -236,6 +239,10 @@ def get_task(name: str) -> Task:
     """
     if name in TASKS:
         return TASKS[name]
+    if isinstance(name, str) and name.startswith("env:"):
+        raise ValueError(f"task {name!r} is an env that train(env=...) registered in another "
+                         "process: register it again in this one (train(env=...) or "
+                         "register_task(Task(...))) before resuming or loading its run")
     if isinstance(name, str) and "-v" in name:
         return gym_task(name)  # a gymnasium id ("Name-vN")
     raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)} or a gymnasium id "
