@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from rrcc_torch.checks import MAX_SEED
@@ -56,15 +57,26 @@ def _seed(text: str) -> int:
     return _int_between(text, 0, MAX_SEED, "an int in [0, 2**62]")
 
 
-def _positive_real(text: str) -> float:
-    """argparse type: a finite number > 0."""
+def _real(text: str, ok: Callable[[float], bool], span: str) -> float:
+    """An argparse float that is finite and ``ok`` (``span``: the range as the message states
+    it)."""
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"must be {span}, got {text}")
     return value
+
+
+def _positive_real(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    return _real(text, lambda value: value > 0, "a finite number > 0")
+
+
+def _finite(text: str) -> float:
+    """argparse type: a finite number."""
+    return _real(text, lambda value: True, "a finite number")
 
 
 def _not_a_folder_problem(path: Path) -> str | None:
@@ -73,17 +85,6 @@ def _not_a_folder_problem(path: Path) -> str | None:
         if part.exists() and not part.is_dir():
             return f"{part} is a file, not a folder"
     return None
-
-
-def _finite(text: str) -> float:
-    """argparse type: a finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return value
 
 
 def _unit_interval(text: str) -> float:
