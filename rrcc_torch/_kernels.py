@@ -357,23 +357,34 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
 def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temperature,
         min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
         a_low, a_high, out_cells, out_action, out_state):  # pragma: no cover - compiled
-    """One Gibbs action per row of observations ``x [B, d_s]`` in one call, each step the very
-    kernel the step-by-step path calls: the state features (``grid_indices``), the folded Eq. 8
-    weights (``energy_weights``), the inverse temperature (1 for NGAC; with ``u_width [B·S, D]``
+    """One Gibbs action per row of observations ``x [B, d_s]`` in one call: the state features
+    (``grid_indices``) written to ``out_state [B, T_s]``, then :func:`act_coded`. False on a
+    NaN or infinite observation."""
+    if not grid_indices(x, s_low, s_scale, s_cells, s_lower, s_upper, out_state):
+        return False
+    return act_coded(out_state, theta, norm, u_width, temperature, min_width, u_start,
+                     a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
+                     a_low, a_high, out_cells, out_action)
+
+
+@_jit
+def act_coded(state_idx, theta, norm, u_width, temperature, min_width, u_start, a_cells,
+              a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low, a_high,
+              out_cells, out_action):  # pragma: no cover - compiled
+    """One Gibbs action per row of coded states ``state_idx [B, T_s]`` (in ``[0, 2T_s)``), each
+    step the very kernel the step-by-step path calls: the folded Eq. 8 weights
+    (``energy_weights``), the inverse temperature (1 for NGAC; with ``u_width [B·S, D]``
     uniforms, Q-learning's Eq. 10 ``1 / (T · max(width, min_width))`` over ``S`` uniform cells,
     ``spread``), the start cells from ``u_start`` (``uniform_cells``), the scans (``scan``) and
-    the cells' centres (``cell_centres``). Writes ``out_cells [B, D]``, ``out_action [B, D]``
-    and the active state features ``out_state [B, T_s]``; False on a NaN or infinite
-    observation."""
+    the cells' centres (``cell_centres``). Writes ``out_cells [B, D]`` and ``out_action
+    [B, D]``; False (nothing written) when a state feature lies outside ``theta``."""
     batch, dim = out_cells.shape
     n_a = a_lower.shape[0]
     real = theta.dtype.type
-    state_idx = out_state
-    if not grid_indices(x, s_low, s_scale, s_cells, s_lower, s_upper, state_idx):
-        return False
     v = np.empty((batch, n_a), dtype=theta.dtype)
     c0 = np.empty(batch, dtype=theta.dtype)
-    energy_weights(state_idx, theta, n_a, norm, v, c0)  # indices < 2 T_s by construction
+    if not energy_weights(state_idx, theta, n_a, norm, v, c0):
+        return False
     scale = np.ones(batch, dtype=theta.dtype)
     if u_width.shape[0] > 0:
         width_cells = np.empty(u_width.shape, dtype=np.int64)
@@ -445,3 +456,15 @@ def ngac_step(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, the
         pair_step[b] = advantage_rate * (diag[b, 0] - diag[b, 1]) / batch
     pair_add(state_idx, action_idx, pair_step, w)  # step 4
     add_scaled(theta, w, alpha_p)  # step 5: θ ← θ + α_p w, with the updated w
+
+
+@_jit
+def ngac_steps(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, theta, gamma,
+               critic_rate, advantage_rate, alpha_p, diag):  # pragma: no cover - compiled
+    """:func:`ngac_step` on each of ``B`` transitions in turn, in batch order: transition ``b``
+    sees the weights that transitions ``0 .. b-1`` updated (``B`` online learners sharing
+    weights). One row is exactly :func:`ngac_step` on a batch of one."""
+    for b in range(state_idx.shape[0]):
+        ngac_step(state_idx[b:b + 1], action_idx[b:b + 1], next_idx[b:b + 1], reward[b:b + 1],
+                  bootstrap[b:b + 1], critic, w, theta, gamma, critic_rate, advantage_rate,
+                  alpha_p, diag[b:b + 1])

@@ -28,6 +28,10 @@ class Transition(NamedTuple):
     reward: torch.Tensor  # [B]
     bootstrap: torch.Tensor  # [B] float: 0 where the episode terminated, else 1
 
+    def row(self, b: int) -> Transition:
+        """Transition ``b`` alone, as a batch of one (views, no copies)."""
+        return Transition(*(t[b:b + 1] for t in self))
+
     def outer_update(self, target: torch.Tensor, coef: torch.Tensor,
                      backend: TorchBackend | None = None) -> torch.Tensor:
         """``target + Σ_b coef_b F(s_b) G(a_b)ᵀ`` (each active pair of transition ``b`` moves by

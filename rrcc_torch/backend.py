@@ -172,10 +172,12 @@ class TorchBackend:
         """Whether :meth:`act` can act for ``policy`` in one call (asked before any draw)."""
         return False
 
-    def act(self, policy: GibbsBoltzmannPolicy, obs: torch.Tensor, draws: dict[str, Any]
+    def act(self, policy: GibbsBoltzmannPolicy, obs: torch.Tensor | None, draws: dict[str, Any],
+            state_idx: torch.Tensor | None = None
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """A whole Gibbs action for checked observations ``[B, d_s]`` and the policy's draws,
-        in one call: cells and actions ``[B, D]`` and state features ``[B, T_s]``."""
+        """A whole Gibbs action for checked observations ``[B, d_s]`` (or, given
+        ``state_idx [B, T_s]``, for those coded states) and the policy's draws, in one call:
+        cells and actions ``[B, D]`` and state features ``[B, T_s]``."""
         raise NotImplementedError(f"the {self.name} backend acts step by step")
 
     # ------------------------------------------------------------------ losses (Fig. 3)
@@ -188,11 +190,12 @@ class TorchBackend:
         return target.addmm_((f * coef[:, None]).T, g)
 
     def ngac_step(self, loss: Any, tr: Transition, critic_step: float, advantage_step: float,
-                  alpha_p: float) -> torch.Tensor | None:
+                  alpha_p: float, sequential: bool = False) -> torch.Tensor | None:
         """Fig. 3 steps 2-5 in one call (each active critic weight moves by ``critic_step · δ``,
-        each active advantage pair by ``advantage_step · (δ - Â)``, ``θ`` by ``α_p w``),
-        returning ``(δ, Â, V(s))`` per transition ``[B, 3]`` float64, or None: the loss then
-        steps in torch ops."""
+        each active advantage pair by ``advantage_step · (δ - Â)``, ``θ`` by ``α_p w``), on
+        the batch mean or (``sequential``) on each transition in turn, returning ``(δ, Â,
+        V(s))`` per transition ``[B, 3]`` float64, or None: the loss then steps in torch
+        ops."""
         return None
 
     def in_range(self, idx: torch.Tensor, size: int) -> bool:
@@ -355,24 +358,29 @@ class NumbaBackend(TorchBackend):
     def fuses(self, policy):
         return self._compiles(policy)
 
-    def act(self, policy, obs, draws):
+    def act(self, policy, obs, draws, state_idx=None):
         policy.check_theta()
         coding, gibbs = policy.state_coding, policy.gibbs
-        batch, dim = obs.shape[0], policy.action_dim
+        batch, dim = draws["u_start"].shape
         cells = torch.empty(batch, dim, dtype=torch.long)
-        state_idx = torch.empty(batch, policy.n_state_features, dtype=torch.long)
         action = torch.empty(batch, dim, dtype=torch.promote_types(
             policy.action_coding.low.dtype, torch.float32))
         (theta,) = _kernels.views(policy, "theta")
         lower, upper, inside, sensitive, n_cells = self._tables(gibbs)
+        tail = (theta, float(policy.n_state_features * policy.n_action_features),
+                draws["u_width"].numpy(), draws["temperature"], draws["min_width"],
+                draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
+                draws["noise"].numpy(), policy.sweeps,
+                *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(),
+                action.numpy())
+        if state_idx is not None:
+            if not _kernels.act_coded(state_idx.numpy(), *tail):
+                raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
+            return cells, action, state_idx
+        state_idx = torch.empty(batch, policy.n_state_features, dtype=torch.long)
         ok = _kernels.act(
             obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
-            theta, float(policy.n_state_features * policy.n_action_features),
-            draws["u_width"].numpy(), draws["temperature"], draws["min_width"],
-            draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
-            draws["noise"].numpy(), policy.sweeps,
-            *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(), action.numpy(),
-            state_idx.numpy())
+            *tail, state_idx.numpy())
         if not ok:  # not reached: the policy checked the observation
             raise ValueError("observation contains NaN or inf")
         return cells, action, state_idx
@@ -385,14 +393,14 @@ class NumbaBackend(TorchBackend):
                           coef.to(target.dtype).contiguous().numpy(), target.detach().numpy())
         return target
 
-    def ngac_step(self, loss, tr, critic_step, advantage_step, alpha_p):
+    def ngac_step(self, loss, tr, critic_step, advantage_step, alpha_p, sequential=False):
         params = (loss.critic_weights, loss.advantage_weights, loss.actor_network.theta)
         if not (self._compiles(loss.actor_network) and all(
                 p.is_contiguous() and self._serves(p) for p in params)):
             return None
         loss.actor_network.check_theta()
         diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)  # δ, Â, V(s) each
-        _kernels.ngac_step(
+        (_kernels.ngac_steps if sequential else _kernels.ngac_step)(
             tr.state_idx.numpy(), tr.action_idx.numpy(), tr.next_state_idx.numpy(),
             tr.reward.numpy(), tr.bootstrap.numpy(),
             *_kernels.views(loss, "critic_weights", "advantage_weights"),

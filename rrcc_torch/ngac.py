@@ -247,18 +247,63 @@ class NGACLoss(LinearTDLoss):
                 is not a finite number >= 0, or on a bad batch (as :meth:`forward`).
             KeyError: if an entry the loss reads is missing.
         """
-        alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
-        tr = self.transition(tensordict)
-        batch, n_s = tr.state_idx.shape
-        n_a = tr.action_idx.shape[-1]
+        diag = self.update(self.transition(tensordict), alpha_p)
+        td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
+        return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
+                          batch_size=[])
+
+    @torch.no_grad()
+    def update(self, tr: Transition, alpha_p: float = 0.001, sequential: bool = False
+               ) -> torch.Tensor:
+        """Fig. 3 steps 2-5 in place on transitions read by :meth:`transition`.
+
+        Args:
+            tr: ``B`` transitions, as :meth:`transition` returns them.
+            alpha_p: ``α_p``, the actor's step size (a number >= 0). Defaults to ``0.001``.
+            sequential: update on each transition in turn, in batch order (transition ``b``
+                sees the weights that ``0 .. b-1`` left: ``B`` online learners sharing the
+                weights), instead of once on the batch mean. Defaults to ``False``.
+
+        Returns:
+            ``(δ, Â, V(s))`` per transition, ``[B, 3]`` (float64 on the compiled path, else the
+                weights' dtype), each from the weights its update saw.
+
+        Raises:
+            ValueError: if the TD error is NaN or inf (the weights diverged), or if ``alpha_p``
+                is not a finite number >= 0.
+
+        Example:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl.data import Bounded
+            >>> from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss
+            >>> policy = GibbsBoltzmannPolicy.from_specs(
+            ...     Bounded(0.0, 1.0, shape=(3,)), Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+            ...     seed=0)
+            >>> loss = NGACLoss(policy)
+            >>> td = policy(TensorDict({"observation": torch.rand(4, 3)}, [4]))
+            >>> td["next"] = TensorDict({"observation": torch.rand(4, 3),
+            ...     "reward": torch.ones(4, 1), "terminated": torch.zeros(4, 1, dtype=torch.bool)},
+            ...     [4])
+            >>> loss.update(loss.transition(td), sequential=True).shape
+            torch.Size([4, 3])
+        """
+        alpha_p = float(as_real(alpha_p, "alpha_p", at_least=0.0))
+        n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
         diag = self.actor_network.backend.ngac_step(  # δ, Â, V(s) per transition, or None
             self, tr, self.alpha * self._critic_scale / n_s,
-            self.alpha * self._advantage_scale / (n_s * n_a), float(alpha_p))
+            self.alpha * self._advantage_scale / (n_s * n_a), alpha_p, sequential)
         if diag is not None:
             check_finite_update(float(diag[:, 0].sum()))
-            td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
-            return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
-                              batch_size=[])
+            return diag
+        if sequential and tr.state_idx.shape[0] > 1:
+            return torch.cat([self._torch_update(tr.row(b), alpha_p)
+                              for b in range(tr.state_idx.shape[0])])
+        return self._torch_update(tr, alpha_p)
+
+    def _torch_update(self, tr: Transition, alpha_p: float) -> torch.Tensor:
+        """:meth:`update` on the batch mean in torch ops; ``(δ, Â, V(s))`` per transition."""
+        batch, n_s = tr.state_idx.shape
         value, target, adv = self._terms(tr)
         td_error = target - value
         check_finite_update(float(td_error.sum()))
@@ -267,8 +312,5 @@ class NGACLoss(LinearTDLoss):
             (tr.state_idx.flatten(),), critic_step.repeat_interleave(n_s), accumulate=True
         )
         self._advantage_step(tr, td_error, adv, inplace=True)
-        self.actor_network.theta.add_(self.advantage_weights, alpha=float(alpha_p))
-        return TensorDict(
-            {"td_error": td_error.mean(), "advantage": adv.mean(), "state_value": value.mean()},
-            batch_size=[],
-        )
+        self.actor_network.theta.add_(self.advantage_weights, alpha=alpha_p)
+        return torch.stack([td_error, adv, value], dim=-1)

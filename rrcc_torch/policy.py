@@ -609,26 +609,79 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         here (inverse temperature 1)."""
         return torch.empty(0, self.action_dim), 1.0, 0.0
 
-    def _act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _act(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cells and actions ``[B, D]`` and the active state features ``[B, T_s]`` for flat
-        observations ``[B, d_s]`` in one compiled call; the same random draws, in the same
-        order, and the same numbers as ``select_cells``."""
-        coding, gibbs = self.state_coding, self.gibbs
-        # checked before any draw, as the step-by-step path rejects it before sampling; a
-        # finite float64 beyond float32's range is clamped (as the coding clamps it), not inf
-        if obs.dtype == torch.float64:
-            big = torch.finfo(torch.float32).max
-            obs = torch.where(torch.isfinite(obs), obs.clamp(-big, big), obs)
-        obs = as_float_input(obs.to(torch.float32), coding.in_dim).contiguous()
-        batch, dim = obs.shape[0], self.action_dim
+        observations ``[B, d_s]`` (or the coded states ``state_idx``) in one compiled call;
+        the same random draws, in the same order, and the same numbers as ``select_cells``."""
+        if state_idx is None:
+            # checked before any draw, as the step-by-step path rejects it before sampling; a
+            # finite float64 beyond float32's range is clamped (as the coding clamps it), not inf
+            if obs.dtype == torch.float64:
+                big = torch.finfo(torch.float32).max
+                obs = torch.where(torch.isfinite(obs), obs.clamp(-big, big), obs)
+            obs = as_float_input(obs.to(torch.float32), self.state_coding.in_dim).contiguous()
+            batch = obs.shape[0]
+        else:
+            batch = state_idx.shape[0]
+        dim = self.action_dim
         u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
         u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
-        noise = gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
+        noise = self.gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
         cells, action, state_idx = self.backend.act(self, obs, {
             "u_width": u_width, "temperature": temperature, "min_width": min_width,
-            "u_start": u_start, "noise": noise})
+            "u_start": u_start, "noise": noise}, state_idx)
         self._last_cells = cells
         return cells, action, state_idx
+
+    def choose(self, obs: torch.Tensor | None = None, state_idx: torch.Tensor | None = None,
+               greedy: bool = False
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` on flat tensors, without a tensordict: what a training loop calls.
+
+        Args:
+            obs: flat observations ``[B, d_s]`` (the ``in_keys`` concatenated), or None when
+                ``state_idx`` is given.
+            state_idx: the states already coded, ``[B, T_s]`` long in ``[0, 2T_s)`` (as the
+                state coding writes them), or None to code ``obs``. Defaults to ``None``.
+            greedy: return the maximiser of Θ instead of a sample. Defaults to ``False``.
+
+        Returns:
+            ``(cells, action, state_idx, action_idx)``: the chosen cells ``[B, D]`` long,
+                their centres ``[B, D]`` (the action coding's dtype, float32 at least), the
+                active state features ``[B, T_s]`` and action features ``[B, T_a]``, long.
+
+        Raises:
+            ValueError: if ``obs`` has the wrong number of values or holds NaN or inf, or if
+                neither ``obs`` nor ``state_idx`` is given.
+
+        Example:
+            >>> import torch
+            >>> from torchrl.data import Bounded
+            >>> from rrcc_torch import GibbsBoltzmannPolicy
+            >>> policy = GibbsBoltzmannPolicy.from_specs(
+            ...     Bounded(0.0, 1.0, shape=(3,)), Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+            ...     seed=0)
+            >>> cells, action, s_idx, a_idx = policy.choose(torch.rand(5, 3))
+            >>> cells.shape, s_idx.shape, a_idx.shape
+            (torch.Size([5, 2]), torch.Size([5, 200]), torch.Size([5, 200]))
+        """
+        if obs is None and state_idx is None:
+            raise ValueError("choose needs the observations (obs) or the coded states "
+                             "(state_idx)")
+        self.follow_global_rng_away_from_home()
+        return self._choose(obs, state_idx, greedy)
+
+    def _choose(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None, greedy: bool
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        if self._fused(greedy):
+            cells, action, state_idx = self._act(obs, state_idx)
+        else:
+            if state_idx is None:
+                state_idx = self.state_coding(obs)
+            cells = self.select_cells(state_idx, greedy=greedy)
+            action = self.action_coding.cell_centres(cells, check=False)
+        return cells, action, state_idx, self.action_coding.indices_from_cells(cells, check=False)
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -676,18 +729,13 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             self._last_cells, self._last_shape = None, batch_shape
         mode = interaction_type()
         greedy = mode is not None and mode != InteractionType.RANDOM
-        if self._fused(greedy):
-            cells, action, state_idx = self._act(obs.reshape(-1, obs.shape[-1]))
-        else:
-            state_idx = self.state_coding(obs.reshape(-1, obs.shape[-1]))
-            cells = self.select_cells(state_idx, greedy=greedy)
-            action = self.action_coding.cell_centres(cells, check=False)
+        cells, action, state_idx, action_idx = self._choose(obs.reshape(-1, obs.shape[-1]),
+                                                            None, greedy)
         if self.action_dtype is not None and action.dtype != self.action_dtype:
             action = action.to(self.action_dtype)
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, dim))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, dim))
         # the features the losses read instead of coding the state and action again
-        action_idx = self.action_coding.indices_from_cells(cells, check=False)
         tensordict.set(self.feature_keys[0], state_idx.reshape(*batch_shape, -1))
         tensordict.set(self.feature_keys[1], action_idx.reshape(*batch_shape, -1))
         return tensordict

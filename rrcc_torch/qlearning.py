@@ -183,11 +183,49 @@ class QLearningLoss(LinearTDLoss):
                 batch (as :meth:`forward`).
             KeyError: if an entry the loss reads is missing.
         """
-        tr = self.transition(tensordict)
+        diag = self.update(self.transition(tensordict))
+        td_error, q = diag.mean(0).unbind()
+        return TensorDict({"td_error": td_error, "q_value": q}, batch_size=[])
+
+    @torch.no_grad()
+    def update(self, tr: Transition, sequential: bool = False) -> torch.Tensor:
+        """The Q-learning update in place on transitions read by :meth:`transition`.
+
+        Args:
+            tr: ``B`` transitions, as :meth:`transition` returns them.
+            sequential: update on each transition in turn, in batch order (transition ``b``
+                sees the weights that ``0 .. b-1`` left, and draws its ascent's starts after
+                theirs), instead of once on the batch mean. Defaults to ``False``.
+
+        Returns:
+            ``(y - Q(s, a), Q(s, a))`` per transition, ``[B, 2]`` in the weights' dtype, each
+                from the weights its update saw.
+
+        Raises:
+            ValueError: if the TD error is NaN or inf (the weights diverged).
+
+        Example:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl.data import Bounded
+            >>> from rrcc_torch import QBoltzmannPolicy, QLearningLoss
+            >>> policy = QBoltzmannPolicy.from_specs(
+            ...     Bounded(0.0, 1.0, shape=(3,)), Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+            ...     seed=0)
+            >>> loss = QLearningLoss(policy)
+            >>> td = policy(TensorDict({"observation": torch.rand(4, 3)}, [4]))
+            >>> td["next"] = TensorDict({"observation": torch.rand(4, 3),
+            ...     "reward": torch.ones(4, 1), "terminated": torch.zeros(4, 1, dtype=torch.bool)},
+            ...     [4])
+            >>> loss.update(loss.transition(td), sequential=True).shape
+            torch.Size([4, 2])
+        """
+        if sequential and tr.state_idx.shape[0] > 1:
+            return torch.cat([self.update(tr.row(b)) for b in range(tr.state_idx.shape[0])])
         q, target = self._terms(tr)
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]
         check_finite_update(float((target - q).sum()))
         per_pair = self.alpha * self._scale / (n_s * n_a) * (target - q) / batch
         tr.outer_update(self.actor_network.theta, per_pair, backend=self.actor_network.backend)
-        return TensorDict({"td_error": (target - q).mean(), "q_value": q.mean()}, batch_size=[])
+        return torch.stack([target - q, q], dim=-1)

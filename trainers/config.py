@@ -18,7 +18,7 @@ LOGGERS = ("csv", "tensorboard", "none")
 CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
 RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features",
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
-              "warmup_steps")  # a resumed run keeps these (steps may only grow)
+              "warmup_steps", "num_envs")  # a resumed run keeps these (steps may only grow)
 
 
 @dataclass
@@ -57,6 +57,10 @@ class TrainConfig:
             ignores it.
         warmup_steps: random decision steps that size the box of observation entries the
             env leaves unbounded (``GibbsBoltzmannPolicy.from_env``), an int >= 1.
+        num_envs: envs stepped together, an int >= 1: each loop step takes one decision
+            step in each and updates on their transitions one after another (the paper's
+            setting is 1). ``steps``, ``window`` and ``checkpoint_every`` count transitions
+            over all envs, so they must be multiples of it.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -83,6 +87,7 @@ class TrainConfig:
     v_init: float = 20.0  # NGAC's initial V (Q-learning's initial Q)
     temperature: float = 0.4  # Q-learning's Boltzmann temperature (Eq. 10)
     warmup_steps: int = 1000  # random steps that size unbounded observations (from_env)
+    num_envs: int = 1  # envs stepped together; their transitions update in turn
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -107,8 +112,12 @@ class TrainConfig:
         if self.update not in UPDATES:
             raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
         for name in ("steps", "window", "checkpoint_every", "n_state_features",
-                     "n_action_features", "warmup_steps"):
+                     "n_action_features", "warmup_steps", "num_envs"):
             setattr(self, name, as_int(getattr(self, name), name))
+        for name in ("steps", "window", "checkpoint_every"):
+            if getattr(self, name) % self.num_envs:
+                raise ValueError(f"{name} must be a multiple of num_envs={self.num_envs} (it "
+                                 f"counts transitions over all envs), got {getattr(self, name)}")
         for name in ("cells", "sweeps"):
             if getattr(self, name) is not None:
                 setattr(self, name, as_int(getattr(self, name), name))
@@ -143,4 +152,6 @@ HELP = {
     "v_init": "NGAC's initial state value V (Q-learning's initial Q), in reward units",
     "temperature": "Q-learning's Boltzmann temperature T (Eq. 10)",
     "warmup_steps": "random decision steps that size observations the env leaves unbounded",
+    "num_envs": "envs stepped together, their transitions learned from in turn (steps, "
+                "window and checkpoint_every count transitions over all envs)",
 }

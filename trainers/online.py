@@ -1,12 +1,13 @@
-"""Online training: one update per decision step (the paper's setting), on a TorchRL collector.
+"""Online training: one update per transition (the paper's setting), on the env itself.
 
-Read top to bottom: build the env and the agent, restore a checkpoint if asked, then loop over
-the collector's one-frame batches, update, log window averages, checkpoint.
+Read top to bottom: build the env and the agent, restore a checkpoint if asked, then step the
+env through :class:`~rrcc_torch.trainers.loop.OnlineLoop` (step, update, act), log window
+averages, checkpoint.
 
 Resuming is exact: a checkpoint holds the agent, the optimiser, the RNG states and the action
 cells taken so far. The env is rebuilt from its seed and the actions are replayed into it
 (PyBullet cannot restore contact caches from a file, so replay is the only exact way back to the
-same physical state), then the collector starts from that state.
+same physical state), and the loop goes on from that state.
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
@@ -47,11 +47,12 @@ from rrcc_torch.trainers.config import (
     UPDATES,
     TrainConfig,
 )
+from rrcc_torch.trainers.loop import OnlineLoop
 from rrcc_torch.trainers.tasks import Task, get_task
 
 __all__ = ["ALGOS", "CHECKPOINT_EVERY", "LOGGERS", "UPDATES", "ResumeError", "RunFolderError",
            "TrainConfig", "TrainResult", "has_tensorboard", "make_agent", "make_logger",
-           "online_collector", "train"]
+           "train"]
 
 
 
@@ -216,28 +217,6 @@ def has_tensorboard() -> bool:
     except ImportError:
         return False
     return True
-
-
-def online_collector(env: EnvBase, policy: Any, total_frames: int = -1) -> Collector:
-    """TorchRL's ``Collector`` yielding one transition per iteration, as online training needs.
-
-    It skips what one-frame batches do not use: trajectory ids (``track_traj_ids=False``) and a
-    fresh copy of every batch (``return_same_td=True``: read a batch before the next one comes).
-    """
-    return Collector(env, policy, frames_per_batch=1, total_frames=total_frames,
-                     auto_register_policy_transforms=False, track_traj_ids=False,
-                     return_same_td=True)
-
-
-def _replay(env: EnvBase, policy: GibbsBoltzmannPolicy, cells: torch.Tensor) -> None:
-    """Drive a fresh env through the logged actions, as the collector did, and hold it there."""
-    if not hasattr(env, "hold_next_reset"):
-        raise ValueError(f"{type(env).__name__} cannot be resumed: it has no hold_next_reset()")
-    td = env.reset()
-    for row in cells.long():
-        td.set("action", policy.action_coding.cell_centres(row, check=False))
-        _, td = env.step_and_maybe_reset(td)
-    env.hold_next_reset()  # the collector's first reset returns this state
 
 
 _RESUME = ("seconds", "rng", "actions")  # what a resume needs beyond what load_checkpoint checks
@@ -421,7 +400,7 @@ def train(
 ) -> TrainResult:
     """Train online for ``config.steps`` decision steps; keyword overrides patch the config.
 
-    One update per decision step (the paper's setting), on a TorchRL collector; every
+    One update per transition (the paper's setting), stepping the env directly; every
     ``config.window`` steps the window's averages become a row of the curve. A resumed run
     continues exactly where its checkpoint stopped: the env is rebuilt from its seed and the
     logged actions are replayed into it. The run uses one intra-op thread (its tensors are
@@ -570,7 +549,7 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
     to resume from, or None). The env is closed however the run ends."""
     task = get_task(config.task)
     torch.manual_seed(config.seed)
-    env = task.env(config.seed)
+    env = task.envs(config.seed, config.num_envs)
     try:
         policy, loss = make_agent(task, config.algo, env, config.seed, config)
         if force and out_dir is not None:  # the new run can start: only now the old one goes
@@ -634,8 +613,6 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
     remaining = config.steps - step
     if stop_after is not None:
         remaining = min(remaining, stop_after)
-    if replay is not None and remaining > 0:  # back to the checkpoint's physical state
-        _replay(env, policy, replay)
     bar = None
     name = f"{config.task} {config.algo}"
     if progress and remaining > 0:
@@ -645,18 +622,19 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
                    unit="step")
     start = time.perf_counter() - elapsed
     if remaining > 0:
-        collector = online_collector(env, policy, remaining)
-        if rng_states is not None:  # after the collector's set-up, which runs the policy once
+        loop = OnlineLoop(env, policy, loss, config.alpha_p, optimizer)
+        loop.start(replay)  # a resume replays the actions back to the checkpoint's state
+        if rng_states is not None:
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
-        first = True
+        first, n = True, config.num_envs
         try:
-            for batch in collector:
-                stats = _update(loss, optimizer, batch, config)
-                actions[step] = batch["action_cells"].reshape(-1)
-                step += 1
-                sums["reward"] += float(batch["next", "reward"].sum())
-                sums["td_error"] += float(stats["td_error"])
+            for _ in range(remaining // n):
+                reward, td_error, cells = loop.step()
+                actions[step:step + n] = cells
+                step += n
+                sums["reward"] += reward
+                sums["td_error"] += td_error
                 if step % config.window == 0:
                     row = {"step": float(step), "avg_reward": sums["reward"] / config.window,
                            "td_error": sums["td_error"] / config.window,
@@ -676,13 +654,12 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
                         bar.n = bar.last_print_n = step
                         bar.set_description_str(name)
                     else:
-                        bar.update(1)
+                        bar.update(n)
                 first = False
                 if step % config.checkpoint_every == 0 or step == config.steps:
                     elapsed = time.perf_counter() - start
                     checkpoint()
-        finally:  # an error or Ctrl-C in the loop still stops the collector and the bar
-            collector.shutdown()
+        finally:  # an error or Ctrl-C in the loop still closes the bar
             if bar is not None:
                 bar.close()
     if bar is not None:

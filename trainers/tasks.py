@@ -46,6 +46,7 @@ class Task:
     cells: int  # regular partition of each action (and continuous state) axis
     renders: bool = True  # its env has render() (an RGB frame), as `rrcc render` needs
     unit: str = "reward per decision step"  # what one step's reward measures (rrcc eval)
+    make_envs: Callable[[int | None, int], EnvBase] | None = None  # (seed, n) -> batched env
 
     def env(self, seed: int | None = None) -> EnvBase:
         """A fresh env of the task (``make_env(seed)``); close it when done.
@@ -68,6 +69,38 @@ class Task:
         """
         return self.make_env(seed)
 
+    def envs(self, seed: int | None, num_envs: int) -> EnvBase:
+        """``num_envs`` envs of the task stepped as one, env ``i`` seeded ``seed + i``.
+
+        One env is :meth:`env` itself (batch size ``[]``). More are the task's own batched
+        env where it has one (``make_envs``: the arms' ``ArmBatchEnv``, gymnasium's
+        synchronous vector env), else a TorchRL ``SerialEnv`` of :meth:`env`'s.
+
+        Args:
+            seed: None or an int >= 0.
+            num_envs: an int >= 1.
+
+        Returns:
+            The env, batch size ``[]`` for one env, else ``[num_envs]``.
+
+        Example:
+            >>> from rrcc_torch.trainers import get_task
+            >>> env = get_task("target-2").envs(seed=0, num_envs=3)
+            >>> env.batch_size
+            torch.Size([3])
+            >>> env.close()
+        """
+        if num_envs == 1:
+            return self.env(seed)
+        if self.make_envs is not None:
+            return self.make_envs(seed, num_envs)
+        from functools import partial
+
+        from torchrl.envs import SerialEnv
+
+        return SerialEnv(num_envs, [partial(self.make_env, None if seed is None else seed + i)
+                                    for i in range(num_envs)])
+
 
 def _crawler(legs: int) -> Callable[[int | None], EnvBase]:
     def make(seed: int | None) -> EnvBase:
@@ -87,6 +120,15 @@ def _arm(links: int) -> Callable[[int | None], EnvBase]:
     return make
 
 
+def _arms(links: int) -> Callable[[int | None, int], EnvBase]:
+    def make(seed: int | None, num_envs: int) -> EnvBase:
+        from rrcc_torch.envs import ArmBatchEnv
+
+        return ArmBatchEnv(links=links, num_envs=num_envs, seed=seed)
+
+    return make
+
+
 def _target(seed: int | None) -> EnvBase:
     from rrcc_torch.toy import TargetEnv
 
@@ -99,8 +141,8 @@ TASKS: dict[str, Task] = {
     "crawler-2": Task("crawler-2", _crawler(2), 100, unit=CRAWL),
     "crawler-3": Task("crawler-3", _crawler(3), 100, unit=CRAWL),
     "crawler-4": Task("crawler-4", _crawler(4), 10, unit=CRAWL),
-    "arm-4": Task("arm-4", _arm(4), 100, unit=REACH),
-    "arm-8": Task("arm-8", _arm(8), 10, unit=REACH),
+    "arm-4": Task("arm-4", _arm(4), 100, unit=REACH, make_envs=_arms(4)),
+    "arm-8": Task("arm-8", _arm(8), 10, unit=REACH, make_envs=_arms(8)),
     "target-2": Task("target-2", _target, 20, renders=False,
                      unit="reward (1 at the target) per decision step"),
 }
@@ -131,9 +173,11 @@ def _gym_ids() -> set[str]:
 def gym_task(env_id: str) -> Task:
     """A task for the gymnasium env ``env_id``, through TorchRL's ``GymEnv``.
 
-    Its env is ``HeldResetEnv(GymEnv(env_id))`` seeded with the run's seed, so that a run
-    resumes exactly where the env is deterministic given its seed; the grid has
-    :data:`GYM_CELLS` cells per axis; ``rrcc render`` does not draw it.
+    Its env is ``GymEnv(env_id)`` seeded with the run's seed (so that a run resumes exactly
+    where the env is deterministic given its seed), and ``num_envs`` of them are gymnasium's
+    synchronous vector env (``gymnasium.make_vec``, same-step autoreset) in TorchRL's
+    ``GymWrapper``, env ``i`` seeded ``seed + i``; the grid has :data:`GYM_CELLS` cells per
+    axis; ``rrcc render`` does not draw it.
 
     Args:
         env_id: a registered gymnasium id, e.g. ``"Pendulum-v1"``.
@@ -159,23 +203,32 @@ def gym_task(env_id: str) -> Task:
     def make(seed: int | None) -> EnvBase:
         from torchrl.envs import GymEnv
 
-        from rrcc_torch.trainers.resumable import HeldResetEnv
-
-        env = HeldResetEnv(GymEnv(env_id))
+        env = GymEnv(env_id)
         if seed is not None:
             env.set_seed(seed)
         return env
 
-    return Task(env_id, make, GYM_CELLS, renders=False)
+    def make_vec(seed: int | None, num_envs: int) -> EnvBase:
+        import gymnasium
+        from torchrl.envs import GymWrapper
+
+        vec = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
+                                 vector_kwargs={"autoreset_mode":
+                                                gymnasium.vector.AutoresetMode.SAME_STEP})
+        env = GymWrapper(vec)
+        if seed is not None:
+            env.set_seed(seed)
+        return env
+
+    return Task(env_id, make, GYM_CELLS, renders=False, make_envs=make_vec)
 
 
 def register_task(task: Task) -> Task:
     """Add ``task`` to :data:`TASKS` (in this process), so that :func:`train`, checkpoints,
     resume and evaluation find it by name, as gymnasium's ``register`` does for env ids.
 
-    Its ``make_env(seed)`` should return a TorchRL env seeded with ``seed``; an env without
-    ``hold_next_reset`` is wrapped in :class:`~rrcc_torch.trainers.resumable.HeldResetEnv`
-    so that its runs resume exactly where it is deterministic given its seed.
+    Its ``make_env(seed)`` should return a TorchRL env; it is then seeded with ``seed``
+    (``set_seed``), so that its runs resume exactly where it is deterministic given its seed.
 
     Args:
         task: the task; its name must not be one of the paper's tasks.
@@ -200,16 +253,13 @@ def register_task(task: Task) -> Task:
         raise ValueError(f"{task.name!r} is a built-in task; register yours under another name")
 
     def make(seed: int | None) -> EnvBase:
-        from rrcc_torch.trainers.resumable import HeldResetEnv
-
         env = task.make_env(seed)
-        if not hasattr(env, "hold_next_reset"):
-            env = HeldResetEnv(env)
         if seed is not None:
             env.set_seed(seed)
         return env
 
-    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit)
+    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit,
+                            task.make_envs)
     return TASKS[task.name]
 
 

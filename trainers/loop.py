@@ -1,0 +1,153 @@
+"""The online loop: the env stepped directly, one update per transition, one action per state.
+
+Each step of :class:`OnlineLoop` chooses ``N`` actions (one per sub-env), steps the env
+(``step_and_maybe_reset``, all of its ``N`` sub-envs at once), codes the ``N`` next states and
+updates the learner on the ``N`` transitions one after another in batch order (``N`` online
+learners sharing the weights; with ``N = 1``, the paper's one update per decision step). The
+next step acts from the coded next states where no episode restarted, and the update reads the
+features the policy coded when it acted, so a state is coded once.
+
+With ``N = 1`` a run is the run TorchRL's one-frame ``Collector`` gives, to the bit: that
+collector runs the policy once on the first state while it sets up, and a fresh loop draws that
+action too (and drops it).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+
+from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QLearningLoss
+from rrcc_torch._td_loss import Transition
+
+__all__ = ["OnlineLoop"]
+
+
+class OnlineLoop:
+    """Online training on ``env``: :meth:`step` takes one step of every sub-env and learns.
+
+    Args:
+        env: a TorchRL env with batch size ``[]`` or ``[N]`` (``SerialEnv``, a vectorised
+            ``GymWrapper``, ``ArmBatchEnv``, ...), whose observation entries are the policy's
+            ``in_keys``.
+        policy: the actor: its ``choose`` acts on a flat batch.
+        loss: the learner (``NGACLoss`` or ``QLearningLoss``) on ``policy``.
+        alpha_p: the actor's step ``α_p`` (NGAC's :meth:`~rrcc_torch.NGACLoss.update`).
+        optimizer: None, or a torch optimizer over ``loss``'s parameters: each step then
+            takes one optimizer step on the summed ``loss_*`` of the ``N`` transitions (their
+            mean) instead of the in-place updates.
+
+    Example:
+        >>> from rrcc_torch.trainers import get_task, make_agent
+        >>> from rrcc_torch.trainers.loop import OnlineLoop
+        >>> task = get_task("target-2")
+        >>> env = task.env(seed=0)
+        >>> policy, loss = make_agent(task, "ngac", env, seed=0)
+        >>> loop = OnlineLoop(env, policy, loss, alpha_p=0.001)
+        >>> loop.start()
+        >>> reward, td_error, cells = loop.step()
+        >>> cells.shape
+        torch.Size([1, 2])
+    """
+
+    def __init__(self, env: EnvBase, policy: GibbsBoltzmannPolicy,
+                 loss: NGACLoss | QLearningLoss, alpha_p: float,
+                 optimizer: torch.optim.Optimizer | None = None):
+        self.env, self.policy, self.loss = env, policy, loss
+        self.alpha_p, self.optimizer = float(alpha_p), optimizer
+        self.num_envs = max(1, env.batch_size.numel())
+        keys = loss.tensor_keys
+        self._reward_key = keys.reward
+        self._ended_key = keys.terminated if keys.terminated in env.full_done_spec.keys(
+            True, True) else keys.done
+        self._obs_key = policy.in_keys[0] if len(policy.in_keys) == 1 else None
+        self._ngac = isinstance(loss, NGACLoss)
+        self._td: TensorDictBase | None = None  # the root: the states the next step acts from
+        self._next_idx: torch.Tensor | None = None  # those states coded, if they are
+        self._chosen: tuple[torch.Tensor, ...] = ()  # cells, state and action features
+
+    def _obs(self, td: TensorDictBase) -> torch.Tensor:
+        """The policy's flat observations ``[N, d_s]`` in ``td``."""
+        obs = td.get(self._obs_key) if self._obs_key is not None else self.policy.observation(td)
+        return obs.reshape(self.num_envs, -1)
+
+    def _act(self, td: TensorDictBase, state_idx: torch.Tensor | None = None) -> None:
+        """Choose the actions for the states in ``td`` and write them there."""
+        policy = self.policy
+        cells, action, state_idx, action_idx = policy.choose(
+            None if state_idx is not None else self._obs(td), state_idx)
+        if policy.action_dtype is not None and action.dtype != policy.action_dtype:
+            action = action.to(policy.action_dtype)
+        shape = td.batch_size
+        td.set(policy.out_keys[0], action.reshape(*shape, -1))
+        td.set(policy.out_keys[1], cells.reshape(*shape, -1))
+        if self.optimizer is not None:  # the loss's forward reads the features from the batch
+            for key, idx in zip(policy.feature_keys, (state_idx, action_idx), strict=True):
+                td.set(key, idx.reshape(*shape, -1))
+        self._chosen = (cells, state_idx, action_idx)
+        self._td = td
+
+    def start(self, replay: torch.Tensor | None = None) -> None:
+        """Reset the env (a fresh run) or drive it back to where a run stopped (a resume).
+
+        Args:
+            replay: None for a fresh run; else the action cells taken so far, ``[T·N, D]`` in
+                transition order (env step major, sub-env minor), driven into the freshly
+                reset env to reach the state the run stopped in (the caller then restores
+                the RNG states before the first :meth:`step`).
+        """
+        td = self.env.reset()
+        self._next_idx = None
+        if replay is None:
+            self._act(td)  # as the collector's set-up did: that action is dropped
+            return
+        policy, shape = self.policy, td.batch_size
+        for row in replay.long().reshape(-1, self.num_envs, policy.action_dim):
+            action = policy.action_coding.cell_centres(row, check=False)
+            if policy.action_dtype is not None:
+                action = action.to(policy.action_dtype)
+            td.set(policy.out_keys[0], action.reshape(*shape, -1))
+            _, td = self.env.step_and_maybe_reset(td)
+        self._td = td
+
+    def step(self) -> tuple[float, float, torch.Tensor]:
+        """The actions, one step of every sub-env, the update on its ``N`` transitions.
+
+        Returns:
+            ``(reward, td_error, cells)``: the sum of the ``N`` rewards, the sum of the ``N``
+                TD errors (each rounded to float32, as the losses report them) and the cells
+                taken ``[N, D]`` (long).
+
+        Raises:
+            ValueError: if an update diverged (a TD error is NaN or inf), or a next state holds
+                NaN or inf.
+        """
+        self._act(self._td, self._next_idx)
+        cells, state_idx, action_idx = self._chosen
+        full, root = self.env.step_and_maybe_reset(self._td)
+        nxt = full.get("next")
+        n = self.num_envs
+        reward = nxt.get(self._reward_key).reshape(n)
+        if self.optimizer is not None:
+            out = self.loss(full)
+            self.optimizer.zero_grad()
+            sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+            self.optimizer.step()
+            td_sum = float(out["td_error"]) * n
+            self._td, self._next_idx = root, None
+            return float(reward.sum()), td_sum, cells
+        next_obs = self._obs(nxt)
+        next_idx = self.policy.state_coding(next_obs)
+        tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
+                        next_state_idx=next_idx, reward=reward.to(torch.float32),
+                        bootstrap=1.0 - nxt.get(self._ended_key).reshape(n).to(torch.float32))
+        if self._ngac:
+            diag = self.loss.update(tr, self.alpha_p, sequential=True)
+        else:
+            diag = self.loss.update(tr, sequential=True)
+        td_error = diag[:, 0].to(torch.float32)
+        td_sum = float(td_error) if n == 1 else float(td_error.double().sum())
+        # where no episode restarted, the root holds the next states just coded
+        self._td, self._next_idx = root, None if nxt.get("done").any() else next_idx
+        return float(reward.sum()), td_sum, cells
