@@ -356,7 +356,8 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
 @_jit
 def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temperature,
         min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
-        a_low, a_high, out_cells, out_action, out_state):  # pragma: no cover - compiled
+        a_low, a_high, out_cells, out_action, out_action_idx, out_state
+        ):  # pragma: no cover - compiled
     """One Gibbs action per row of observations ``x [B, d_s]`` in one call: the state features
     (``grid_indices``) written to ``out_state [B, T_s]``, then :func:`act_coded`. False on a
     NaN or infinite observation."""
@@ -364,20 +365,21 @@ def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temp
         return False
     return act_coded(out_state, theta, norm, u_width, temperature, min_width, u_start,
                      a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
-                     a_low, a_high, out_cells, out_action)
+                     a_low, a_high, out_cells, out_action, out_action_idx)
 
 
 @_jit
 def act_coded(state_idx, theta, norm, u_width, temperature, min_width, u_start, a_cells,
               a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low, a_high,
-              out_cells, out_action):  # pragma: no cover - compiled
+              out_cells, out_action, out_action_idx):  # pragma: no cover - compiled
     """One Gibbs action per row of coded states ``state_idx [B, T_s]`` (in ``[0, 2T_s)``), each
     step the very kernel the step-by-step path calls: the folded Eq. 8 weights
     (``energy_weights``), the inverse temperature (1 for NGAC; with ``u_width [B·S, D]``
     uniforms, Q-learning's Eq. 10 ``1 / (T · max(width, min_width))`` over ``S`` uniform cells,
     ``spread``), the start cells from ``u_start`` (``uniform_cells``), the scans (``scan``) and
-    the cells' centres (``cell_centres``). Writes ``out_cells [B, D]`` and ``out_action
-    [B, D]``; False (nothing written) when a state feature lies outside ``theta``."""
+    the cells' centres (``cell_centres``) and their active features (``cell_indices``). Writes
+    ``out_cells [B, D]``, ``out_action [B, D]`` and ``out_action_idx [B, T_a]``; False (nothing
+    written) when a state feature lies outside ``theta``."""
     batch, dim = out_cells.shape
     n_a = a_lower.shape[0]
     real = theta.dtype.type
@@ -402,6 +404,7 @@ def act_coded(state_idx, theta, norm, u_width, temperature, min_width, u_start, 
     scan(out_cells, v, scale, a_lower, a_upper, inside_bits, sensitive_bits, a_cells, noise,
          sweeps, False)  # uniform starts: on the grid
     cell_centres(out_cells, a_low, a_high, a_cells, out_action)
+    cell_indices(out_cells, a_lower, a_upper, out_action_idx)
     return True
 
 

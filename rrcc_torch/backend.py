@@ -174,10 +174,11 @@ class TorchBackend:
 
     def act(self, policy: GibbsBoltzmannPolicy, obs: torch.Tensor | None, draws: dict[str, Any],
             state_idx: torch.Tensor | None = None
-            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """A whole Gibbs action for checked observations ``[B, d_s]`` (or, given
         ``state_idx [B, T_s]``, for those coded states) and the policy's draws, in one call:
-        cells and actions ``[B, D]`` and state features ``[B, T_s]``."""
+        cells and actions ``[B, D]``, state features ``[B, T_s]`` and action features
+        ``[B, T_a]``."""
         raise NotImplementedError(f"the {self.name} backend acts step by step")
 
     # ------------------------------------------------------------------ losses (Fig. 3)
@@ -365,6 +366,7 @@ class NumbaBackend(TorchBackend):
         cells = torch.empty(batch, dim, dtype=torch.long)
         action = torch.empty(batch, dim, dtype=torch.promote_types(
             policy.action_coding.low.dtype, torch.float32))
+        action_idx = torch.empty(batch, policy.n_action_features, dtype=torch.long)
         (theta,) = _kernels.views(policy, "theta")
         lower, upper, inside, sensitive, n_cells = self._tables(gibbs)
         tail = (theta, float(policy.n_state_features * policy.n_action_features),
@@ -372,18 +374,18 @@ class NumbaBackend(TorchBackend):
                 draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
                 draws["noise"].numpy(), policy.sweeps,
                 *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(),
-                action.numpy())
+                action.numpy(), action_idx.numpy())
         if state_idx is not None:
             if not _kernels.act_coded(state_idx.numpy(), *tail):
                 raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
-            return cells, action, state_idx
+            return cells, action, state_idx, action_idx
         state_idx = torch.empty(batch, policy.n_state_features, dtype=torch.long)
         ok = _kernels.act(
             obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
             *tail, state_idx.numpy())
         if not ok:  # not reached: the policy checked the observation
             raise ValueError("observation contains NaN or inf")
-        return cells, action, state_idx
+        return cells, action, state_idx, action_idx
 
     # ------------------------------------------------------------------ losses
     def pair_add(self, tr, target, coef):

@@ -610,9 +610,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         return torch.empty(0, self.action_dim), 1.0, 0.0
 
     def _act(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None = None
-             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Cells and actions ``[B, D]`` and the active state features ``[B, T_s]`` for flat
-        observations ``[B, d_s]`` (or the coded states ``state_idx``) in one compiled call;
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Cells and actions ``[B, D]`` and the active state and action features
+        (``[B, T_s]``, ``[B, T_a]``) for flat observations ``[B, d_s]`` (or the coded states
+        ``state_idx``) in one compiled call;
         the same random draws, in the same order, and the same numbers as ``select_cells``."""
         if state_idx is None:
             # checked before any draw, as the step-by-step path rejects it before sampling; a
@@ -628,11 +629,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
         u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
         noise = self.gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
-        cells, action, state_idx = self.backend.act(self, obs, {
+        out = self.backend.act(self, obs, {
             "u_width": u_width, "temperature": temperature, "min_width": min_width,
             "u_start": u_start, "noise": noise}, state_idx)
-        self._last_cells = cells
-        return cells, action, state_idx
+        self._last_cells = out[0]
+        return out
 
     def choose(self, obs: torch.Tensor | None = None, state_idx: torch.Tensor | None = None,
                greedy: bool = False
@@ -675,12 +676,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     def _choose(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None, greedy: bool
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         if self._fused(greedy):
-            cells, action, state_idx = self._act(obs, state_idx)
-        else:
-            if state_idx is None:
-                state_idx = self.state_coding(obs)
-            cells = self.select_cells(state_idx, greedy=greedy)
-            action = self.action_coding.cell_centres(cells, check=False)
+            return self._act(obs, state_idx)
+        if state_idx is None:
+            state_idx = self.state_coding(obs)
+        cells = self.select_cells(state_idx, greedy=greedy)
+        action = self.action_coding.cell_centres(cells, check=False)
         return cells, action, state_idx, self.action_coding.indices_from_cells(cells, check=False)
 
     # ------------------------------------------------------------------ forward

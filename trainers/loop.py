@@ -75,8 +75,9 @@ class OnlineLoop:
     def _act(self, td: TensorDictBase, state_idx: torch.Tensor | None = None) -> None:
         """Choose the actions for the states in ``td`` and write them there."""
         policy = self.policy
-        cells, action, state_idx, action_idx = policy.choose(
-            None if state_idx is not None else self._obs(td), state_idx)
+        with torch.no_grad():  # as in a collector's rollout: the compiled kernels act
+            cells, action, state_idx, action_idx = policy.choose(
+                None if state_idx is not None else self._obs(td), state_idx)
         if policy.action_dtype is not None and action.dtype != policy.action_dtype:
             action = action.to(policy.action_dtype)
         shape = td.batch_size
