@@ -1,13 +1,13 @@
 """Memory: resident set size sampled during one long online training run.
 
-Runs :func:`rrcc_torch.trainers.train` (the TorchRL ``Collector`` loop, one update per decision
-step, no output directory) and, every ``--every`` steps (through ``on_window``), reads the
+Runs :func:`rrcc_torch.trainers.train` (the trainer's loop, one update per transition, no
+output directory) and, every ``--every`` steps (through ``on_window``), reads the
 process's current RSS (``VmRSS``) and its peak so far (``VmHWM``) from ``/proc/self/status``
 (``resource.getrusage`` where ``/proc`` is missing). A flat run shows the RSS settling after
 the first samples and the peak not climbing; a leak shows a steady slope.
 
 Usage: ``python benchmarks/bench_memory.py [--quick] [--task target-2] [--algo ngac]
-[--steps 100000] [--every 5000]``. One torch thread; no assertion on the numbers.
+[--num-envs 1] [--steps 100000] [--every 5000]``. One torch thread; no assertion on the numbers.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2,000 steps, a sample every 500")
     ap.add_argument("--task", default="target-2")
     ap.add_argument("--algo", default="ngac", choices=("ngac", "qlearning"))
+    ap.add_argument("--num-envs", type=int, default=1)
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--every", type=int, default=5_000, help="steps between samples")
     ap.add_argument("--seed", type=int, default=0)
@@ -62,10 +63,11 @@ def main() -> None:
 
     t0 = time.perf_counter()
     train(task=args.task, algo=args.algo, steps=steps, seed=args.seed, window=every,
-          checkpoint_every=steps, on_window=sample)
+          checkpoint_every=steps, num_envs=args.num_envs, on_window=sample)
     wall = time.perf_counter() - t0
 
-    print(f"{args.task} {args.algo}, {steps:,} decision steps, sampled every {every:,} "
+    print(f"{args.task} {args.algo}, {args.num_envs} env(s), {steps:,} transitions, sampled "
+          f"every {every:,} "
           f"({wall:.0f} s wall); RSS before building the env: {before:.1f} MiB.\n")
     print("| step | RSS MiB | peak RSS MiB | steps/s in window |")
     print("| ---: | ---: | ---: | ---: |")

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
         pretrained_manifest,
         pretrained_names,
     )
+    from rrcc_torch.trainers.loop import OnlineLoop
     from rrcc_torch.trainers.online import (
         ResumeError,
         RunFolderError,
@@ -33,7 +34,7 @@ _HOMES = {
     "average_reward": "evaluate", "load_policy": "evaluate", "load_pretrained": "evaluate",
     "pretrained_manifest": "evaluate", "pretrained_names": "evaluate",
     "ResumeError": "online", "RunFolderError": "online", "TrainResult": "online",
-    "make_agent": "online", "train": "online",
+    "make_agent": "online", "train": "online", "OnlineLoop": "loop",
     "TASKS": "tasks", "Task": "tasks", "get_task": "tasks",
 }
 __all__ = sorted(_HOMES)

@@ -141,7 +141,8 @@ def _parser() -> argparse.ArgumentParser:
     types = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
              "window": _positive, "checkpoint_every": _positive, "cells": _positive,
              "n_state_features": _positive, "n_action_features": _positive,
-             "sweeps": _positive, "warmup_steps": _positive, "gamma": _unit_interval,
+             "sweeps": _positive, "warmup_steps": _positive, "num_envs": _positive,
+             "gamma": _unit_interval,
              "alpha": _positive_real, "v_init": _finite, "temperature": _positive_real}
     choices = {"algo": list(ALGOS), "update": list(UPDATES)}
     for field, default in DEFAULTS.items():  # one option per TrainConfig field

@@ -39,8 +39,7 @@ class OnlineLoop:
             mean) instead of the in-place updates.
 
     Example:
-        >>> from rrcc_torch.trainers import get_task, make_agent
-        >>> from rrcc_torch.trainers.loop import OnlineLoop
+        >>> from rrcc_torch.trainers import OnlineLoop, get_task, make_agent
         >>> task = get_task("target-2")
         >>> env = task.env(seed=0)
         >>> policy, loss = make_agent(task, "ngac", env, seed=0)

@@ -86,8 +86,8 @@ class Task:
         Example:
             >>> from rrcc_torch.trainers import get_task
             >>> env = get_task("target-2").envs(seed=0, num_envs=3)
-            >>> env.batch_size
-            torch.Size([3])
+            >>> env.reset()["observation"].shape
+            torch.Size([3, 2])
             >>> env.close()
         """
         if num_envs == 1:
@@ -210,12 +210,20 @@ def gym_task(env_id: str) -> Task:
 
     def make_vec(seed: int | None, num_envs: int) -> EnvBase:
         import gymnasium
-        from torchrl.envs import GymWrapper
+        from torchrl.envs import ExcludeTransform, GymWrapper, TransformedEnv
 
         vec = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
                                  vector_kwargs={"autoreset_mode":
                                                 gymnasium.vector.AutoresetMode.SAME_STEP})
         env = GymWrapper(vec)
+        # the wrapper adds the info entries to the observations: drop them, so that N envs
+        # give the entries one env gives (and the same policy codes either)
+        one = make(None)
+        extra = set(env.observation_spec.keys(True, True)) - set(
+            one.observation_spec.keys(True, True))
+        one.close()
+        if extra:
+            env = TransformedEnv(env, ExcludeTransform(*sorted(extra)))
         if seed is not None:
             env.set_seed(seed)
         return env

@@ -1,0 +1,138 @@
+"""The trainer's online loop: one env gives TorchRL's one-frame collector run to the bit, N envs
+give the documented order (act on all, step all, update on each in turn), batched runs resume
+exactly, and bad num_envs are refused."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.collectors import Collector
+
+from rrcc_torch.trainers import get_task, make_agent, train
+from rrcc_torch.trainers.loop import OnlineLoop
+
+ALPHA_P = 0.001
+
+
+def _weights(loss):
+    return {k: v.detach().clone() for k, v in loss.state_dict().items()}
+
+
+def _assert_same(a, b):
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+
+
+@pytest.mark.parametrize("task_name, algo", [("target-2", "ngac"), ("target-2", "qlearning"),
+                                             ("crawler-1", "ngac")])
+def test_one_env_gives_the_one_frame_collectors_run_to_the_bit(task_name, algo):
+    steps, seed = 120, 3
+    task = get_task(task_name)
+
+    def agent():
+        torch.manual_seed(seed)
+        env = task.env(seed)
+        return (env, *make_agent(task, algo, env, seed))
+
+    env, policy, loss = agent()  # the reference: TorchRL's Collector, one frame per batch
+    collector = Collector(env, policy, frames_per_batch=1, total_frames=steps,
+                          track_traj_ids=False, auto_register_policy_transforms=False)
+    ref_cells, ref_rewards = [], []
+    for batch in collector:
+        loss.step(batch, ALPHA_P) if algo == "ngac" else loss.step(batch)
+        ref_cells.append(batch["action_cells"].reshape(-1).clone())
+        ref_rewards.append(float(batch["next", "reward"].sum()))
+    collector.shutdown()
+    env.close()
+    ref = _weights(loss)
+
+    env, policy, loss = agent()
+    loop = OnlineLoop(env, policy, loss, ALPHA_P)
+    loop.start()
+    cells, rewards = [], []
+    for _ in range(steps):
+        reward, _, taken = loop.step()
+        cells.append(taken.reshape(-1))
+        rewards.append(reward)
+    env.close()
+    _assert_same(ref, _weights(loss))
+    assert torch.equal(torch.stack(ref_cells), torch.stack(cells))
+    assert ref_rewards == rewards
+
+
+@pytest.mark.parametrize("algo", ["ngac", "qlearning"])
+def test_n_envs_act_together_then_update_on_each_transition_in_batch_order(algo):
+    n, steps, seed = 4, 30, 5
+    task = get_task("target-2")
+
+    torch.manual_seed(seed)
+    envs = [task.env(seed + i) for i in range(n)]  # the reference: a plain loop over N envs
+    policy, loss = make_agent(task, algo, envs[0], seed)
+    tds = [env.reset() for env in envs]
+
+    def act():
+        batch = policy(TensorDict({"observation": torch.stack(
+            [td["observation"] for td in tds])}, [n]))
+        return batch
+
+    act()  # the loop drops one action at the start, as the collector's set-up did
+    ref_cells = []
+    for _ in range(steps):
+        chosen = act()
+        for i, env in enumerate(envs):
+            for key in ("action", "action_cells", "state_features", "action_features"):
+                tds[i][key] = chosen[key][i]
+            full, tds[i] = env.step_and_maybe_reset(tds[i])
+            loss.step(full.unsqueeze(0), ALPHA_P) if algo == "ngac" else \
+                loss.step(full.unsqueeze(0))
+        ref_cells.append(chosen["action_cells"])
+    ref = _weights(loss)
+
+    torch.manual_seed(seed)
+    env = task.envs(seed, n)
+    policy, loss = make_agent(task, algo, env, seed)
+    loop = OnlineLoop(env, policy, loss, ALPHA_P)
+    loop.start()
+    cells = [loop.step()[2] for _ in range(steps)]
+    env.close()
+    _assert_same(ref, _weights(loss))
+    assert torch.equal(torch.stack(ref_cells), torch.stack(cells))
+
+
+@pytest.mark.parametrize("task_name", ["target-2", "arm-4", "Pendulum-v1"])
+def test_a_batched_run_counts_transitions_and_resumes_exactly(task_name, tmp_path):
+    run = {"task": task_name, "steps": 240, "window": 80, "checkpoint_every": 80, "seed": 2,
+           "num_envs": 4}
+    straight = train(**run)
+    assert [r["step"] for r in straight.curve] == [80.0, 160.0, 240.0]
+    out = tmp_path / "run"
+    train(**run, out=out, stop_after=120)  # between checkpoints
+    resumed = train(**run, out=out, resume=True)
+    assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
+    _assert_same(_weights(straight.loss), _weights(resumed.loss))
+    saved = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert saved["config"]["num_envs"] == 4 and saved["actions"].shape[0] == 240
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"num_envs": 0}, "num_envs must be an int >= 1, got 0"),
+    ({"num_envs": 2.5}, "num_envs must be an int >= 1, got 2.5"),
+    ({"num_envs": 3}, "steps must be a multiple of num_envs=3"),
+    ({"num_envs": 4, "window": 50}, "window must be a multiple of num_envs=4"),
+])
+def test_bad_num_envs_are_refused_before_anything_is_written(kwargs, message, tmp_path):
+    out = tmp_path / "bad"
+    with pytest.raises(ValueError) as info:
+        train(**{"task": "target-2", "steps": 100, "window": 20, "checkpoint_every": 100,
+                 "out": out, **kwargs})
+    assert message in str(info.value)
+    assert not out.exists()
+
+
+def test_a_resume_with_another_num_envs_is_refused(tmp_path):
+    from rrcc_torch.trainers import ResumeError
+
+    out = tmp_path / "run"
+    train(task="target-2", steps=40, window=20, out=out, num_envs=2)
+    with pytest.raises(ResumeError, match="num_envs 2 -> 4"):
+        train(task="target-2", steps=80, window=20, out=out, num_envs=4, resume=True)
