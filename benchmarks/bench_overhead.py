@@ -148,7 +148,7 @@ def floor_us(task_name: str, seed: int, steps: int) -> float:
                                                                  generator=gen))
     cells = policy.gibbs.uniform_cells(64, gen)
     actions = policy.action_coding.indices_from_cells(cells)
-    lower, upper, inside, sensitive, n_cells = _kernels_tables(policy)
+    lower, upper, inside, sensitive, n_cells = policy.backend._tables(policy.gibbs)
     args = (states.numpy(), actions.numpy(), loss.critic_weights.detach().numpy().copy(),
             loss.advantage_weights.detach().numpy().copy(), policy.theta.detach().numpy(),
             lower, upper, inside, sensitive, n_cells, policy.sweeps, 0.001)
@@ -156,11 +156,6 @@ def floor_us(task_name: str, seed: int, steps: int) -> float:
     t0 = time.perf_counter()
     floor_loop(steps, *args)
     return (time.perf_counter() - t0) / steps * 1e6
-
-
-def _kernels_tables(policy) -> tuple[np.ndarray, ...]:
-    """The Gibbs sampler's tables as the compiled scan reads them."""
-    return policy.backend._tables(policy.gibbs)
 
 
 def main() -> None:

@@ -649,8 +649,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
         Returns:
             ``(cells, action, state_idx, action_idx)``: the chosen cells ``[B, D]`` long,
-                their centres ``[B, D]`` (the action coding's dtype, float32 at least), the
-                active state features ``[B, T_s]`` and action features ``[B, T_a]``, long.
+                their centres ``[B, D]`` (of ``action_dtype``; None: the action coding's,
+                float32 at least), the active state features ``[B, T_s]`` and action features
+                ``[B, T_a]``, long.
 
         Raises:
             ValueError: if ``obs`` has the wrong number of values or holds NaN or inf, or if
@@ -676,12 +677,16 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     def _choose(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None, greedy: bool
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         if self._fused(greedy):
-            return self._act(obs, state_idx)
-        if state_idx is None:
-            state_idx = self.state_coding(obs)
-        cells = self.select_cells(state_idx, greedy=greedy)
-        action = self.action_coding.cell_centres(cells, check=False)
-        return cells, action, state_idx, self.action_coding.indices_from_cells(cells, check=False)
+            cells, action, state_idx, action_idx = self._act(obs, state_idx)
+        else:
+            if state_idx is None:
+                state_idx = self.state_coding(obs)
+            cells = self.select_cells(state_idx, greedy=greedy)
+            action = self.action_coding.cell_centres(cells, check=False)
+            action_idx = self.action_coding.indices_from_cells(cells, check=False)
+        if self.action_dtype is not None and action.dtype != self.action_dtype:
+            action = action.to(self.action_dtype)
+        return cells, action, state_idx, action_idx
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -731,8 +736,6 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         greedy = mode is not None and mode != InteractionType.RANDOM
         cells, action, state_idx, action_idx = self._choose(obs.reshape(-1, obs.shape[-1]),
                                                             None, greedy)
-        if self.action_dtype is not None and action.dtype != self.action_dtype:
-            action = action.to(self.action_dtype)
         tensordict.set(self.out_keys[0], action.reshape(*batch_shape, dim))
         tensordict.set(self.out_keys[1], cells.reshape(*batch_shape, dim))
         # the features the losses read instead of coding the state and action again

@@ -77,8 +77,6 @@ class OnlineLoop:
         with torch.no_grad():  # as in a collector's rollout: the compiled kernels act
             cells, action, state_idx, action_idx = policy.choose(
                 None if state_idx is not None else self._obs(td), state_idx)
-        if policy.action_dtype is not None and action.dtype != policy.action_dtype:
-            action = action.to(policy.action_dtype)
         shape = td.batch_size
         td.set(policy.out_keys[0], action.reshape(*shape, -1))
         td.set(policy.out_keys[1], cells.reshape(*shape, -1))
@@ -146,8 +144,7 @@ class OnlineLoop:
             diag = self.loss.update(tr, self.alpha_p, sequential=True)
         else:
             diag = self.loss.update(tr, sequential=True)
-        td_error = diag[:, 0].to(torch.float32)
-        td_sum = float(td_error) if n == 1 else float(td_error.double().sum())
+        td_sum = float(diag[:, 0].to(torch.float32).double().sum())
         # where no episode restarted, the root holds the next states just coded
         self._td, self._next_idx = root, None if nxt.get("done").any() else next_idx
         return float(reward.sum()), td_sum, cells

@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
@@ -511,9 +510,9 @@ def _env_task(env: Any) -> str:
     if isinstance(env, str):
         return env
     if isinstance(env, EnvBase):  # the caller's: trained on, never closed here
-        from rrcc_torch.trainers.resumable import HeldResetEnv
+        from rrcc_torch.trainers.borrowed import BorrowedEnv
 
-        name, make = f"env:{type(env).__name__}", (lambda seed: HeldResetEnv(env, owns=False))
+        name, make = f"env:{type(env).__name__}", (lambda seed: BorrowedEnv(env))
     elif callable(env):
         name, make = f"env:{getattr(env, '__name__', type(env).__name__)}", env
     else:
@@ -668,15 +667,3 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
     if step % config.checkpoint_every != 0 and step != config.steps:
         checkpoint()  # interrupted on purpose (stop_after): save where we are
     return TrainResult(config, curve, policy, loss, elapsed, out_dir)
-
-
-def _update(loss: NGACLoss | QLearningLoss, optimizer: torch.optim.Optimizer | None,
-            batch: TensorDictBase, config: TrainConfig) -> TensorDictBase:
-    """One update of Fig. 3 (NGAC) or of Q-learning on one transition."""
-    if optimizer is None:
-        return loss.step(batch, config.alpha_p) if config.algo == "ngac" else loss.step(batch)
-    out = loss(batch)
-    optimizer.zero_grad()
-    sum(value for key, value in out.items() if key.startswith("loss_")).backward()
-    optimizer.step()
-    return out

@@ -210,7 +210,7 @@ def gym_task(env_id: str) -> Task:
 
     def make_vec(seed: int | None, num_envs: int) -> EnvBase:
         import gymnasium
-        from torchrl.envs import ExcludeTransform, GymWrapper, TransformedEnv
+        from torchrl.envs import ExcludeTransform, GymWrapper
 
         vec = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
                                  vector_kwargs={"autoreset_mode":
@@ -218,12 +218,10 @@ def gym_task(env_id: str) -> Task:
         env = GymWrapper(vec)
         # the wrapper adds the info entries to the observations: drop them, so that N envs
         # give the entries one env gives (and the same policy codes either)
-        one = make(None)
-        extra = set(env.observation_spec.keys(True, True)) - set(
-            one.observation_spec.keys(True, True))
-        one.close()
+        info = {key for reader in env.info_dict_reader for key in reader.info_spec.keys(True, True)}
+        extra = info & set(env.observation_spec.keys(True, True))
         if extra:
-            env = TransformedEnv(env, ExcludeTransform(*sorted(extra)))
+            env = env.append_transform(ExcludeTransform(*sorted(extra)))
         if seed is not None:
             env.set_seed(seed)
         return env
