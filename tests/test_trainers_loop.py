@@ -136,3 +136,25 @@ def test_a_resume_with_another_num_envs_is_refused(tmp_path):
     train(task="target-2", steps=40, window=20, out=out, num_envs=2)
     with pytest.raises(ResumeError, match="num_envs 2 -> 4"):
         train(task="target-2", steps=80, window=20, out=out, num_envs=4, resume=True)
+
+
+def test_an_env_object_trains_on_its_own_batch_only(tmp_path):
+    from torchrl.envs import GymEnv, SerialEnv
+
+    one = GymEnv("Pendulum-v1")
+    with pytest.raises(ValueError, match=r"batch size \[\], so num_envs must be 1, got 2.*"
+                                         r"pass a callable seed -> env"):
+        train(env=one, steps=40, window=20, num_envs=2, out=tmp_path / "one")
+    assert not (tmp_path / "one").exists()
+    two = SerialEnv(2, lambda: GymEnv("Pendulum-v1"))
+    with pytest.raises(ValueError, match=r"batch size \[2\], so num_envs must be 2, got 1"):
+        train(env=two, steps=40, window=20)
+    run = {"steps": 40, "window": 20, "checkpoint_every": 20, "num_envs": 2, "seed": 1}
+    straight = train(env=two, **run)
+    train(env=two, out=tmp_path / "two", stop_after=20, **run)
+    resumed = train(env=two, out=tmp_path / "two", resume=True, **run)
+    assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
+    _assert_same(_weights(straight.loss), _weights(resumed.loss))
+    assert not one.is_closed and not two.is_closed  # the caller's envs are left open
+    one.close()
+    two.close()

@@ -474,6 +474,10 @@ def train(
         overrides["task"] = name
     config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
     config.check()
+    if isinstance(env, EnvBase) and config.num_envs != max(1, env.batch_size.numel()):
+        raise ValueError(f"env has batch size {list(env.batch_size)}, so num_envs must be "
+                         f"{max(1, env.batch_size.numel())}, got {config.num_envs}; to train "
+                         "on N copies of an env, pass a callable seed -> env (env=make_env)")
     resume, progress = as_flag(resume, "resume"), as_flag(progress, "progress")
     force = as_flag(force, "force")
     if resume and force:
@@ -509,16 +513,18 @@ def _env_task(env: Any) -> str:
 
     if isinstance(env, str):
         return env
+    make_envs = None
     if isinstance(env, EnvBase):  # the caller's: trained on, never closed here
         from rrcc_torch.trainers.borrowed import BorrowedEnv
 
-        name, make = f"env:{type(env).__name__}", (lambda seed: BorrowedEnv(env))
+        name = f"env:{type(env).__name__}"
+        make, make_envs = (lambda _seed: BorrowedEnv(env)), (lambda _seed, _n: BorrowedEnv(env))
     elif callable(env):
         name, make = f"env:{getattr(env, '__name__', type(env).__name__)}", env
     else:
         raise ValueError(f"env must be a gymnasium id, a TorchRL env or a callable seed -> env, "
                          f"got {type(env).__name__}")
-    register_task(Task(name, make, GYM_CELLS, renders=False))
+    register_task(Task(name, make, GYM_CELLS, renders=False, make_envs=make_envs))
     return name
 
 

@@ -233,8 +233,9 @@ def register_task(task: Task) -> Task:
     """Add ``task`` to :data:`TASKS` (in this process), so that :func:`train`, checkpoints,
     resume and evaluation find it by name, as gymnasium's ``register`` does for env ids.
 
-    Its ``make_env(seed)`` should return a TorchRL env; it is then seeded with ``seed``
-    (``set_seed``), so that its runs resume exactly where it is deterministic given its seed.
+    Its ``make_env(seed)`` (and ``make_envs(seed, n)``, if given) should return a TorchRL env;
+    it is then seeded with ``seed`` (``set_seed``), so that its runs resume exactly where it is
+    deterministic given its seed.
 
     Args:
         task: the task; its name must not be one of the paper's tasks.
@@ -258,14 +259,17 @@ def register_task(task: Task) -> Task:
     if task.name in BUILT_IN:
         raise ValueError(f"{task.name!r} is a built-in task; register yours under another name")
 
-    def make(seed: int | None) -> EnvBase:
-        env = task.make_env(seed)
+    def seeded(env: EnvBase, seed: int | None) -> EnvBase:
         if seed is not None:
-            env.set_seed(seed)
+            env.set_seed(seed)  # a batched env seeds its envs seed, seed + 1, ...
         return env
 
-    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit,
-                            task.make_envs)
+    def make(seed: int | None) -> EnvBase:
+        return seeded(task.make_env(seed), seed)
+
+    make_envs = None if task.make_envs is None else (
+        lambda seed, num_envs: seeded(task.make_envs(seed, num_envs), seed))
+    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit, make_envs)
     return TASKS[task.name]
 
 
