@@ -60,7 +60,6 @@ class OnlineLoop:
         self._reward_key = keys.reward
         self._ended_key = keys.terminated if keys.terminated in env.full_done_spec.keys(
             True, True) else keys.done
-        self._obs_key = policy.in_keys[0] if len(policy.in_keys) == 1 else None
         self._ngac = isinstance(loss, NGACLoss)
         self._td: TensorDictBase | None = None  # the root: the states the next step acts from
         self._next_idx: torch.Tensor | None = None  # those states coded, if they are
@@ -68,8 +67,7 @@ class OnlineLoop:
 
     def _obs(self, td: TensorDictBase) -> torch.Tensor:
         """The policy's flat observations ``[N, d_s]`` in ``td``."""
-        obs = td.get(self._obs_key) if self._obs_key is not None else self.policy.observation(td)
-        return obs.reshape(self.num_envs, -1)
+        return self.policy.observation(td).reshape(self.num_envs, -1)
 
     def _act(self, td: TensorDictBase, state_idx: torch.Tensor | None = None) -> None:
         """Choose the actions for the states in ``td`` and write them there."""
