@@ -394,6 +394,7 @@ def train(
     logger: Logger | str | None = None,
     progress: bool = False,
     on_window: Callable[[dict[str, float]], None] | None = None,
+    on_checkpoint: Callable[[int], None] | None = None,
     stop_after: int | None = None,
     **overrides: Any,
 ) -> TrainResult:
@@ -434,6 +435,8 @@ def train(
             compiles the kernels).
         on_window: None, or a callable called with each window's curve row (a row of
             :attr:`TrainResult.curve`).
+        on_checkpoint: None, or a callable called with the step after each checkpoint (and
+            the curve before it) is written to ``out`` (a sweep copies them to its storage).
         stop_after: None, or an int >= 1: end this call after that many steps of this call,
             as an interruption would (with ``out``, a checkpoint is saved there; tests).
         overrides: fields of :class:`TrainConfig` (``task=``, ``steps=``, ...).
@@ -445,11 +448,11 @@ def train(
     Raises:
         ValueError: a bad setting (see :meth:`TrainConfig.check`); a ``resume``, ``force`` or
             ``progress`` that is not True or False, or both ``resume`` and ``force``;
-            ``resume`` without ``out``; an ``on_window`` that is not callable (or None); a
-            ``stop_after`` that is not an int >= 1 (or None); a ``logger`` that is not a
-            ``Logger``, None, ``"csv"``, ``"tensorboard"`` or ``"none"``, or a named one
-            without ``out``. During the run: an update that diverged (its TD error is NaN or
-            inf).
+            ``resume`` without ``out``; an ``on_window`` or ``on_checkpoint`` that is not
+            callable (or None); a ``stop_after`` that is not an int >= 1 (or None); a
+            ``logger`` that is not a ``Logger``, None, ``"csv"``, ``"tensorboard"`` or
+            ``"none"``, or a named one without ``out``. During the run: an update that
+            diverged (its TD error is NaN or inf).
         TypeError: an override that is not a field of :class:`TrainConfig`.
         ImportError: ``logger="tensorboard"`` without the ``tensorboard`` package.
         RunFolderError: ``out`` holds another run and neither ``resume`` nor ``force`` was
@@ -486,6 +489,9 @@ def train(
     if on_window is not None and not callable(on_window):
         raise ValueError(f"on_window must be a callable taking each window's row, or None, got "
                          f"{on_window!r}")
+    if on_checkpoint is not None and not callable(on_checkpoint):
+        raise ValueError(f"on_checkpoint must be a callable taking the checkpoint's step, or "
+                         f"None, got {on_checkpoint!r}")
     if stop_after is not None:
         stop_after = as_int(stop_after, "stop_after")
     if resume and out is None:
@@ -503,7 +509,8 @@ def train(
             _check_folder(out_dir, resume, force, locked=True)  # again, now no one else writes
             if resume:  # read again: the checkpoint the run continues is the one now there
                 state = _resume_state(out_dir / "checkpoint.pt", config)
-        return _train(config, out_dir, state, force, logger, progress, on_window, stop_after)
+        return _train(config, out_dir, state, force, logger, progress, on_window,
+                      on_checkpoint, stop_after)
 
 
 def _env_task(env: Any) -> str:
@@ -549,6 +556,7 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
 def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None,
            force: bool, logger: Logger | str | None, progress: bool,
            on_window: Callable[[dict[str, float]], None] | None,
+           on_checkpoint: Callable[[int], None] | None,
            stop_after: int | None) -> TrainResult:
     """:func:`train` past its checks, with the run folder locked (``state``: the checkpoint
     to resume from, or None). The env is closed however the run ends."""
@@ -562,7 +570,8 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
                 path = out_dir / name
                 shutil.rmtree(path) if path.is_dir() else path.unlink()
         return _run(config, out_dir, state, env, task, policy, loss,
-                    make_logger(logger, out_dir), progress, on_window, stop_after)
+                    make_logger(logger, out_dir), progress, on_window, on_checkpoint,
+                    stop_after)
     finally:
         env.close(raise_if_closed=False)
 
@@ -571,6 +580,7 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
          env: EnvBase, task: Task, policy: GibbsBoltzmannPolicy,
          loss: NGACLoss | QLearningLoss, logger: Logger | None, progress: bool,
          on_window: Callable[[dict[str, float]], None] | None,
+         on_checkpoint: Callable[[int], None] | None,
          stop_after: int | None) -> TrainResult:
     """The online loop of :func:`train` on a built env and agent."""
     ckpt_path = out_dir / "checkpoint.pt" if out_dir else None
@@ -614,6 +624,8 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
             "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
             "actions": actions[:step].clone(), "window": dict(sums),
         })
+        if on_checkpoint is not None:
+            on_checkpoint(step)
 
     remaining = config.steps - step
     if stop_after is not None:

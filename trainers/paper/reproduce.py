@@ -14,14 +14,8 @@ from __future__ import annotations
 
 import csv
 import json
-import multiprocessing as mp
-import queue
-import shutil
 import statistics
-import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 from rrcc_torch.checks import as_flag, as_int
@@ -34,55 +28,15 @@ from rrcc_torch.trainers.paper.figures import (
     WINDOW,
     describe_lengths,
 )
+from rrcc_torch.trainers.sweep import BACKENDS, Run, Storage, SweepError, plan, run_all
 
 __all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "WINDOW", "SweepError", "aggregate",
-           "describe_lengths", "run_sweep", "work_folder"]
-
-
-class SweepError(ValueError):
-    """A sweep that would overwrite or mix finished runs (other lengths, other settings).
-
-    Example:
-        >>> import pathlib, tempfile
-        >>> from rrcc_torch.trainers.paper.reproduce import SweepError, run_sweep
-        >>> results = pathlib.Path(tempfile.mkdtemp())
-        >>> runs = results / "fig13" / "runs"
-        >>> runs.mkdir(parents=True)
-        >>> _ = (runs / "qlearning_seed0.csv").write_text(
-        ...     "step,avg_reward,td_error,seconds\\n1000,0,0,1\\n2000,0,0,2\\n")
-        >>> try:  # a sweep of 1000-step runs would replace this 2000-step run
-        ...     run_sweep("fig13", seeds=1, steps=1000, labels=["qlearning"], results=results)
-        ... except SweepError as err:
-        ...     print("holds a run of 2,000 steps" in str(err))
-        True
-    """
+           "describe_lengths", "run_sweep", "sweep_runs", "work_folder"]
 
 
 def work_folder(results: str | Path) -> Path:
     """Where a sweep into ``results`` keeps its runs' checkpoints: ``<results>/work``."""
     return Path(results) / "work"
-
-
-@dataclass(frozen=True)
-class Job:
-    figure: str
-    label: str
-    seed: int
-    steps: int
-    results: str
-    work: str
-
-    @property
-    def final_csv(self) -> Path:
-        return Path(self.results) / self.figure / "runs" / f"{self.label}_seed{self.seed}.csv"
-
-    @property
-    def work_dir(self) -> Path:
-        return Path(self.work) / self.figure / f"{self.label}_seed{self.seed}"
-
-    @property
-    def name(self) -> str:
-        return f"{self.figure} {self.label} seed {self.seed}"
 
 
 def last_step(path: Path) -> int:
@@ -91,84 +45,30 @@ def last_step(path: Path) -> int:
     return int(rows[-1]["step"]) if rows else 0
 
 
-def _whole_windows(rows: list[dict[str, float]]) -> bool:
-    """Whether a curve's rows are the windows of :data:`WINDOW` steps, 1 to n, in order."""
-    return [int(r["step"]) for r in rows] == [WINDOW * (i + 1) for i in range(len(rows))]
-
-
-def _state(job: Job) -> tuple[str, str]:
-    """``("done" | "todo" | "conflict", why)`` for a job, from its curve in the results folder
-    and its checkpoint in the work folder."""
-    rows = read_curve(job.final_csv)
-    if rows:
-        if not _whole_windows(rows):
-            return "conflict", (f"{job.final_csv} is not a curve of {WINDOW}-step windows (steps "
-                                f"{int(rows[0]['step'])}, ...)")
-        reached = int(rows[-1]["step"])
-        if reached == job.steps:
-            return "done", ""
-        if reached > job.steps:
-            return "conflict", f"{job.final_csv} holds a run of {reached:,} steps"
-    ckpt = job.work_dir / "checkpoint.pt"
-    if ckpt.is_file():
-        from rrcc_torch.trainers.checkpoint import load_checkpoint
-        from rrcc_torch.trainers.config import DEFAULTS, RUN_FIELDS
-
-        saved = load_checkpoint(ckpt)
-        config = saved["config"]
-        algo, alpha_p = LABELS[job.label]
-        wanted = {**{k: DEFAULTS[k] for k in RUN_FIELDS}, "task": FIGURES[job.figure],
-                  "algo": algo, "alpha_p": alpha_p, "seed": job.seed, "window": WINDOW}
-        other = [f"{k} {config.get(k, DEFAULTS.get(k))!r}" for k, v in wanted.items()
-                 if config.get(k, DEFAULTS.get(k)) != v]
-        if other:
-            return "conflict", f"{ckpt} is a checkpoint of another run ({', '.join(other)})"
-        if int(saved["step"]) > job.steps:
-            return "conflict", f"{ckpt} is already at step {int(saved['step']):,}"
-    return "todo", ""
-
-
-_QUEUE = None  # in a pool worker: where its runs report each finished window
-
-
-def _init_worker(progress_queue) -> None:
-    global _QUEUE
-    _QUEUE = progress_queue
-
-
-def _run(job: Job, on_window: Callable[[dict[str, float]], None] | None = None) -> str:
-    from rrcc_torch.trainers.online import train  # runs on one torch thread itself
-
-    if on_window is None and _QUEUE is not None:
-        def on_window(row: dict[str, float]) -> None:
-            _QUEUE.put((job.name, int(row["step"])))
-
-    algo, alpha_p = LABELS[job.label]
-    resume = (job.work_dir / "checkpoint.pt").is_file()  # else: start afresh in the sweep's own
-    train(task=FIGURES[job.figure], algo=algo, alpha_p=alpha_p, steps=job.steps, seed=job.seed,
-          window=WINDOW, out=job.work_dir, resume=resume, force=not resume,
-          checkpoint_every=max(1000, job.steps // 10), on_window=on_window)
-    job.final_csv.parent.mkdir(parents=True, exist_ok=True)
-    tmp = job.final_csv.with_suffix(".tmp")
-    shutil.copyfile(job.work_dir / "curve.csv", tmp)
-    tmp.replace(job.final_csv)  # written only when the run has finished
-    return job.name
-
-
-def _end_of_training(job: Job) -> str:
-    rows = read_curve(job.final_csv)
-    return f"end of training {tail_mean(rows):.4f}" if rows else "no curve"
-
-
-def _clock(seconds: float) -> str:
-    seconds = int(seconds)
-    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+def sweep_runs(figures: list[str], seeds: int, steps: int | None, results: str | Path,
+               labels: list[str] | None = None) -> list[Run]:
+    """The sweep's runs, seed by seed and, within a seed, learner by learner across the
+    figures (in the order of :data:`LABELS`), each in ``<figure>/<label>_seed<k>`` of the
+    storage, its curve copied to ``<results>/<figure>/runs/<label>_seed<k>.csv``."""
+    runs = []
+    for seed in range(seeds):
+        for label in labels or list(LABELS):
+            for fig in figures:
+                algo, alpha_p = LABELS[label]
+                n = steps or DEFAULT_STEPS[fig]
+                runs.append(Run(
+                    f"{fig} {label} seed {seed}", f"{fig}/{label}_seed{seed}",
+                    str(Path(results) / fig / "runs" / f"{label}_seed{seed}.csv"),
+                    {"task": FIGURES[fig], "algo": algo, "alpha_p": alpha_p, "steps": n,
+                     "seed": seed, "window": WINDOW, "checkpoint_every": max(1000, n // 10)}))
+    return runs
 
 
 def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None,
               workers: int = 2, results: str | Path = "runs/reproduce",
               work: str | Path | None = None, labels: list[str] | None = None,
-              log: Callable[[str], None] = print, progress: bool = False) -> list[Path | None]:
+              log: Callable[[str], None] = print, progress: bool = False,
+              backend: str = "local", address: str | None = None) -> list[Path | None]:
     """Run every (figure, label, seed) not done yet, then aggregate each figure.
 
     Args:
@@ -176,19 +76,25 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
         seeds: runs seeds ``0 .. seeds - 1`` of each learner.
         steps: decision steps per run, a multiple of :data:`WINDOW` (default: each figure's
             :data:`DEFAULT_STEPS`).
-        workers: processes training side by side (1: in this process).
+        workers: processes training side by side (1: in this process); with Ray and no
+            ``address``, the CPUs of the local Ray instance.
         results: the folder of the curves and figures; a run is done when
             ``<results>/<figure>/runs/<label>_seed<k>.csv`` has exactly ``steps`` steps.
-        work: the runs' checkpoints (default :func:`work_folder` of ``results``).
+        work: the runs' checkpoints: a folder or a ``pyarrow.fs`` URI such as
+            ``s3://bucket/sweep`` (default :func:`work_folder` of ``results``; see
+            :class:`~rrcc_torch.trainers.sweep.Storage`).
         labels: the learners of :data:`LABELS` to run (default all).
         log: gets one line per finished run, and what was skipped.
         progress: one progress bar over the whole sweep: runs done, decision steps done, and
             the ETA from the rate measured in this call.
+        backend: ``"local"`` (a process pool) or ``"ray"`` (a Ray task per run, retried from
+            its last checkpoint when its worker or node is lost).
+        address: with ``backend="ray"``: the Ray cluster to join (None: a local instance).
 
     Returns:
         Each figure's aggregate CSV, or None for a figure left as it was (no runs of the length).
 
-    Jobs run seed by seed and, within a seed, learner by learner across the figures (in the
+    Jobs start seed by seed and, within a seed, learner by learner across the figures (in the
     order of :data:`LABELS`: the paper's main NGAC step and Q-learning first), so a sweep cut
     short has the first seeds of every figure. Before any run starts, ``SweepError`` names the
     finished curves (or checkpoints) that the sweep would overwrite: longer than ``steps``, of
@@ -210,84 +116,27 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
     unknown = [label for label in labels if label not in LABELS]
     if unknown:
         raise ValueError(f"unknown learners {unknown}; choose from {list(LABELS)}")
-    work = work_folder(results) if work is None else Path(work)
-    jobs = [Job(fig, label, seed, steps or DEFAULT_STEPS[fig], str(results), str(work))
-            for seed in range(seeds) for label in labels for fig in figures]
-    states = {job: _state(job) for job in jobs}
-    conflicts = [why for state, why in states.values() if state == "conflict"]
-    if conflicts:
-        shown = "; ".join(conflicts[:3]) + (f"; and {len(conflicts) - 3} more"
-                                            if len(conflicts) > 3 else "")
-        raise SweepError(f"{len(conflicts)} of {len(jobs)} runs would overwrite finished work in "
-                         f"{results} or {work}: {shown}. A sweep of "
-                         f"{describe_lengths({j.figure: j.steps for j in jobs})} steps per run "
-                         "never replaces them: pass another --results (and --work), or the "
-                         "runs' own --steps")
-    todo = [job for job in jobs if states[job][0] == "todo"]
-    log(f"{', '.join(figures)}: {len(jobs) - len(todo)} of {len(jobs)} runs done (curves of the "
-        f"requested length in {results}), {len(todo)} to run with {workers} worker(s)")
-    if todo:
-        _run_jobs(todo, workers, log, progress)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    storage = Storage(work_folder(results) if work is None else work)
+    runs = sweep_runs(figures, seeds, steps, results, labels)
+    lengths = describe_lengths({fig: steps or DEFAULT_STEPS[fig] for fig in figures})
+    todo = plan(runs, storage, hint=f"A sweep of {lengths} steps per run never replaces them "
+                f"(in {results} or {storage.where}): pass another --results (and --work), or "
+                "the runs' own --steps")
+    on = f"{workers} worker(s)" if backend == "local" else (
+        f"Ray at {address}" if address else f"Ray ({workers} CPU(s) here)")
+    log(f"{', '.join(figures)}: {len(runs) - len(todo)} of {len(runs)} runs done (curves of the "
+        f"requested length in {results}), {len(todo)} to run with {on}")
+
+    def redraw(run: Run, _record: dict) -> None:  # each finished run updates its figure
+        fig = run.key.split("/", 1)[0]
+        aggregate(fig, results, steps=run.steps, log=log)
+
+    run_all(todo, storage, backend=backend, workers=workers, address=address, log=log,
+            progress=progress, on_finish=redraw)
     return [aggregate(fig, results, steps=steps or DEFAULT_STEPS[fig], log=log)
             for fig in figures]
-
-
-def _run_jobs(todo: list[Job], workers: int, log: Callable[[str], None],
-              progress: bool) -> None:
-    """Train ``todo``, one line per finished run and one bar over the sweep's decision steps."""
-    from tqdm import tqdm
-
-    start = time.perf_counter()
-    done_steps = {job.name: 0 for job in todo}  # what the bar counted of each run
-    bar = tqdm(total=sum(job.steps for job in todo), unit="step", unit_scale=True,
-               desc=f"0/{len(todo)} runs", disable=not progress, smoothing=0.05)
-    finished = 0
-
-    def say(line: str) -> None:
-        if progress:
-            with tqdm.external_write_mode():  # above the bar, which is redrawn below
-                log(line)
-        else:
-            log(line)
-
-    def advance(name: str, step: int) -> None:  # a run reports a window (or its resume point)
-        bar.update(max(0, step - done_steps[name]))
-        done_steps[name] = max(done_steps[name], step)
-
-    def finish(job: Job) -> None:
-        nonlocal finished
-        finished += 1
-        advance(job.name, job.steps)
-        bar.set_description_str(f"{finished}/{len(todo)} runs")
-        say(f"finished {job.name}: {job.steps:,} steps, {_end_of_training(job)} "
-            f"({_clock(time.perf_counter() - start)} into the sweep)")
-        aggregate(job.figure, job.results, steps=job.steps, log=say)
-
-    try:
-        if workers <= 1:
-            for job in todo:
-                _run(job, on_window=lambda row, j=job: advance(j.name, int(row["step"])))
-                finish(job)
-            return
-        ctx = mp.get_context("spawn")
-        reports = ctx.Queue()
-        # a worker that dies (killed, out of memory) breaks the pool: the sweep stops with
-        # BrokenProcessPool instead of waiting for its run forever; rerun it to continue
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(reports,)) as pool:
-            pending = {pool.submit(_run, job): job for job in todo}
-            while pending:
-                try:
-                    name, step = reports.get(timeout=0.5)
-                    advance(name, step)
-                except queue.Empty:
-                    pass
-                for future in [f for f in pending if f.done()]:
-                    job = pending.pop(future)
-                    future.result()  # a run's error stops the sweep, with its traceback
-                    finish(job)
-    finally:
-        bar.close()
 
 
 def tail_mean(curve: list[dict[str, float]], upto: int | None = None) -> float:
