@@ -364,15 +364,16 @@ def test_every_task_says_truly_whether_its_env_renders():
 
 
 @pytest.mark.parametrize("figure", ["fig2", "fig11", "fig12"])
-@pytest.mark.parametrize("option", [["--steps", "1000"], ["--seeds", "2"], ["--workers", "1"]])
+@pytest.mark.parametrize("option", [["--steps", "1000"], ["--seeds", "2"], ["--workers", "1"],
+                                    ["--backend", "ray"]])
 def test_cli_reproduce_figures_without_a_sweep_refuse_the_sweep_options(figure, option,
                                                                        tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         cli_main(["reproduce", figure, *option, "--results", str(tmp_path)])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert f"rrcc reproduce: error: --steps, --seeds and --workers apply to the learning-curve " \
-           f"figures only (fig7, fig8, fig9, fig10, fig13, fig14, curves); {figure} takes none " \
+    assert f"rrcc reproduce: error: --steps, --seeds, --workers, --backend and --address apply " \
+           f"to the learning-curve figures only (fig7, fig8, fig9, fig10, fig13, fig14, curves); {figure} takes none " \
            f"of them (got {option[0]})" in err
     assert not any(tmp_path.iterdir())
 

@@ -1,10 +1,13 @@
-"""The ``rrcc`` command: train, evaluate, render, reproduce.
+"""The ``rrcc`` command: train, evaluate, render, reproduce, sweep.
 
     rrcc train [--task crawler-1] [--algo ngac] [--steps N] [--seed S] [--out DIR]
                [--resume | --force]
     rrcc eval CHECKPOINT_OR_NAME [--steps 1000] [--seed S] [--greedy]
     rrcc render CHECKPOINT_OR_NAME --gif out.gif [--steps 40] [--seed S]
     rrcc reproduce FIGURE [--seeds 10] [--steps N] [--workers 2] [--results runs/reproduce]
+                   [--backend local|ray] [--address ADDR] [--storage PATH_OR_URI]
+    rrcc sweep [--task T | --env ID] [settings] --grid SETTING=V1,V2 [--seeds 3]
+               [--backend local|ray] [...]
     rrcc paper report|longer|pretrain [...]
 
 Only the standard library and the project's torch-free modules load at start, so ``--help``
@@ -127,7 +130,69 @@ def _whole_windows(text: str) -> int:
     return value
 
 
-SWEEP_OPTIONS = {"steps": None, "seeds": 10, "workers": 2}  # learning-curve figures only
+SWEEP_OPTIONS = {"steps": None, "seeds": 10, "workers": 2, "backend": "local",
+                 "address": None}  # learning-curve figures only
+SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
+                 "window": _positive, "checkpoint_every": _positive, "cells": _positive,
+                 "n_state_features": _positive, "n_action_features": _positive,
+                 "sweeps": _positive, "warmup_steps": _positive, "num_envs": _positive,
+                 "gamma": _unit_interval, "alpha": _positive_real, "v_init": _finite,
+                 "temperature": _positive_real}
+SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES)}
+
+
+def _add_settings(parser: argparse.ArgumentParser, otherwise: str,
+                  skip: tuple[str, ...] = ()) -> None:
+    """One option per TrainConfig field (but ``skip``), each defaulting to None (``otherwise``:
+    what a left-out one takes, besides its default)."""
+    for field, default in DEFAULTS.items():
+        if field in skip:
+            continue
+        shown = f"{default:,}" if isinstance(default, int) else default
+        flags = [f"--{field.replace('_', '-')}", *(["--env"] if field == "task" else [])]
+        said = "" if default is None else f"default: {shown}; "
+        parser.add_argument(*flags, dest=field, type=SETTING_TYPES.get(field),
+                            choices=SETTING_CHOICES.get(field), default=None,
+                            help=f"{HELP[field]} ({said}{otherwise})")
+
+
+def _storage(text: str) -> str | Path:
+    """argparse type: a sweep's storage, a ``pyarrow.fs`` URI (``s3://...``) or a folder."""
+    return text if "://" in text else _out_dir(text)
+
+
+def _grid_entry(text: str) -> tuple[str, list]:
+    """argparse type: ``KEY=V1,V2,...`` of a TrainConfig field, each value of its type."""
+    key, sep, values = text.partition("=")
+    field = key.strip().replace("-", "_")
+    if not sep or not values:
+        raise argparse.ArgumentTypeError(f"must be SETTING=V1,V2,... , got {text!r}")
+    if field not in DEFAULTS or field == "seed":
+        raise argparse.ArgumentTypeError(
+            f"{key!r} is not a setting a grid can vary (the seeds are --seeds); choose from "
+            f"{', '.join(f for f in DEFAULTS if f != 'seed')}")
+    cast = SETTING_TYPES.get(field, str)
+    choices = SETTING_CHOICES.get(field)
+    parsed = [cast(value.strip()) for value in values.split(",")]
+    bad = [value for value in parsed if choices and value not in choices]
+    if bad:
+        raise argparse.ArgumentTypeError(f"{field} takes one of {choices}, got {bad}")
+    return field, parsed
+
+
+def _add_backend(parser: argparse.ArgumentParser, storage_default: str, only: str = "") -> None:
+    """A sweep's --storage (alias --work), --backend and --address."""
+    parser.add_argument("--storage", "--work", dest="work", type=_storage, default=None,
+                        metavar="PATH_OR_URI",
+                        help="the runs' checkpoints: a folder (on a cluster, one every node "
+                        "mounts at the same path) or a pyarrow.fs URI such as s3://bucket/sweep "
+                        f"(default: {storage_default})")
+    parser.add_argument("--backend", choices=["local", "ray"], default=None,
+                        help="local: a process pool here; ray: one Ray task per run, retried "
+                        f"from its last checkpoint if its node is lost (default: local{only})")
+    parser.add_argument("--address", default=None,
+                        help="with --backend ray: the Ray cluster to join (auto, "
+                        f"ray://host:10001, host:6379; default: a local Ray instance{only})")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -138,20 +203,7 @@ def _parser() -> argparse.ArgumentParser:
                         description="Train online, one update per decision step. Without "
                         "--resume, every setting left out takes its default; with --resume, "
                         "the checkpoint's.")
-    types = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
-             "window": _positive, "checkpoint_every": _positive, "cells": _positive,
-             "n_state_features": _positive, "n_action_features": _positive,
-             "sweeps": _positive, "warmup_steps": _positive, "num_envs": _positive,
-             "gamma": _unit_interval,
-             "alpha": _positive_real, "v_init": _finite, "temperature": _positive_real}
-    choices = {"algo": list(ALGOS), "update": list(UPDATES)}
-    for field, default in DEFAULTS.items():  # one option per TrainConfig field
-        shown = f"{default:,}" if isinstance(default, int) else default
-        flags = [f"--{field.replace('_', '-')}", *(["--env"] if field == "task" else [])]
-        said = "" if default is None else f"default: {shown}; "
-        tr.add_argument(*flags, dest=field, type=types.get(field), choices=choices.get(field),
-                        default=None, help=f"{HELP[field]} ({said}with --resume, the run's "
-                                           "own)")
+    _add_settings(tr, "with --resume, the run's own")
     tr.add_argument("--out", type=_out_dir, default=None,
                     help="the run's folder (default: runs/<task>-<algo>-s<seed>)")
     again = tr.add_mutually_exclusive_group()
@@ -198,14 +250,33 @@ def _parser() -> argparse.ArgumentParser:
                     help=f"decision steps per run, a multiple of {WINDOW} (default: the "
                     f"figure's, {describe_lengths(sep=',')}{only})")
     rp.add_argument("--workers", type=_positive, default=None,
-                    help=f"processes training runs side by side (default: "
+                    help=f"processes training runs side by side, or with --backend ray and no "
+                    f"--address the CPUs of a local Ray instance (default: "
                     f"{SWEEP_OPTIONS['workers']}{only})")
     rp.add_argument("--results", type=_out_dir, default=SCRATCH,
                     help=f"the folder for the figure's files and runs (default: {SCRATCH}, a "
                     "scratch folder; --results results continues the committed results, whose "
                     "finished runs count as done)")
-    rp.add_argument("--work", type=_out_dir, default=None,
-                    help="the folder for the runs' checkpoints (default: <results>/work)")
+    _add_backend(rp, f"<results>/work{only}", only)
+
+    sw = sub.add_parser("sweep", help="train a seeds x settings grid of runs on one task or env "
+                        "(locally or on Ray)", description="Train every run of a grid "
+                        "(--grid SETTING=V1,V2 ..., each seed of --seeds) not finished yet; "
+                        "finished runs are never retrained or overwritten, so the same command "
+                        "resumes a grid. Writes <results>/runs/<label>_seed<k>.csv and "
+                        "<results>/summary.csv.")
+    _add_settings(sw, "for every run of the grid", skip=("seed",))
+    sw.add_argument("--grid", type=_grid_entry, action="append", default=[],
+                    metavar="SETTING=V1,V2", help="a setting and the values the grid gives it "
+                    "(repeat for more settings: every combination runs)")
+    sw.add_argument("--seeds", type=_positive, default=3,
+                    help="runs seeds 0..N-1 of each grid point (default: 3)")
+    sw.add_argument("--results", type=_out_dir, default=Path("runs") / "sweep",
+                    help="the folder of the curves and summary.csv (default: runs/sweep)")
+    sw.add_argument("--workers", type=_positive, default=2,
+                    help="processes training runs side by side, or with --backend ray and no "
+                    "--address the CPUs of a local Ray instance (default: 2)")
+    _add_backend(sw, "<results>/work")
 
     pa = sub.add_parser("paper", help="the paper's pipeline after a sweep: the results page, "
                         "the longer runs, the shipped policies")
@@ -363,7 +434,8 @@ def _reproduce(args: argparse.Namespace) -> None:
     given = [f"--{key}" for key in SWEEP_OPTIONS if getattr(args, key) is not None]
     if given and (args.figure == "fig2" or args.figure in REACH_FIGURES):
         curves = [f for f in FIGURE_CHOICES if f != "fig2" and f not in REACH_FIGURES]
-        raise UsageError(f"--steps, --seeds and --workers apply to the learning-curve figures "
+        raise UsageError(f"--steps, --seeds, --workers, --backend and --address apply to the "
+                         f"learning-curve figures "
                          f"only ({', '.join(curves)}); {args.figure} takes none of them (got "
                          f"{', '.join(given)})")
     for key, default in SWEEP_OPTIONS.items():
@@ -385,8 +457,45 @@ def _reproduce(args: argparse.Namespace) -> None:
     from rrcc_torch.trainers.paper.reproduce import run_sweep
 
     figures = list(FIGURES) if args.figure == CURVE_FIGURES else args.figure
+    _check_sweep(args.backend, args.address, args.work)
     run_sweep(figures, seeds=args.seeds, steps=args.steps, workers=args.workers,
-              results=args.results, work=args.work, progress=True)
+              results=args.results, work=args.work, progress=True, backend=args.backend,
+              address=args.address)
+
+
+def _check_sweep(backend: str, address: str | None, storage: str | Path | None) -> None:
+    """A sweep's backend, address and storage, checked before anything runs."""
+    from rrcc_torch.trainers.sweep import Storage, check_backend
+
+    try:
+        check_backend(backend, address)
+        if storage is not None:
+            Storage(storage)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def _sweep(args: argparse.Namespace) -> None:
+    from rrcc_torch.trainers.grid import grid_runs, run_grid
+
+    grid = dict(args.grid)
+    if len(grid) < len(args.grid):
+        raise UsageError("each setting goes in one --grid (give its values comma-separated)")
+    settings = {field: getattr(args, field) for field in DEFAULTS
+                if field != "seed" and getattr(args, field) is not None}
+    twice = sorted(set(grid) & set(settings))
+    if twice:
+        raise UsageError(f"{', '.join('--' + f.replace('_', '-') for f in twice)} given both "
+                         "as a setting and in --grid: give each once")
+    _check_sweep(args.backend or "local", args.address, args.work)
+    try:
+        grid_runs(settings, grid, args.seeds, args.results)  # every run's settings, checked
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    summary = run_grid(grid, seeds=args.seeds, results=args.results, storage=args.work,
+                       backend=args.backend or "local", workers=args.workers,
+                       address=args.address, progress=True, **settings)
+    print(f"wrote {summary}")
 
 
 def _paper(args: argparse.Namespace) -> None:
@@ -413,10 +522,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = _parser()
     args = parser.parse_args(argv)
     run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce,
-           "paper": _paper}
+           "sweep": _sweep, "paper": _paper}
     try:
         run[args.command](args)
-    except (ValueError, OSError) as err:  # bad input past argparse, or a failed write
+    except (ValueError, OSError, ImportError) as err:  # bad input, a failed write, no extra
         if not _is_ours(err):
             raise
         parser.exit(2, f"rrcc {args.command}: error: {err}\n")
@@ -427,10 +536,10 @@ def _is_ours(err: BaseException) -> bool:
     the user, not a bug's traceback)."""
     from rrcc_torch.trainers.checkpoint import CheckpointError
     from rrcc_torch.trainers.online import ResumeError, RunFolderError
-    from rrcc_torch.trainers.paper.reproduce import SweepError
+    from rrcc_torch.trainers.sweep import BackendMissing, SweepError
 
     return isinstance(err, (UsageError, CheckpointError, ResumeError, RunFolderError, SweepError,
-                            OSError))
+                            BackendMissing, OSError))
 
 
 if __name__ == "__main__":

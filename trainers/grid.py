@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rrcc_torch.checks import as_int
-from rrcc_torch.trainers.sweep import BACKENDS, Run, Storage, plan, run_all
+from rrcc_torch.trainers.sweep import Run, Storage, check_backend, plan, run_all
 
 __all__ = ["grid_runs", "run_grid"]
 
@@ -106,8 +106,7 @@ def run_grid(grid: Mapping[str, Sequence[Any]] | None = None, seeds: int = 3,
     from rrcc_torch.trainers.paper.reproduce import tail_mean
 
     seeds = as_int(seeds, "seeds")
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    check_backend(backend, address)
     runs = grid_runs(settings, grid or {}, seeds, results)
     store = Storage(Path(results) / "work" if storage is None else storage)
     todo = plan(runs, store, hint=f"pass another results= (and storage=) than {results}")

@@ -329,7 +329,7 @@ def _folder_lock(out: Path | None) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _check_not_in_use(out: Path) -> None:
+def check_not_in_use(out: Path) -> None:
     """``RunFolderError`` if a process holds ``out``'s lock (checked without creating it)."""
     if fcntl is None or not (out / LOCK).is_file():
         return
@@ -348,7 +348,7 @@ def _check_folder(out: Path, resume: bool, force: bool, locked: bool = False) ->
     or for a fresh run into a folder that holds a run (unless ``force``); ``ResumeError`` for a
     resume from a folder without a checkpoint."""
     if not locked:
-        _check_not_in_use(out)
+        check_not_in_use(out)
     found = _run_files(out)
     if resume and not (out / "checkpoint.pt").is_file():
         afresh = (f"it holds {', '.join(found)}: start afresh with force=True (--force)"

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import os
 import queue
 import socket
 import tempfile
@@ -38,12 +39,13 @@ from typing import Any
 
 from rrcc_torch.checks import as_flag, as_int
 
-__all__ = ["BACKENDS", "RAY_EXTRA", "RAY_RETRIES", "Run", "Storage", "SweepError", "execute",
-           "run_all"]
+__all__ = ["BACKENDS", "LOCK_WAIT", "RAY_EXTRA", "RAY_RETRIES", "BackendMissing", "Run", "Storage",
+           "SweepError", "check_backend", "execute", "plan", "run_all", "state"]
 
 BACKENDS = ("local", "ray")
 RAY_RETRIES = 3  # a run's task is retried this many times after its worker or node is lost
 RAY_EXTRA = "pip install 'rrcc-torch[ray]'"  # what installs Ray's backend
+LOCK_WAIT = 120.0  # seconds a retried Ray run waits for its lost attempt's folder lock to lapse
 SHIPPED = ("curve.csv", "checkpoint.pt")  # a run's files in the storage, in upload order
 
 
@@ -64,6 +66,21 @@ class SweepError(ValueError):
         ...     print("holds a run of 2,000 steps" in str(err))
         True
     """
+
+
+class BackendMissing(ImportError):
+    """A backend whose package is not installed; the message names the extra to install."""
+
+
+def check_backend(backend: str, address: str | None = None) -> None:
+    """``ValueError`` for an unknown backend or an ``address`` without Ray;
+    :class:`BackendMissing` for Ray's backend without Ray installed."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address {address!r} joins a Ray cluster: it needs backend='ray'")
+    if backend == "ray":
+        _import_ray()
 
 
 @dataclass(frozen=True)
@@ -161,7 +178,7 @@ class Storage:
     def folder(self, key: str) -> Iterator[tuple[Path, Callable[[], None]]]:
         """A local folder to train the run ``key`` in, and the call that saves it to the
         storage (nothing to do for a path; for a URI, the curve and then the checkpoint are
-        uploaded, each object replaced whole)."""
+        uploaded, each written aside and then moved over the old one)."""
         if not self.is_uri:
             yield Path(self.where) / key, lambda: None
             return
@@ -173,19 +190,26 @@ class Storage:
                 if data is not None:
                     (local / name).write_bytes(data)
 
-            def upload() -> None:
+            def upload() -> None:  # each file whole or not at all: written aside, then moved
                 self._fs.create_dir(self._remote(key, ""), recursive=True)
                 for name in SHIPPED:
                     if (local / name).is_file():
-                        with self._fs.open_output_stream(self._remote(key, name)) as out:
+                        aside = self._remote(key, f".{name}.{os.getpid()}.tmp")
+                        with self._fs.open_output_stream(aside) as out:
                             out.write((local / name).read_bytes())
+                        self._fs.move(aside, self._remote(key, name))
 
             yield local, upload
 
 
 def execute(run: Run, storage: Storage,
-            on_window: Callable[[dict[str, float]], None] | None = None) -> dict[str, Any]:
+            on_window: Callable[[dict[str, float]], None] | None = None,
+            lock_wait: float = 0.0) -> dict[str, Any]:
     """Train ``run`` to its end in its storage folder, continuing its checkpoint if it has one.
+
+    ``lock_wait``: seconds to wait for another process's lock on the folder to lapse (a retry
+    after a lost node: the lost attempt's lock goes when its process does, or when a network
+    file system's lease on it expires) before ``RunFolderError``.
 
     Returns:
         ``{"name", "curve"`` (the finished curve's CSV text), ``"resumed_from"`` (the step it
@@ -194,6 +218,7 @@ def execute(run: Run, storage: Storage,
     from rrcc_torch.trainers.online import train  # runs on one torch thread itself
 
     with storage.folder(run.key) as (folder, upload):
+        _wait_for_lock(folder, lock_wait)
         ckpt = folder / "checkpoint.pt"
         resume = ckpt.is_file()  # else: start afresh in the run's folder
         resumed_from = 0
@@ -206,6 +231,20 @@ def execute(run: Run, storage: Storage,
         curve = (folder / "curve.csv").read_text()
     return {"name": run.name, "curve": curve, "resumed_from": resumed_from,
             "host": socket.gethostname()}
+
+
+def _wait_for_lock(folder: Path, seconds: float) -> None:
+    from rrcc_torch.trainers.online import RunFolderError, check_not_in_use
+
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            check_not_in_use(folder)
+            return
+        except RunFolderError:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.5)
 
 
 def state(run: Run, storage: Storage) -> tuple[str, str]:
@@ -297,14 +336,11 @@ def run_all(todo: Sequence[Run], storage: str | Path | Storage, backend: str = "
 
     Raises:
         ValueError: an unknown backend, an ``address`` without Ray, ``workers`` below 1.
-        ImportError: ``backend="ray"`` without Ray installed (naming the extra).
+        BackendMissing: ``backend="ray"`` without Ray installed (naming the extra).
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    check_backend(backend, address)
     workers = as_int(workers, "workers")
     progress = as_flag(progress, "progress")
-    if address is not None and backend != "ray":
-        raise ValueError(f"address {address!r} joins a Ray cluster: it needs backend='ray'")
     ray = _import_ray() if backend == "ray" else None
     storage = storage if isinstance(storage, Storage) else Storage(storage)
     if not todo:
@@ -338,6 +374,8 @@ def run_all(todo: Sequence[Run], storage: str | Path | Storage, backend: str = "
 
         resumed = (f", resumed from step {record['resumed_from']:,}"
                    if record["resumed_from"] else "")
+        if "node" in record:  # Ray: the node it finished on
+            resumed += f", on node {record['node'][:8]}"
         say(f"finished {run.name}: {run.steps:,} steps, end of training "
             f"{tail_mean(read_curve(Path(run.curve))):.4f}{resumed} "
             f"({_clock(time.perf_counter() - start)} into the sweep)")
@@ -395,8 +433,8 @@ def _import_ray():
     try:
         import ray
     except ImportError as err:
-        raise ImportError(f"backend 'ray' needs Ray, which is not installed: {RAY_EXTRA}"
-                          ) from err
+        raise BackendMissing(f"backend 'ray' needs Ray, which is not installed: {RAY_EXTRA}"
+                             ) from err
     return ray
 
 
@@ -452,5 +490,9 @@ def _reports_actor(ray):
 
 
 def _ray_execute(run: Run, storage: Storage, reports) -> dict[str, Any]:
-    return execute(run, storage, lambda row: reports.put.remote(run.name, int(row["step"])))
+    import ray
+
+    record = execute(run, storage, lambda row: reports.put.remote(run.name, int(row["step"])),
+                     lock_wait=LOCK_WAIT)
+    return {**record, "node": ray.get_runtime_context().get_node_id()}
 

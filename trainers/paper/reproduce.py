@@ -28,7 +28,7 @@ from rrcc_torch.trainers.paper.figures import (
     WINDOW,
     describe_lengths,
 )
-from rrcc_torch.trainers.sweep import BACKENDS, Run, Storage, SweepError, plan, run_all
+from rrcc_torch.trainers.sweep import Run, Storage, SweepError, check_backend, plan, run_all
 
 __all__ = ["DEFAULT_STEPS", "FIGURES", "LABELS", "WINDOW", "SweepError", "aggregate",
            "describe_lengths", "run_sweep", "sweep_runs", "work_folder"]
@@ -116,8 +116,7 @@ def run_sweep(figure: str | list[str], seeds: int = 10, steps: int | None = None
     unknown = [label for label in labels if label not in LABELS]
     if unknown:
         raise ValueError(f"unknown learners {unknown}; choose from {list(LABELS)}")
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    check_backend(backend, address)
     storage = Storage(work_folder(results) if work is None else work)
     runs = sweep_runs(figures, seeds, steps, results, labels)
     lengths = describe_lengths({fig: steps or DEFAULT_STEPS[fig] for fig in figures})
