@@ -18,6 +18,7 @@ if TYPE_CHECKING:
         pretrained_manifest,
         pretrained_names,
     )
+    from rrcc_torch.trainers.grid import run_grid
     from rrcc_torch.trainers.loop import OnlineLoop
     from rrcc_torch.trainers.online import (
         ResumeError,
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
         make_agent,
         train,
     )
+    from rrcc_torch.trainers.sweep import Storage, SweepError
     from rrcc_torch.trainers.tasks import TASKS, Task, get_task
 
 _HOMES = {
@@ -36,6 +38,7 @@ _HOMES = {
     "ResumeError": "online", "RunFolderError": "online", "TrainResult": "online",
     "make_agent": "online", "train": "online", "OnlineLoop": "loop",
     "TASKS": "tasks", "Task": "tasks", "get_task": "tasks",
+    "run_grid": "grid", "Storage": "sweep", "SweepError": "sweep",
 }
 __all__ = sorted(_HOMES)
 

@@ -69,7 +69,17 @@ class SweepError(ValueError):
 
 
 class BackendMissing(ImportError):
-    """A backend whose package is not installed; the message names the extra to install."""
+    """A backend whose package is not installed; the message names the extra to install.
+
+    Example:
+        >>> from rrcc_torch.trainers.sweep import BackendMissing, check_backend
+        >>> try:  # without Ray, check_backend("ray") says: pip install 'rrcc-torch[ray]'
+        ...     check_backend("ray")
+        ... except BackendMissing as err:
+        ...     print(err)
+        >>> issubclass(BackendMissing, ImportError)
+        True
+    """
 
 
 def check_backend(backend: str, address: str | None = None) -> None:
@@ -93,6 +103,19 @@ class Run:
         curve: where its finished curve is copied (a local path: the ledger).
         settings: :class:`~rrcc_torch.trainers.TrainConfig` fields for ``train`` (``task``,
             ``steps``, ``seed``, ...).
+
+    Example:
+        >>> import tempfile
+        >>> from rrcc_torch.trainers.sweep import Run, Storage, plan, run_all
+        >>> out = tempfile.mkdtemp()
+        >>> run = Run("toy seed 0", "toy_seed0", f"{out}/runs/toy_seed0.csv",
+        ...           {"task": "target-2", "steps": 200, "window": 100, "seed": 0})
+        >>> storage = Storage(f"{out}/work")
+        >>> [r.name for r in plan([run], storage)]
+        ['toy seed 0']
+        >>> _ = run_all([run], storage, workers=1, log=lambda line: None)
+        >>> plan([run], storage)  # its curve has its steps: done
+        []
     """
 
     name: str
@@ -213,10 +236,12 @@ def execute(run: Run, storage: Storage,
 
     Returns:
         ``{"name", "curve"`` (the finished curve's CSV text), ``"resumed_from"`` (the step it
-        continued from, 0 for a fresh start), ``"host"}``.
+        continued from, 0 for a fresh start), ``"host"``, ``"seconds"`` (this call's wall
+        time)``}``; on Ray also ``"node"`` (the Ray node id).
     """
     from rrcc_torch.trainers.online import train  # runs on one torch thread itself
 
+    start = time.perf_counter()
     with storage.folder(run.key) as (folder, upload):
         _wait_for_lock(folder, lock_wait)
         ckpt = folder / "checkpoint.pt"
@@ -230,7 +255,7 @@ def execute(run: Run, storage: Storage,
               on_checkpoint=lambda _step: upload(), **run.settings)
         curve = (folder / "curve.csv").read_text()
     return {"name": run.name, "curve": curve, "resumed_from": resumed_from,
-            "host": socket.gethostname()}
+            "host": socket.gethostname(), "seconds": time.perf_counter() - start}
 
 
 def _wait_for_lock(folder: Path, seconds: float) -> None:
