@@ -32,7 +32,10 @@ def test_cli_sweep_writes_each_run_and_a_summary_and_the_same_command_resumes(tm
     curve = read_curve(results / "runs" / "alpha_p=0.01,algo=qlearning_seed1.csv")
     assert float(rows[-1]["end_of_training"]) == pytest.approx(
         sum(r["avg_reward"] for r in curve) / len(curve))
-    assert (results / "work" / "alpha_p=0.01,algo=qlearning_seed1" / "checkpoint.pt").is_file()
+    work = results / "work" / "alpha_p=0.01,algo=qlearning_seed1"
+    assert (work / "checkpoint.pt").is_file()
+    assert (work / "curve.csv").read_bytes() == (
+        results / "runs" / "alpha_p=0.01,algo=qlearning_seed1.csv").read_bytes()  # as written
     out = capsys.readouterr().out
     assert out.count("finished ") == 8 and f"wrote {results / 'summary.csv'}" in out
     before = _files(results)
@@ -86,6 +89,7 @@ def test_a_grid_over_longer_finished_runs_is_refused_and_changes_nothing(tmp_pat
     ({"alpha_p": []}, {}, "must be a non-empty list"),
     ({"alpha_p": [-1.0]}, {}, "alpha_p"),
     ({"speed": [1]}, {}, "'speed' is not a setting"),
+    ({"alpha_p": [0.001, 0.001]}, {}, r"names some runs twice \(alpha_p=0.001\)"),
 ])
 def test_bad_grids_are_refused_before_anything_is_written(tmp_path, grid, settings, message):
     with pytest.raises(ValueError, match=message):
@@ -100,7 +104,7 @@ def test_bad_grids_are_refused_before_anything_is_written(tmp_path, grid, settin
     (["--grid", "alpha_p"], "must be SETTING=V1,V2"),
     (["--alpha-p", "0.1", "--grid", "alpha_p=0.2"], "--alpha-p given both"),
     (["--grid", "gamma=0.9", "--grid", "gamma=0.8"], "each setting goes in one --grid"),
-    (["--address", "auto"], "needs backend='ray'"),
+    (["--address", "auto"], "needs the ray backend"),
     (["--storage", "nope://bucket"], "not a URI that pyarrow.fs can open"),
 ])
 def test_cli_sweep_refuses_bad_input_naming_it(tmp_path, capsys, argv, message):
@@ -119,3 +123,19 @@ def test_a_storage_path_and_a_file_uri_read_the_same_checkpoint(tmp_path):
     assert here.read_bytes(key, "curve.csv") == there.read_bytes(key, "curve.csv")
     assert here.checkpoint(key)["step"] == there.checkpoint(key)["step"] == 200
     assert there.checkpoint("no-such-run") is None
+
+
+def test_a_later_attempt_on_a_storage_uri_takes_the_run_over_and_the_earlier_one_writes_nothing(
+        tmp_path):
+    storage = Storage(f"file://{tmp_path / 'store'}")
+    with storage.folder("run_seed0") as (early, early_upload):
+        (early / "curve.csv").write_bytes(b"step\r\n")
+        early_upload()
+        with storage.folder("run_seed0") as (late, late_upload):
+            assert (late / "curve.csv").read_bytes() == b"step\r\n"
+            (late / "curve.csv").write_bytes(b"step\r\n1000\r\n")
+            late_upload()
+            (early / "curve.csv").write_bytes(b"stale")
+            with pytest.raises(RuntimeError, match="taken over by another attempt"):
+                early_upload()
+    assert storage.read_bytes("run_seed0", "curve.csv") == b"step\r\n1000\r\n"

@@ -12,14 +12,13 @@ from rrcc_torch.trainers.grid import run_grid
 from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.sweep import BackendMissing, Storage
 
-ray = pytest.importorskip("ray", reason="the ray extra (in dev) runs these tests")
-
 GRID = {"alpha_p": [0.001, 0.01]}
 RUN = {"task": "target-2", "window": 100, "log": lambda line: None}
 
 
 @pytest.fixture(scope="module")
 def cluster():
+    ray = pytest.importorskip("ray", reason="the ray extra (in dev) runs these tests")
     from ray.cluster_utils import Cluster
 
     cluster = Cluster(initialize_head=True,
@@ -80,6 +79,7 @@ def test_a_grid_that_loses_a_node_finishes_every_run_from_its_last_checkpoint(cl
     running runs have each checkpointed it is removed: its run restarts on another node from
     its checkpoint, and every curve and checkpoint equals an uninterrupted run's. The storage is
     a ``file://`` URI, so the runs go through pyarrow's file system as with ``s3://``."""
+    import ray
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
     steps, every = 3000, 100
@@ -112,9 +112,9 @@ def test_a_grid_that_loses_a_node_finishes_every_run_from_its_last_checkpoint(cl
     while time.monotonic() < deadline and thread.is_alive():
         steps_now = {}
         for key in keys:
-            saved = storage.read_bytes(key, "checkpoint.pt")
+            saved = storage.checkpoint(key)
             if saved is not None:
-                steps_now[key] = storage.checkpoint(key)["step"]
+                steps_now[key] = saved["step"]
         running = [k for k, s in steps_now.items() if 0 < s < steps]
         if len(running) == 3 and len(steps_now) == 3:  # one per node, none finished yet
             at_loss = steps_now
@@ -122,6 +122,7 @@ def test_a_grid_that_loses_a_node_finishes_every_run_from_its_last_checkpoint(cl
             break
         time.sleep(0.05)
     thread.join(timeout=300)
+    assert not thread.is_alive(), "the sweep did not finish within 5 minutes of the loss"
     assert not failed, failed
     assert at_loss is not None, "the three runs never ran side by side before one finished"
     resumed = [line for line in lines if "resumed from step" in line]
@@ -129,6 +130,7 @@ def test_a_grid_that_loses_a_node_finishes_every_run_from_its_last_checkpoint(cl
     key = next(k for k in keys if k.replace("_seed", " seed ") in resumed[0])
     restart = int(resumed[0].split("resumed from step ")[1].split(" ")[0].replace(",", ""))
     assert at_loss[key] <= restart < steps  # nothing lost before its last checkpoint
+    assert f"on node {doomed.node_id[:8]}" not in resumed[0]  # it finished elsewhere
 
     run_grid(GRID, seeds=2, results=tmp_path / "local", workers=1, **settings)
     _same_results(tmp_path / "ray", tmp_path / "local", keys)

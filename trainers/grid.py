@@ -26,7 +26,9 @@ SUMMARY_FIELDS = ["label", "seed", "steps", "end_of_training"]
 
 
 def _label(combo: Mapping[str, Any]) -> str:
-    return ",".join(f"{key}={value}" for key, value in combo.items()) or "run"
+    """The grid point's name, a folder name: ``/`` in a value (``ALE/Pong-v5``) becomes ``-``."""
+    text = ",".join(f"{key}={value}" for key, value in combo.items()) or "run"
+    return text.replace("/", "-")
 
 
 def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], seeds: int,
@@ -47,6 +49,12 @@ def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], se
     for key, values in grid.items():
         if isinstance(values, str) or not isinstance(values, Sequence) or not values:
             raise ValueError(f"grid[{key!r}] must be a non-empty list of values, got {values!r}")
+    labels = [_label(dict(zip(grid, values, strict=True)))
+              for values in itertools.product(*grid.values())]
+    twice = sorted({label for label in labels if labels.count(label) > 1})
+    if twice:
+        raise ValueError(f"the grid names some runs twice ({', '.join(twice)}): give each value "
+                         "once")
     runs = []
     for seed in range(seeds):
         for values in itertools.product(*grid.values()):

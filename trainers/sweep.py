@@ -31,6 +31,7 @@ import queue
 import socket
 import tempfile
 import time
+import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -47,6 +48,7 @@ RAY_RETRIES = 3  # a run's task is retried this many times after its worker or n
 RAY_EXTRA = "pip install 'rrcc-torch[ray]'"  # what installs Ray's backend
 LOCK_WAIT = 120.0  # seconds a retried Ray run waits for its lost attempt's folder lock to lapse
 SHIPPED = ("curve.csv", "checkpoint.pt")  # a run's files in the storage, in upload order
+ATTEMPT = ".attempt"  # in a URI storage: the token of the attempt that owns the run
 
 
 class SweepError(ValueError):
@@ -54,7 +56,8 @@ class SweepError(ValueError):
 
     Example:
         >>> import pathlib, tempfile
-        >>> from rrcc_torch.trainers.paper.reproduce import SweepError, run_sweep
+        >>> from rrcc_torch.trainers.paper.reproduce import run_sweep
+        >>> from rrcc_torch.trainers.sweep import SweepError
         >>> results = pathlib.Path(tempfile.mkdtemp())
         >>> runs = results / "fig13" / "runs"
         >>> runs.mkdir(parents=True)
@@ -72,13 +75,10 @@ class BackendMissing(ImportError):
     """A backend whose package is not installed; the message names the extra to install.
 
     Example:
-        >>> from rrcc_torch.trainers.sweep import BackendMissing, check_backend
-        >>> try:  # without Ray, check_backend("ray") says: pip install 'rrcc-torch[ray]'
-        ...     check_backend("ray")
-        ... except BackendMissing as err:
-        ...     print(err)
-        >>> issubclass(BackendMissing, ImportError)
-        True
+        >>> from rrcc_torch.trainers.sweep import RAY_EXTRA, BackendMissing, check_backend
+        >>> check_backend("local")  # no package needed; check_backend("ray") needs Ray
+        >>> RAY_EXTRA, issubclass(BackendMissing, ImportError)
+        ("pip install 'rrcc-torch[ray]'", True)
     """
 
 
@@ -88,7 +88,8 @@ def check_backend(backend: str, address: str | None = None) -> None:
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
     if address is not None and backend != "ray":
-        raise ValueError(f"address {address!r} joins a Ray cluster: it needs backend='ray'")
+        raise ValueError(f"address {address!r} joins a Ray cluster: it needs the ray backend "
+                         "(backend='ray', --backend ray)")
     if backend == "ray":
         _import_ray()
 
@@ -152,8 +153,8 @@ class Storage:
             try:
                 from pyarrow import fs
             except ImportError as err:
-                raise ImportError(f"storage {self.where!r} is a URI, which needs pyarrow: "
-                                  f"{RAY_EXTRA}") from err
+                raise BackendMissing(f"storage {self.where!r} is a URI, which needs pyarrow: "
+                                     f"{RAY_EXTRA}") from err
             try:
                 self._fs, self._root = fs.FileSystem.from_uri(self.where)
             except (ValueError, OSError) as err:
@@ -197,11 +198,24 @@ class Storage:
             path.write_bytes(data)
             return load_checkpoint(path)
 
+    def _write(self, key: str, name: str, data: bytes) -> None:
+        """One object whole or not at all: written aside under a name of its own, then moved
+        over ``name``."""
+        aside = self._remote(key, f".{name}.{uuid.uuid4().hex}.tmp")
+        with self._fs.open_output_stream(aside) as out:
+            out.write(data)
+        self._fs.move(aside, self._remote(key, name))
+
     @contextlib.contextmanager
     def folder(self, key: str) -> Iterator[tuple[Path, Callable[[], None]]]:
         """A local folder to train the run ``key`` in, and the call that saves it to the
         storage (nothing to do for a path; for a URI, the curve and then the checkpoint are
-        uploaded, each written aside and then moved over the old one)."""
+        uploaded, each written aside and then moved over the old one).
+
+        With a URI the folder's attempt is the run's owner: it writes a token of its own to
+        ``ATTEMPT`` before training, and an upload finding another token there (a later
+        attempt, started because this one was taken for lost) raises ``RuntimeError`` and
+        writes nothing, so the newest attempt's files are the run's."""
         if not self.is_uri:
             yield Path(self.where) / key, lambda: None
             return
@@ -212,15 +226,17 @@ class Storage:
                 data = self.read_bytes(key, name)
                 if data is not None:
                     (local / name).write_bytes(data)
+            self._fs.create_dir(self._remote(key, ""), recursive=True)
+            token = f"{socket.gethostname()} {os.getpid()} {uuid.uuid4().hex}".encode()
+            self._write(key, ATTEMPT, token)
 
-            def upload() -> None:  # each file whole or not at all: written aside, then moved
-                self._fs.create_dir(self._remote(key, ""), recursive=True)
+            def upload() -> None:
+                if self.read_bytes(key, ATTEMPT) != token:
+                    raise RuntimeError(f"{self.where}/{key} was taken over by another attempt "
+                                       "of the run; this one stops without writing")
                 for name in SHIPPED:
                     if (local / name).is_file():
-                        aside = self._remote(key, f".{name}.{os.getpid()}.tmp")
-                        with self._fs.open_output_stream(aside) as out:
-                            out.write((local / name).read_bytes())
-                        self._fs.move(aside, self._remote(key, name))
+                        self._write(key, name, (local / name).read_bytes())
 
             yield local, upload
 
@@ -235,7 +251,7 @@ def execute(run: Run, storage: Storage,
     file system's lease on it expires) before ``RunFolderError``.
 
     Returns:
-        ``{"name", "curve"`` (the finished curve's CSV text), ``"resumed_from"`` (the step it
+        ``{"name", "curve"`` (the finished curve's CSV file, bytes), ``"resumed_from"`` (the step it
         continued from, 0 for a fresh start), ``"host"``, ``"seconds"`` (this call's wall
         time)``}``; on Ray also ``"node"`` (the Ray node id).
     """
@@ -253,7 +269,7 @@ def execute(run: Run, storage: Storage,
             resumed_from = int(load_checkpoint(ckpt)["step"])
         train(out=folder, resume=resume, force=not resume, on_window=on_window,
               on_checkpoint=lambda _step: upload(), **run.settings)
-        curve = (folder / "curve.csv").read_text()
+        curve = (folder / "curve.csv").read_bytes()  # as the trainer wrote it (CRLF rows)
     return {"name": run.name, "curve": curve, "resumed_from": resumed_from,
             "host": socket.gethostname(), "seconds": time.perf_counter() - start}
 
@@ -304,12 +320,12 @@ def state(run: Run, storage: Storage) -> tuple[str, str]:
     return "todo", ""
 
 
-def _write_curve(run: Run, text: str) -> None:
+def _write_curve(run: Run, data: bytes) -> None:
     """The finished curve into the ledger, whole or not at all."""
     path = Path(run.curve)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(text)
+    tmp.write_bytes(data)
     tmp.replace(path)
 
 
@@ -405,7 +421,11 @@ def run_all(todo: Sequence[Run], storage: str | Path | Storage, backend: str = "
             f"{tail_mean(read_curve(Path(run.curve))):.4f}{resumed} "
             f"({_clock(time.perf_counter() - start)} into the sweep)")
         if on_finish is not None:
-            on_finish(run, record)
+            if progress:
+                with tqdm.external_write_mode():  # its lines above the bar, too
+                    on_finish(run, record)
+            else:
+                on_finish(run, record)
 
     try:
         if backend == "ray":
@@ -444,14 +464,18 @@ def _run_pool(todo: list[Run], storage: Storage, workers: int, advance, finish) 
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(reports,)) as pool:
         pending = {pool.submit(_pool_execute, run, storage): run for run in todo}
-        while pending:
-            try:
-                advance(*reports.get(timeout=0.5))
-            except queue.Empty:
-                pass
-            for future in [f for f in pending if f.done()]:
-                run = pending.pop(future)
-                finish(run, future.result())  # a run's error stops the sweep, with its traceback
+        try:
+            while pending:
+                try:
+                    advance(*reports.get(timeout=0.5))
+                except queue.Empty:
+                    pass
+                for future in [f for f in pending if f.done()]:
+                    run = pending.pop(future)
+                    finish(run, future.result())  # a run's error stops the sweep, with it
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)  # the queued runs never start
+            raise
 
 
 def _import_ray():
@@ -474,12 +498,14 @@ def _run_ray(ray, todo: list[Run], storage: Storage, workers: int, address: str 
             ray.init(address=address, log_to_driver=False)
     try:
         reports = _reports_actor(ray)
-        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_execute)
+        # retried: a lost worker or node, and a failed write to the storage (OSError)
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES,
+                          retry_exceptions=[OSError])(_ray_execute)
         pending = {task.remote(run, storage, reports): run for run in todo}
         try:
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
-                for name, step in ray.get(reports.take.remote()):
+                for name, step in _take(ray, reports):
                     advance(name, step)
                 for ref in done:
                     run = pending.pop(ref)
@@ -507,11 +533,22 @@ class _Reports:
 
 
 def _reports_actor(ray):
+    """The progress actor, on the driver's node where it can be, restarted elsewhere (empty)
+    if its node is lost."""
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-    here = ray.get_runtime_context().get_node_id()  # on the driver's node: lost with it only
-    return ray.remote(num_cpus=0)(_Reports).options(
+    here = ray.get_runtime_context().get_node_id()
+    return ray.remote(num_cpus=0, max_restarts=-1, max_task_retries=-1)(_Reports).options(
         scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=True)).remote()
+
+
+def _take(ray, reports) -> list[tuple[str, int]]:
+    """The windows reported since the last call; none while the actor is being restarted (a
+    progress report never stops a sweep)."""
+    try:
+        return ray.get(reports.take.remote(), timeout=10)
+    except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
+        return []
 
 
 def _ray_execute(run: Run, storage: Storage, reports) -> dict[str, Any]:
