@@ -462,6 +462,45 @@ def ngac_step(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, the
 
 
 @_jit
+def q_steps(state_idx, action_idx, next_idx, reward, bootstrap, starts, theta, n_a, norm, gamma,
+            pair_rate, lower, upper, inside_bits, sensitive_bits, n_cells, max_sweeps,
+            diag):  # pragma: no cover - compiled
+    """Q-learning (Eq. 9) on each of ``B`` transitions in turn, in batch order, in place on
+    ``theta``: ``Q(s, a)``, ``max_a' Q(s', a')`` by coordinate ascent from ``starts [B, S, D]``
+    on the weights the rows before left, the target, and every active pair moved by
+    ``pair_rate (y - Q)``. The arithmetic is ``theta``'s dtype where the loss's torch ops are
+    (one row equals :meth:`QLearningLoss.update` on it). ``diag [B, 2]`` gets ``y - Q`` and
+    ``Q``. Returns the first row whose TD error is NaN or inf (not applied), else ``B``; -1
+    when a start lies off the grid."""
+    batch, n_s = state_idx.shape
+    dim = starts.shape[2]
+    real = theta.dtype.type
+    q64 = np.empty(1, dtype=np.float64)
+    v = np.empty((1, n_a), dtype=theta.dtype)
+    c0 = np.empty(1, dtype=theta.dtype)
+    best_cells = np.empty((1, dim), dtype=starts.dtype)
+    best = np.empty(1, dtype=np.float64)
+    for b in range(batch):
+        pair_sum(state_idx[b:b + 1], action_idx[b:b + 1], theta, q64)
+        q = real(q64[0] / norm)
+        energy_weights(next_idx[b:b + 1], theta, n_a, norm, v, c0)
+        if not ascend(v, starts[b:b + 1], lower, upper, inside_bits, sensitive_bits, n_cells,
+                      max_sweeps, best_cells, best):
+            return -1
+        next_value = c0[0] + real(best[0])
+        target = reward[b] + real(gamma) * bootstrap[b] * next_value
+        td = target - q
+        diag[b, 0] = td
+        if not np.isfinite(td):
+            return b
+        diag[b, 1] = q
+        coef = np.empty(1, dtype=theta.dtype)
+        coef[0] = real(pair_rate) * td
+        pair_add(state_idx[b:b + 1], action_idx[b:b + 1], coef, theta)
+    return batch
+
+
+@_jit
 def ngac_steps(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, theta, gamma,
                critic_rate, advantage_rate, alpha_p, diag):  # pragma: no cover - compiled
     """:func:`ngac_step` on each of ``B`` transitions in turn, in batch order: transition ``b``

@@ -190,6 +190,14 @@ class TorchBackend:
         g = indicator(tr.action_idx, target.shape[1], target.dtype)
         return target.addmm_((f * coef[:, None]).T, g)
 
+    def q_steps(self, loss: Any, tr: Transition, starts: torch.Tensor,
+                pair_rate: float) -> tuple[torch.Tensor, int] | None:
+        """Q-learning on each transition in turn in one call (the ascent of row ``b`` from
+        ``starts[b]``, every active pair moved by ``pair_rate (y - Q)``), returning ``(y - Q,
+        Q)`` per transition ``[B, 2]`` and the first row whose TD error is not finite (``B``
+        when none), or None: the loss then steps row by row in torch ops."""
+        return None
+
     def ngac_step(self, loss: Any, tr: Transition, critic_step: float, advantage_step: float,
                   alpha_p: float, sequential: bool = False) -> torch.Tensor | None:
         """Fig. 3 steps 2-5 in one call (each active critic weight moves by ``critic_step · δ``,
@@ -410,6 +418,31 @@ class NumbaBackend(TorchBackend):
             loss.gamma, critic_step, advantage_step, alpha_p, diag.numpy(),
         )
         return diag
+
+    def q_steps(self, loss, tr, starts, pair_rate):
+        policy = loss.actor_network
+        if not (self._compiles(policy) and policy.theta.is_contiguous()):
+            return None
+        policy.check_theta()
+        (theta,) = _kernels.views(policy, "theta")
+        if not all(self.in_range(idx, theta.shape[0]) for idx in (tr.state_idx,
+                                                                   tr.next_state_idx)):
+            raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
+        if not self.in_range(tr.action_idx, theta.shape[1]):
+            raise IndexError(f"action feature indices must lie in [0, {theta.shape[1]})")
+        batch = tr.state_idx.shape[0]
+        diag = torch.empty(batch, 2, dtype=policy.theta.dtype)
+        n_a = policy.n_action_features
+        done = _kernels.q_steps(
+            tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
+            tr.next_state_idx.contiguous().numpy(),
+            tr.reward.to(policy.theta.dtype).contiguous().numpy(),
+            tr.bootstrap.to(policy.theta.dtype).contiguous().numpy(),
+            starts.contiguous().numpy(), theta, n_a, float(policy.n_state_features * n_a),
+            loss.gamma, pair_rate, *self._tables(policy.gibbs), loss.max_sweeps, diag.numpy())
+        if done < 0:
+            policy.gibbs.refuse_off_grid("starts")
+        return diag, int(done)
 
     def in_range(self, idx, size):
         return bool(_kernels.in_range(idx.contiguous().numpy(), size))

@@ -102,6 +102,25 @@ class QLearningLoss(LinearTDLoss):
         _, energy = actor.gibbs.ascend(v, starts, self.max_sweeps)
         return c0 + energy
 
+    def _update_rows(self, tr: Transition) -> torch.Tensor | None:
+        """:meth:`update` row by row in one compiled call, or None where the backend has none.
+        The rows' ascent starts are drawn up front, row after row as the row-by-row updates
+        draw them (one draw of ``n_max_starts`` per row: torch's generator gives other numbers
+        to one larger draw)."""
+        actor = self.actor_network
+        batch, n_s = tr.state_idx.shape
+        uniform = torch.stack([actor.gibbs.uniform_cells(self.n_max_starts, actor.generator)
+                               for _ in range(batch)])
+        starts = torch.cat([tr.action_cells[:, None], uniform], dim=1)
+        pair_rate = self.alpha * self._scale / (n_s * tr.action_idx.shape[-1])
+        out = actor.backend.q_steps(self, tr, starts, pair_rate)
+        if out is None:
+            return None
+        diag, done = out
+        if done < batch:  # rows before it are applied, as the row-by-row updates would be
+            check_finite_update(float(diag[done, 0]))
+        return diag
+
     def _terms(self, tr: Transition) -> tuple[torch.Tensor, torch.Tensor]:
         q = self.actor_network.theta_value(tr.state_idx, tr.action_idx)
         dtype = q.dtype  # the Q weights': float64 weights get a float64 target
@@ -221,6 +240,9 @@ class QLearningLoss(LinearTDLoss):
             torch.Size([4, 2])
         """
         if sequential and tr.state_idx.shape[0] > 1:
+            fused = self._update_rows(tr)
+            if fused is not None:
+                return fused
             return torch.cat([self.update(tr.row(b)) for b in range(tr.state_idx.shape[0])])
         q, target = self._terms(tr)
         batch, n_s = tr.state_idx.shape

@@ -86,3 +86,30 @@ def test_eq10_normalisation_makes_sampling_invariant_to_the_scale_of_q():
         b.theta.copy_(a.theta * 3.0 + 5.0)  # Q -> 3Q + 5: same offset/width-normalised logits
     obs = TensorDict({"observation": torch.rand(64, 3)}, [64])
     assert torch.equal(a(obs.clone())["action_cells"], b(obs.clone())["action_cells"])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_sequential_update_in_one_compiled_call_equals_row_by_row_updates_to_the_bit(dtype):
+    """Eight transitions updated in turn (``sequential=True``: one compiled call on numba) give
+    the weights, TD errors and draws of eight one-row updates in torch ops and kernels."""
+    import copy
+
+    policy = _policy(seed=1).to(dtype)
+    with torch.no_grad():
+        policy.theta.normal_(generator=torch.Generator().manual_seed(1))
+    g = torch.Generator().manual_seed(2)
+    td = policy(TensorDict({"observation": torch.rand(8, 3, generator=g)}, [8]))
+    td["next"] = TensorDict({
+        "observation": torch.rand(8, 3, generator=g), "reward": torch.randn(8, 1, generator=g),
+        "terminated": torch.rand(8, 1, generator=g) < 0.3}, [8])
+    fused = QLearningLoss(policy)
+    rows = copy.deepcopy(fused)
+    for _ in range(3):
+        a = fused.update(fused.transition(td), sequential=True)
+        tr = rows.transition(td)
+        b = torch.cat([rows.update(tr.row(i)) for i in range(8)])
+        assert torch.equal(a, b)
+    assert torch.equal(fused.actor_network.theta, rows.actor_network.theta)
+    assert torch.equal(fused.actor_network.generator.get_state(),
+                       rows.actor_network.generator.get_state())
+
