@@ -26,6 +26,16 @@ def as_int(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
     raise ValueError(f"{name} must be an int {span}, got {value!r}")
 
 
+def as_cells(value: Any, name: str = "cells") -> int | tuple[int, ...]:
+    """Grid cells: one int >= 1 for every axis, or a non-empty sequence of them, one per axis
+    (returned as a tuple), else ``ValueError`` naming ``name``."""
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        if len(value) == 0:
+            raise ValueError(f"{name} must be an int >= 1 or one per axis, got an empty list")
+        return tuple(as_int(v, f"{name}[{i}]") for i, v in enumerate(value))
+    return as_int(value, name)
+
+
 def as_real(value: Any, name: str, *, above: float | None = None, at_least: float | None = None,
             below: float | None = None, at_most: float | None = None) -> float:
     """``value`` as a finite ``float`` within the given bounds, else ``ValueError`` naming

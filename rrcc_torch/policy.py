@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from torchrl.envs import EnvBase
 from rrcc_torch.backend import TorchBackend, get_backend
 from rrcc_torch.checks import (
+    as_cells,
     as_flag,
     as_float_input,
     as_int,
@@ -200,7 +201,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         cls,
         observation_spec: TensorSpec,
         action_spec: TensorSpec,
-        cells: int = 100,
+        cells: int | Sequence[int] = 100,
         n_state_features: int = 200,
         n_action_features: int = 200,
         sweeps: int | None = None,
@@ -233,8 +234,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 :func:`~rrcc_torch.specs.bounds_from_spec`).
             action_spec: the env's action spec: a floating-point ``Bounded`` spec
                 ``[*batch, D]``, or a ``Composite`` holding one at ``action_key``.
-            cells: the action grid's cells per axis (an int >= 1), and the state coding's
-                unless ``state_cells`` is given. Defaults to ``100``.
+            cells: the action grid's cells per axis: an int >= 1, or one per action axis; and
+                the state coding's (the largest of them) unless ``state_cells`` is given.
+                Defaults to ``100``.
             n_state_features: ``T_s``, the number of rectangles of the state coding. Defaults
                 to ``200``.
             n_action_features: ``T_a``, the number of rectangles of the action coding.
@@ -250,7 +252,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 :data:`~rrcc_torch.specs.BOOKKEEPING_KEYS`. A spec that is not a
                 ``Composite`` is read at ``"observation"``. Defaults to ``None``.
             state_cells: the state coding's cells per dimension of ``Bounded`` entries (an
-                int >= 1); ``None``: ``cells``. Defaults to ``None``.
+                int >= 1); ``None``: ``cells`` (its largest entry where it has one per axis).
+                Defaults to ``None``.
             activation: both codings' expected activation, in ``(0, 1)``. Defaults to
                 ``0.1``.
             max_sensitive: the largest number of sensitive dimensions per rectangle of the
@@ -282,7 +285,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``Bounded`` one ``[*batch, D]``, an observation entry with no bounded box,
                 bounds that differ across the batch, ...) or an argument is out of its range.
         """
-        cells = as_int(cells, "cells")
+        cells = as_cells(cells)
         state_cells = None if state_cells is None else as_int(state_cells, "state_cells")
         seed = as_seed(seed)
         batch = observation_spec.shape if isinstance(observation_spec, Composite) else ()
@@ -310,8 +313,12 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             raise ValueError(
                 f"action_spec must hold one vector of target values per element of the batch "
                 f"{tuple(batch)} (shape [*batch, d]), got shape {tuple(shape)}")
+        if isinstance(cells, tuple) and len(cells) != shape[-1]:
+            raise ValueError(f"cells must be one int, or one per action axis ({shape[-1]}), got "
+                             f"{len(cells)}: {list(cells)}")
         keys, s_low, s_high, s_cells = bounds_from_spec(
-            observation_spec, state_cells or cells, observation_keys, observation_bounds
+            observation_spec, state_cells or (max(cells) if isinstance(cells, tuple) else cells),
+            observation_keys, observation_bounds
         )
         a_low = element_values(action_key, action_spec.space.low, batch, shape[-1]).float()
         a_high = element_values(action_key, action_spec.space.high, batch, shape[-1]).float()
@@ -335,7 +342,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         )
 
     @classmethod
-    def from_env(cls, env: EnvBase, cells: int = 100, seed: int | None = None, *,
+    def from_env(cls, env: EnvBase, cells: int | Sequence[int] = 100, seed: int | None = None, *,
                  warmup_steps: int = 1000, margin: float = 0.1,
                  observation_bounds: Mapping[NestedKey, tuple[Any, Any]] | None = None,
                  **kwargs) -> GibbsBoltzmannPolicy:

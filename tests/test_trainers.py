@@ -181,6 +181,34 @@ def test_cli_render_writes_a_gif_of_a_trained_policy(tmp_path):
         assert image.n_frames == 4 and image.size[0] > 0
 
 
+def test_cli_render_draws_a_gymnasium_run_or_names_the_missing_renderer(tmp_path, capsys):
+    """MuJoCo renders off-screen (EGL); Pendulum-v1 draws with pygame, which the dev extra
+    leaves out: then the command names it and writes nothing."""
+    import importlib.util
+
+    from PIL import Image
+
+    train(env="Swimmer-v5", steps=100, window=100, warmup_steps=100, out=tmp_path / "swim")
+    gif = tmp_path / "swim.gif"
+    cli_main(["render", str(tmp_path / "swim" / "checkpoint.pt"), "--gif", str(gif), "--steps",
+              "2"])
+    with Image.open(gif) as image:
+        assert image.n_frames == 3 and image.size == (480, 480)
+    train(env="Pendulum-v1", steps=100, window=100, out=tmp_path / "pend")
+    gif = tmp_path / "pend.gif"
+    argv = ["render", str(tmp_path / "pend" / "checkpoint.pt"), "--gif", str(gif), "--steps", "2"]
+    if importlib.util.find_spec("pygame") is not None:
+        cli_main(argv)
+        assert gif.is_file()
+        return
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "task 'Pendulum-v1' cannot render on this machine" in err and "pygame" in err
+    assert not gif.exists()
+
+
 def test_cli_reports_a_corrupt_checkpoint_as_a_usage_error(tmp_path, capsys):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
@@ -365,16 +393,16 @@ def test_every_task_says_truly_whether_its_env_renders():
 
 @pytest.mark.parametrize("figure", ["fig2", "fig11", "fig12"])
 @pytest.mark.parametrize("option", [["--steps", "1000"], ["--seeds", "2"], ["--workers", "1"],
-                                    ["--backend", "ray"]])
+                                    ["--backend", "ray"], ["--storage", "s3://bucket/x"]])
 def test_cli_reproduce_figures_without_a_sweep_refuse_the_sweep_options(figure, option,
                                                                        tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         cli_main(["reproduce", figure, *option, "--results", str(tmp_path)])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert f"rrcc reproduce: error: --steps, --seeds, --workers, --backend and --address apply " \
-           f"to the learning-curve figures only (fig7, fig8, fig9, fig10, fig13, fig14, curves); {figure} takes none " \
-           f"of them (got {option[0]})" in err
+    assert "rrcc reproduce: error: --steps, --seeds, --workers, --backend, --address and " \
+           "--storage apply to the learning-curve figures only (fig7, fig8, fig9, fig10, " \
+           f"fig13, fig14, curves); {figure} takes none of them (got {option[0]})" in err
     assert not any(tmp_path.iterdir())
 
 
@@ -435,3 +463,30 @@ def test_the_progress_bar_says_it_compiles_then_rates_the_steps_after_the_first(
     assert "target-2 ngac (compiling kernels…)" in err
     last = [line for line in err.splitlines() if line.strip()][-1]
     assert last.startswith("target-2 ngac: 100%") and "300/300" in last
+
+
+# -- cells: one number, or one per action axis -------------------------------------------------
+def test_cells_one_per_action_axis_train_resume_exactly_and_come_from_the_cli(tmp_path):
+    run = {"task": "target-2", "cells": (4, 7), "steps": 200, "window": 100,
+           "checkpoint_every": 100}
+    cut = train(**run, out=tmp_path / "cut", stop_after=100)
+    assert cut.policy.action_coding.cells.tolist() == [4, 7]
+    resumed = train(**run, out=tmp_path / "cut", resume=True)
+    straight = train(**run)
+    assert [r["avg_reward"] for r in resumed.curve] == [r["avg_reward"] for r in straight.curve]
+    cli_main(["train", "--task", "target-2", "--cells", "4,7", "--steps", "100", "--window",
+              "100", "--out", str(tmp_path / "cli"), "--no-progress"])
+    assert load_checkpoint(tmp_path / "cli" / "checkpoint.pt")["config"]["cells"] == (4, 7)
+
+
+@pytest.mark.parametrize("cells, message", [
+    ((4, 7, 3), r"one per action axis \(2\), got 3: \[4, 7, 3\]"),
+    ((4, 0), r"cells\[1\] must be an int >= 1, got 0"),
+    ((), "cells must be an int >= 1 or one per axis, got an empty list"),
+])
+def test_cells_of_the_wrong_length_or_value_are_refused_and_no_run_is_written(tmp_path, cells,
+                                                                             message):
+    with pytest.raises(ValueError, match=message):
+        train(task="target-2", cells=cells, steps=100, window=100, out=tmp_path / "run")
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+    assert not (tmp_path / "run" / "curve.csv").exists()

@@ -120,6 +120,13 @@ def _gif_path(text: str) -> Path:
     return path
 
 
+def _cells(text: str) -> int | tuple[int, ...]:
+    """argparse type: grid cells, one int >= 1 or one per axis comma-separated (``10,20``)."""
+    if "," not in text:
+        return _positive(text)
+    return tuple(_positive(part.strip()) for part in text.split(","))
+
+
 def _whole_windows(text: str) -> int:
     """argparse type: decision steps of a sweep run, a positive multiple of the curve's window."""
     value = _positive(text)
@@ -131,9 +138,9 @@ def _whole_windows(text: str) -> int:
 
 
 SWEEP_OPTIONS = {"steps": None, "seeds": 10, "workers": 2, "backend": "local",
-                 "address": None}  # learning-curve figures only
+                 "address": None, "work": None}  # learning-curve figures only
 SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
-                 "window": _positive, "checkpoint_every": _positive, "cells": _positive,
+                 "window": _positive, "checkpoint_every": _positive, "cells": _cells,
                  "n_state_features": _positive, "n_action_features": _positive,
                  "sweeps": _positive, "warmup_steps": _positive, "num_envs": _positive,
                  "gamma": _unit_interval, "alpha": _positive_real, "v_init": _finite,
@@ -317,9 +324,11 @@ class UsageError(ValueError):
 
 def _check_renders(task) -> None:
     if not task.renders:
-        rendered = ", ".join(sorted(n for n, t in TASKS.items() if t.renders))
+        from rrcc_torch.trainers.tasks import BUILT_IN
+
+        rendered = ", ".join(sorted(n for n in BUILT_IN if TASKS[n].renders))
         raise UsageError(f"task {task.name!r} has no renderer; rrcc render draws the tasks "
-                         f"{rendered}")
+                         f"{rendered} and gymnasium envs with an rgb_array renderer")
 
 
 def _policy_and_task(name: str, render: bool = False):
@@ -415,9 +424,14 @@ def _render(args: argparse.Namespace) -> None:
 
     policy, task = _policy_and_task(args.policy, render=True)
     policy.generator.manual_seed(eval_seed(args.seed, POLICY_STREAM))  # as rrcc eval does
-    env = task.env(args.seed)
-    frames = [env.render()]
+    env = task.render_env(args.seed)
     td = env.reset()
+    try:
+        frames = [env.render()]
+    except Exception as err:  # a renderer gymnasium or MuJoCo cannot start here
+        env.close()
+        raise UsageError(f"task {task.name!r} cannot render on this machine: "
+                         f"{type(err).__name__}: {err}") from None
     with torch.no_grad():
         for _ in range(args.steps):
             td = policy(td)
@@ -431,13 +445,13 @@ def _render(args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> None:
-    given = [f"--{key}" for key in SWEEP_OPTIONS if getattr(args, key) is not None]
+    flag = {"work": "storage"}  # the option's name where it differs from its dest
+    given = [f"--{flag.get(key, key)}" for key in SWEEP_OPTIONS if getattr(args, key) is not None]
     if given and (args.figure == "fig2" or args.figure in REACH_FIGURES):
         curves = [f for f in FIGURE_CHOICES if f != "fig2" and f not in REACH_FIGURES]
-        raise UsageError(f"--steps, --seeds, --workers, --backend and --address apply to the "
-                         f"learning-curve figures "
-                         f"only ({', '.join(curves)}); {args.figure} takes none of them (got "
-                         f"{', '.join(given)})")
+        raise UsageError(f"--steps, --seeds, --workers, --backend, --address and --storage "
+                         f"apply to the learning-curve figures only ({', '.join(curves)}); "
+                         f"{args.figure} takes none of them (got {', '.join(given)})")
     for key, default in SWEEP_OPTIONS.items():
         if getattr(args, key) is None:
             setattr(args, key, default)

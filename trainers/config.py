@@ -45,8 +45,8 @@ class TrainConfig:
         update: ``"step"``, the in-place update of Fig. 3, or ``"sgd"``, the same update by
             autograd and ``torch.optim.SGD`` (the same numbers, slower).
         cells: the action grid's cells per axis (and the state coding's for bounded
-            entries), an int >= 1; ``None``: the task's (the paper's 100 or 10; 20 on a
-            gymnasium env).
+            entries), an int >= 1, or one per action axis (a tuple; the state coding then takes
+            the largest); ``None``: the task's (the paper's 100 or 10; 20 on a gymnasium env).
         n_state_features: ``T_s``, rectangles of the state coding, an int >= 1.
         n_action_features: ``T_a``, rectangles of the action coding, an int >= 1.
         sweeps: Gibbs scans per action, an int >= 1; ``None``: ``5 D`` (Sec. 5.1).
@@ -78,7 +78,7 @@ class TrainConfig:
     checkpoint_every: int = CHECKPOINT_EVERY
     update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
     # the learner's settings (the paper's by default, Sec. 5.1)
-    cells: int | None = None  # action grid cells per axis; None: the task's
+    cells: int | tuple[int, ...] | None = None  # action grid cells (per axis); None: the task's
     n_state_features: int = 200
     n_action_features: int = 200
     sweeps: int | None = None  # Gibbs scans per action; None: 5 D
@@ -103,7 +103,7 @@ class TrainConfig:
             ...
             ValueError: window must be an int >= 1, got 2.5
         """
-        from rrcc_torch.checks import as_int, as_real, as_seed
+        from rrcc_torch.checks import as_cells, as_int, as_real, as_seed
         from rrcc_torch.trainers.tasks import get_task
 
         get_task(self.task)
@@ -118,9 +118,10 @@ class TrainConfig:
             if getattr(self, name) % self.num_envs:
                 raise ValueError(f"{name} must be a multiple of num_envs={self.num_envs} (it "
                                  f"counts transitions over all envs), got {getattr(self, name)}")
-        for name in ("cells", "sweeps"):
-            if getattr(self, name) is not None:
-                setattr(self, name, as_int(getattr(self, name), name))
+        if self.cells is not None:
+            self.cells = as_cells(self.cells)
+        if self.sweeps is not None:
+            self.sweeps = as_int(self.sweeps, "sweeps")
         self.seed = as_seed(self.seed, optional=False)
         self.alpha_p = as_real(self.alpha_p, "alpha_p", above=0.0)
         self.gamma = as_real(self.gamma, "gamma", at_least=0.0, at_most=1.0)
@@ -142,8 +143,9 @@ HELP = {
     "checkpoint_every": "decision steps between checkpoints",
     "update": "'step': the in-place update of Fig. 3; 'sgd': autograd + torch.optim.SGD "
               "(the same numbers, slower)",
-    "cells": "action grid cells per axis (and state cells of bounded entries); default "
-             "the task's: 100 or 10 on the paper's tasks, 20 on a gymnasium env",
+    "cells": "action grid cells per axis, one number or one per action axis (10,20,20); "
+             "state cells of bounded entries: the largest; default the task's: 100 or 10 on "
+             "the paper's tasks, 20 on a gymnasium env",
     "n_state_features": "rectangles of the state coding (T_s)",
     "n_action_features": "rectangles of the action coding (T_a)",
     "sweeps": "Gibbs scans per action; default 5 x the action dimension",

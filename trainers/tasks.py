@@ -24,11 +24,15 @@ class Task:
         cells: cells per axis of the regular grid on each action axis (and each continuous
             state axis): 100 for ``crawler-1`` to ``crawler-3`` and ``arm-4``, 10 for
             ``crawler-4`` and ``arm-8``, 20 for ``target-2``.
-        renders: whether the env has ``render()`` (an RGB frame), as ``rrcc render`` needs;
-            False only for ``target-2``.
+        renders: whether ``rrcc render`` can draw the task (an env whose ``render()`` returns
+            an RGB frame); False for ``target-2``.
         unit: what one decision step's reward measures, as ``rrcc eval`` reports it:
             ``"cm per decision step"`` for the crawlers, ``"goals reached per decision step"``
             for the arms.
+        make_envs: builds ``N`` envs stepped as one from ``(seed, N)``, or None (a
+            ``SerialEnv`` of ``make_env``'s; see :meth:`envs`).
+        make_render: builds the env ``rrcc render`` draws from a seed, or None (``make_env``'s
+            own renders); a gymnasium task's is its env with ``render_mode="rgb_array"``.
 
     Example:
         >>> from rrcc_torch.trainers import get_task
@@ -47,6 +51,21 @@ class Task:
     renders: bool = True  # its env has render() (an RGB frame), as `rrcc render` needs
     unit: str = "reward per decision step"  # what one step's reward measures (rrcc eval)
     make_envs: Callable[[int | None, int], EnvBase] | None = None  # (seed, n) -> batched env
+    make_render: Callable[[int | None], EnvBase] | None = None  # the env rrcc render draws
+
+    def render_env(self, seed: int | None = None) -> EnvBase:
+        """The env that ``rrcc render`` draws, seeded ``seed`` (``make_render``, else
+        :meth:`env`); its ``render()`` returns an RGB frame ``[H, W, 3]`` uint8.
+
+        Example:
+            >>> from rrcc_torch.trainers import get_task
+            >>> env = get_task("arm-4").render_env(seed=0)
+            >>> _ = env.reset()
+            >>> env.render().shape[-1]
+            3
+            >>> env.close()
+        """
+        return (self.make_render or self.make_env)(seed)
 
     def env(self, seed: int | None = None) -> EnvBase:
         """A fresh env of the task (``make_env(seed)``); close it when done.
@@ -226,7 +245,18 @@ def gym_task(env_id: str) -> Task:
             env.set_seed(seed)
         return env
 
-    return Task(env_id, make, GYM_CELLS, renders=False, make_envs=make_vec)
+    def make_render(seed: int | None) -> EnvBase:
+        import os
+
+        from torchrl.envs import GymEnv
+
+        os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo's off-screen context, no display
+        env = GymEnv(env_id, render_mode="rgb_array")
+        if seed is not None:
+            env.set_seed(seed)
+        return env
+
+    return Task(env_id, make, GYM_CELLS, make_envs=make_vec, make_render=make_render)
 
 
 def register_task(task: Task) -> Task:
@@ -269,7 +299,8 @@ def register_task(task: Task) -> Task:
 
     make_envs = None if task.make_envs is None else (
         lambda seed, num_envs: seeded(task.make_envs(seed, num_envs), seed))
-    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit, make_envs)
+    TASKS[task.name] = Task(task.name, make, task.cells, task.renders, task.unit, make_envs,
+                            task.make_render)
     return TASKS[task.name]
 
 
