@@ -10,7 +10,9 @@ from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
 from rrcc_torch.checks import as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
-__all__ = ["NGACLoss"]
+__all__ = ["TRACES", "NGACLoss"]
+
+TRACES = ("replacing", "accumulating")  # how an active feature enters its NGAC(λ) trace
 
 
 class NGACLoss(LinearTDLoss):
@@ -49,6 +51,24 @@ class NGACLoss(LinearTDLoss):
             everywhere (finite). Defaults to ``20.0``.
         step_size: how ``α`` is read: ``"value"`` or ``"literal"`` (see above). Defaults to
             ``"value"``.
+        lmbda: ``λ`` of NGAC(λ), in ``[0, 1]``: eligibility traces for the critic and for ``w``
+            (below). ``0`` is Fig. 3 exactly. Defaults to ``0.0``.
+        trace: how a feature active again enters its trace (``lmbda > 0``): ``"replacing"``
+            (set to 1, for binary features) or ``"accumulating"`` (1 added). Defaults to
+            ``"replacing"``.
+
+    NGAC(λ) (``lmbda > 0``, the paper's Sec. 6 future work) keeps two traces, in the units of
+    the index updates above: ``z`` over the critic's features and ``Z`` over ``w``'s (state,
+    action) pairs. Each transition first decays both by ``γλ`` and enters its active
+    features (``F(s)`` in ``z``, the pairs of ``F(s) G(a)ᵀ`` in ``Z``), then moves the critic
+    by ``α δ z`` (each weight ``i`` by ``α δ z_i``, so ``λ = 0`` moves the active ones by
+    ``α δ``) and ``w`` by ``α (δ Z - Â Ψ)`` with ``Ψ`` the active pairs (TD(λ) for the
+    critic; for ``w``, the least-squares step of Fig. 3 with ``δ ψ`` replaced by ``δ e``, as
+    in Bhatnagar et al.'s incremental NAC with traces). Both traces restart at zero after a
+    transition that ends its episode (``bootstrap = 0``, or ``ended`` given to
+    :meth:`update`). The traces are dense (``2T_s`` and ``2T_s × 2T_a`` entries, about
+    three passes over ``Z`` per transition: ~0.1 ms at the paper's sizes) and updated in torch
+    ops, one transition at a time (``update(..., sequential=True)`` for a batch).
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`.
@@ -84,8 +104,14 @@ class NGACLoss(LinearTDLoss):
         alpha: float = 0.2,
         v_init: float = 20.0,
         step_size: str = "value",
+        lmbda: float = 0.0,
+        trace: str = "replacing",
     ):
         super().__init__(actor_network, gamma=gamma, alpha=alpha, step_size=step_size)
+        self.lmbda = float(as_real(lmbda, "lmbda", at_least=0.0, at_most=1.0))
+        if trace not in TRACES:
+            raise ValueError(f"unknown trace {trace!r}; choose one of {list(TRACES)}")
+        self.trace = trace
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self.critic_weights = nn.Parameter(torch.full((2 * n_s,), as_real(v_init, "v_init")))
         self.advantage_weights = nn.Parameter(torch.zeros(2 * n_s, 2 * n_a))
@@ -93,6 +119,9 @@ class NGACLoss(LinearTDLoss):
         # loss scales that make an SGD step of lr alpha the value-space step (D4)
         self._critic_scale = float(n_s) if value_steps else 1.0
         self._advantage_scale = float(n_s * n_a) if value_steps else 1.0
+        if self.lmbda > 0:  # only then: a λ = 0 learner's state is Fig. 3's, as before
+            self.register_buffer("critic_trace", torch.zeros(2 * n_s))
+            self.register_buffer("advantage_trace", torch.zeros(2 * n_s, 2 * n_a))
 
     def state_value(self, state_idx: torch.Tensor) -> torch.Tensor:
         """V(s) of Eq. 3: the mean of the critic weights of the ``T_s`` active features.
@@ -253,8 +282,8 @@ class NGACLoss(LinearTDLoss):
                           batch_size=[])
 
     @torch.no_grad()
-    def update(self, tr: Transition, alpha_p: float = 0.001, sequential: bool = False
-               ) -> torch.Tensor:
+    def update(self, tr: Transition, alpha_p: float = 0.001, sequential: bool = False,
+               ended: torch.Tensor | None = None) -> torch.Tensor:
         """Fig. 3 steps 2-5 in place on transitions read by :meth:`transition`.
 
         Args:
@@ -263,6 +292,10 @@ class NGACLoss(LinearTDLoss):
             sequential: update on each transition in turn, in batch order (transition ``b``
                 sees the weights that ``0 .. b-1`` left: ``B`` online learners sharing the
                 weights), instead of once on the batch mean. Defaults to ``False``.
+                NGAC(λ) updates one transition at a time: a batch needs ``sequential``.
+            ended: NGAC(λ): which transitions end their episode (truncated ones too), ``[B]``
+                bool; the traces restart after them (and after every ``bootstrap = 0``).
+                Defaults to ``None`` (only ``bootstrap``).
 
         Returns:
             ``(δ, Â, V(s))`` per transition, ``[B, 3]`` (float64 on the compiled path, else the
@@ -289,6 +322,8 @@ class NGACLoss(LinearTDLoss):
             torch.Size([4, 3])
         """
         alpha_p = float(as_real(alpha_p, "alpha_p", at_least=0.0))
+        if self.lmbda > 0:
+            return self._trace_update(tr, alpha_p, sequential, ended)
         n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
         diag = self.actor_network.backend.ngac_step(  # δ, Â, V(s) per transition, or None
             self, tr, self.alpha * self._critic_scale / n_s,
@@ -314,3 +349,45 @@ class NGACLoss(LinearTDLoss):
         self._advantage_step(tr, td_error, adv, inplace=True)
         self.actor_network.theta.add_(self.advantage_weights, alpha=alpha_p)
         return torch.stack([td_error, adv, value], dim=-1)
+
+    def _trace_update(self, tr: Transition, alpha_p: float, sequential: bool,
+                      ended: torch.Tensor | None) -> torch.Tensor:
+        """NGAC(λ): each transition in turn (see the class docstring)."""
+        batch, n_s = tr.state_idx.shape
+        if batch > 1 and not sequential:
+            raise ValueError("NGAC(λ) learns from one transition at a time: a batch of "
+                             f"{batch} needs sequential=True")
+        n_a = tr.action_idx.shape[-1]
+        critic_rate = self.alpha * self._critic_scale / n_s
+        pair_rate = self.alpha * self._advantage_scale / (n_s * n_a)
+        decay = self.gamma * self.lmbda
+        z, big_z = self.critic_trace, self.advantage_trace
+        out = []
+        for b in range(batch):
+            row = tr.row(b) if batch > 1 else tr
+            value, target, adv = self._terms(row)
+            td_error = target - value
+            check_finite_update(float(td_error.sum()))
+            s_idx, a_idx = row.state_idx[0], row.action_idx[0]
+            z.mul_(decay)
+            big_z.mul_(decay)
+            pairs = (s_idx[:, None], a_idx[None, :])
+            if self.trace == "replacing":
+                z[s_idx] = 1.0
+                big_z.index_put_(pairs, torch.ones((), dtype=big_z.dtype))
+            else:
+                z.index_put_((s_idx,), torch.ones((), dtype=z.dtype), accumulate=True)
+                big_z.index_put_(pairs, torch.ones(n_s, n_a, dtype=big_z.dtype),
+                                 accumulate=True)
+            delta = float(td_error[0])
+            self.critic_weights.add_(z, alpha=critic_rate * delta)  # TD(λ): α δ z
+            w = self.advantage_weights
+            w.add_(big_z, alpha=pair_rate * delta)  # α δ Z ...
+            w.index_put_(pairs, torch.full((), -pair_rate * float(adv[0]), dtype=w.dtype),
+                         accumulate=True)  # ... - α Â Ψ
+            self.actor_network.theta.add_(w, alpha=alpha_p)  # step 5: θ ← θ + α_p w
+            if float(row.bootstrap[0]) == 0.0 or (ended is not None and bool(ended[b])):
+                z.zero_()
+                big_z.zero_()
+            out.append(torch.stack([td_error, adv, value], dim=-1))
+        return torch.cat(out)

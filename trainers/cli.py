@@ -144,8 +144,9 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "n_state_features": _positive, "n_action_features": _positive,
                  "sweeps": _positive, "warmup_steps": _positive, "num_envs": _positive,
                  "gamma": _unit_interval, "alpha": _positive_real, "v_init": _finite,
-                 "temperature": _positive_real}
-SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES)}
+                 "temperature": _positive_real, "lmbda": _unit_interval}
+SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
+                   "trace": ["replacing", "accumulating"]}
 
 
 def _add_settings(parser: argparse.ArgumentParser, otherwise: str,

@@ -16,9 +16,10 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 UPDATES = ("step", "sgd")
 LOGGERS = ("csv", "tensorboard", "none")
 CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
+# what a resumed run keeps (steps may only grow)
 RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features",
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
-              "warmup_steps", "num_envs")  # a resumed run keeps these (steps may only grow)
+              "warmup_steps", "num_envs", "lmbda", "trace")
 
 
 @dataclass
@@ -61,6 +62,11 @@ class TrainConfig:
             step in each and updates on their transitions one after another (the paper's
             setting is 1). ``steps``, ``window`` and ``checkpoint_every`` count transitions
             over all envs, so they must be multiples of it.
+        lmbda: NGAC(λ)'s ``λ`` in ``[0, 1]`` (:class:`~rrcc_torch.NGACLoss`): eligibility
+            traces for the critic and the advantage weights; 0 is the paper's NGAC exactly.
+            Q-learning ignores it.
+        trace: how an active feature enters its NGAC(λ) trace: ``"replacing"`` or
+            ``"accumulating"``.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -88,6 +94,8 @@ class TrainConfig:
     temperature: float = 0.4  # Q-learning's Boltzmann temperature (Eq. 10)
     warmup_steps: int = 1000  # random steps that size unbounded observations (from_env)
     num_envs: int = 1  # envs stepped together; their transitions update in turn
+    lmbda: float = 0.0  # NGAC(λ)'s trace decay; 0: the paper's NGAC
+    trace: str = "replacing"  # how an active feature enters its trace
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -128,6 +136,11 @@ class TrainConfig:
         self.alpha = as_real(self.alpha, "alpha", above=0.0)
         self.v_init = as_real(self.v_init, "v_init")
         self.temperature = as_real(self.temperature, "temperature", above=0.0)
+        self.lmbda = as_real(self.lmbda, "lmbda", at_least=0.0, at_most=1.0)
+        from rrcc_torch.ngac import TRACES
+
+        if self.trace not in TRACES:
+            raise ValueError(f"unknown trace {self.trace!r}; choose one of {list(TRACES)}")
 
 
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
@@ -156,4 +169,6 @@ HELP = {
     "warmup_steps": "random decision steps that size observations the env leaves unbounded",
     "num_envs": "envs stepped together, their transitions learned from in turn (steps, "
                 "window and checkpoint_every count transitions over all envs)",
+    "lmbda": "NGAC(λ)'s trace decay λ in [0, 1]; 0: the paper's NGAC (Q-learning ignores it)",
+    "trace": "how an active feature enters its NGAC(λ) trace",
 }

@@ -38,6 +38,15 @@ class OnlineLoop:
             takes one optimizer step on the summed ``loss_*`` of the ``N`` transitions (their
             mean) instead of the in-place updates.
 
+    Attributes:
+        transition: the last step's ``N`` transitions as the update read them (coded states
+            and actions, rewards, bootstrap flags); None before the first step and with an
+            ``optimizer``.
+        diagnostics: what that update returned per transition: ``(δ, Â, V(s))`` ``[N, 3]``
+            for NGAC, ``(y - Q(s, a), Q(s, a))`` ``[N, 2]`` for Q-learning.
+        ended: which of those transitions ended their episode (terminated or truncated; the
+            env restarted there), ``[N]`` bool.
+
     Example:
         >>> from rrcc_torch.trainers import OnlineLoop, get_task, make_agent
         >>> task = get_task("target-2")
@@ -46,8 +55,8 @@ class OnlineLoop:
         >>> loop = OnlineLoop(env, policy, loss, alpha_p=0.001)
         >>> loop.start()
         >>> reward, td_error, cells = loop.step()
-        >>> cells.shape
-        torch.Size([1, 2])
+        >>> cells.shape, loop.diagnostics.shape
+        (torch.Size([1, 2]), torch.Size([1, 3]))
     """
 
     def __init__(self, env: EnvBase, policy: GibbsBoltzmannPolicy,
@@ -64,6 +73,9 @@ class OnlineLoop:
         self._td: TensorDictBase | None = None  # the root: the states the next step acts from
         self._next_idx: torch.Tensor | None = None  # those states coded, if they are
         self._chosen: tuple[torch.Tensor, ...] = ()  # cells, state and action features
+        self.transition: Transition | None = None  # the last step's N transitions (coded)
+        self.diagnostics: torch.Tensor | None = None  # its update's per-transition terms
+        self.ended: torch.Tensor | None = None  # whose episode ended there (done flags)
 
     def _obs(self, td: TensorDictBase) -> torch.Tensor:
         """The policy's flat observations ``[N, d_s]`` in ``td``."""
@@ -138,10 +150,13 @@ class OnlineLoop:
         tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
                         next_state_idx=next_idx, reward=reward.to(torch.float32),
                         bootstrap=1.0 - nxt.get(self._ended_key).reshape(n).to(torch.float32))
+        ended = nxt.get("done").reshape(n)
         if self._ngac:
-            diag = self.loss.update(tr, self.alpha_p, sequential=True)
+            diag = self.loss.update(tr, self.alpha_p, sequential=True, ended=ended)
         else:
             diag = self.loss.update(tr, sequential=True)
+        self.transition, self.diagnostics = tr, diag
+        self.ended = ended
         td_sum = float(diag[:, 0].to(torch.float32).double().sum())
         # where no episode restarted, the root holds the next states just coded
         self._td, self._next_idx = root, None if nxt.get("done").any() else next_idx

@@ -180,7 +180,8 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
     else:
         policy = policy_cls.from_specs(env.observation_spec, env.action_spec, **kwargs)
     if algo == "ngac":
-        return policy, NGACLoss(policy, gamma=c.gamma, alpha=c.alpha, v_init=c.v_init)
+        return policy, NGACLoss(policy, gamma=c.gamma, alpha=c.alpha, v_init=c.v_init,
+                                lmbda=c.lmbda, trace=c.trace)
     return policy, QLearningLoss(policy, gamma=c.gamma, alpha=c.alpha)
 
 
