@@ -23,6 +23,7 @@ nav:
   - Algorithm: algorithm.md
   - Environments: envs.md
   - Training: training.md
+  - Learners: learners.md
   - Results: results.md
   - Benchmarks: benchmarks.md
   - Notebooks:

@@ -66,9 +66,10 @@ class NGACLoss(LinearTDLoss):
     critic; for ``w``, the least-squares step of Fig. 3 with ``δ ψ`` replaced by ``δ e``, as
     in Bhatnagar et al.'s incremental NAC with traces). Both traces restart at zero after a
     transition that ends its episode (``bootstrap = 0``, or ``ended`` given to
-    :meth:`update`). The traces are dense (``2T_s`` and ``2T_s × 2T_a`` entries, about
-    three passes over ``Z`` per transition: ~0.1 ms at the paper's sizes) and updated in torch
-    ops, one transition at a time (``update(..., sequential=True)`` for a batch).
+    :meth:`update`). The traces are dense (``2T_s`` and ``2T_s × 2T_a`` entries, a few passes
+    over ``Z`` per transition) and updated in torch ops, one transition at a time
+    (``update(..., sequential=True)`` for a batch): at the paper's sizes ~1.2 ms per
+    transition on one core, against ~0.2 ms for the compiled ``λ = 0`` update.
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`.
