@@ -21,9 +21,9 @@ features two uniform random states of the coding's box share, 4,000 pairs); afte
 many of the action coding's rectangles hold each action cell (the end cells against the
 others).
 
-Usage: ``python benchmarks/diagnose_ngac.py --env Pendulum-v1 --steps 30000
-[--csv results/learners/diagnosis_pendulum.csv]``. Exact probabilities need a small action grid
-(``C`` ≤ 100,000 cells).
+Usage: ``python benchmarks/diagnose_ngac.py --env Pendulum-v1 --steps 30000 [--seed 0]
+[--edges even] [--lmbda 0.9] [--csv results/learners/diagnosis_pendulum.csv]``. Exact
+probabilities need a small action grid (``C`` ≤ 100,000 cells).
 """
 
 from __future__ import annotations
@@ -68,10 +68,10 @@ def random_reward(task, seed: int, steps: int) -> float:
     return float(td["next", "reward"].mean())
 
 
-def diagnose(env_id: str, steps: int, window: int, seed: int) -> tuple[float, float,
-                                                                       list[dict]]:
+def diagnose(env_id: str, steps: int, window: int, seed: int, **settings
+             ) -> tuple[float, float, list[dict]]:
     task = get_task(env_id)
-    config = TrainConfig(task=env_id, seed=seed)
+    config = TrainConfig(task=env_id, seed=seed, **settings)
     torch.manual_seed(seed)
     env = task.env(seed)
     policy, loss = make_agent(task, "ngac", env, seed, config)
@@ -139,12 +139,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=30000)
     parser.add_argument("--window", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--edges", choices=["inside", "even"], default="inside",
+                        help="the codings' rectangles at the box's edges (default: the paper's)")
+    parser.add_argument("--lmbda", type=float, default=0.0, help="NGAC(λ)'s λ (default: 0)")
     parser.add_argument("--csv", type=Path, default=None)
     args = parser.parse_args()
     task = get_task(args.env)
     print(f"{args.env}: uniform random policy {random_reward(task, args.seed, args.steps):.3f} "
           f"reward per step over {args.steps:,} steps")
-    overlap, max_entropy, rows = diagnose(args.env, args.steps, args.window, args.seed)
+    overlap, max_entropy, rows = diagnose(args.env, args.steps, args.window, args.seed,
+                                          edges=args.edges, lmbda=args.lmbda)
     print(f"two random states share {overlap:.3f} of their active state features; "
           f"uniform policy entropy {max_entropy:.3f} nats")
     print(" ".join(f"{k:>11}" for k in FIELDS))

@@ -27,7 +27,9 @@ from rrcc_torch.checks import (
     per_dim,
 )
 
-__all__ = ["RectangularCoarseCoding", "RegularGridCoding"]
+__all__ = ["EDGES", "RectangularCoarseCoding", "RegularGridCoding"]
+
+EDGES = ("inside", "even")  # where rectangles may start: wholly inside the box, or clipped
 
 Bounds = float | Sequence[float] | torch.Tensor
 MAX_INT64 = 2**63 - 1  # the largest feature count whose indices fit a LongTensor
@@ -163,6 +165,11 @@ class RectangularCoarseCoding(_GridCoding):
         complement: add the complement features of Eq. 6/7. Defaults to ``True``.
         seed: seed of the rectangles (an int in ``[0, 2**64 - 1]``, what torch's generators
             take); ``None`` draws from torch's global generator. Defaults to ``None``.
+        edges: where a rectangle may start on a sensitive dimension: ``"inside"`` (the paper's:
+            wholly inside the box, so a cell at the box's edge lies in about half as many
+            rectangles as one in the middle) or ``"even"`` (it may start up to ``width - 1``
+            cells before the box and is clipped to it, so every cell lies in a rectangle
+            equally often; clipped rectangles are narrower). Defaults to ``"inside"``.
         backend: where the coding runs, ``"auto"``, ``"numba"`` or ``"torch"`` (or a backend
             of :mod:`rrcc_torch.backend`): the same indices either way. Defaults to
             ``"auto"``: numba where it imports.
@@ -201,9 +208,13 @@ class RectangularCoarseCoding(_GridCoding):
         complement: bool = True,
         seed: int | None = None,
         backend: str | TorchBackend = "auto",
+        edges: str = "inside",
     ):
         super().__init__(low, high, cells, backend)
         dim = self.in_dim
+        if edges not in EDGES:
+            raise ValueError(f"unknown edges {edges!r}; choose one of {list(EDGES)}")
+        self.edges = edges
         self.n_features = as_int(n_features, "n_features")
         self.activation = as_real(activation, "activation", above=0.0, below=1.0)
         self.max_sensitive = as_int(min(dim, 4) if max_sensitive is None else max_sensitive,
@@ -242,8 +253,12 @@ class RectangularCoarseCoding(_GridCoding):
                 want = share * cells[i]
                 width = int(want) + (1 if rand() < want - int(want) else 0)  # stochastic rounding
                 width = min(max(width, 1), cells[i])
-                start = randint(cells[i] - width + 1)
-                lower[j, i], upper[j, i] = start, start + width
+                if self.edges == "inside":
+                    start = randint(cells[i] - width + 1)
+                    lower[j, i], upper[j, i] = start, start + width
+                else:  # every cell equally often inside: start before the box, then clip
+                    start = randint(cells[i] + width - 1) - (width - 1)
+                    lower[j, i], upper[j, i] = max(start, 0), min(start + width, cells[i])
                 target = min(target * cells[i] / width, 1.0)
         return lower, upper
 

@@ -215,6 +215,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         backend: str | TorchBackend = "auto",
         observation_bounds: Mapping[NestedKey, tuple[Any, Any]] | None = None,
         action_bounds: tuple[Any, Any] | None = None,
+        edges: str = "inside",
         **kwargs,
     ) -> GibbsBoltzmannPolicy:
         """Build the policy from an env's specs.
@@ -259,6 +260,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             max_sensitive: the largest number of sensitive dimensions per rectangle of the
                 state coding (in ``[1, d_s]``) and of the action coding (capped at ``D``);
                 ``None``: ``min(d, 4)`` for each coding. Defaults to ``None``.
+            edges: both codings' rectangle placement at the box's edges, ``"inside"`` (the
+                paper's) or ``"even"`` (:class:`~rrcc_torch.RectangularCoarseCoding`).
+                Defaults to ``"inside"``.
             action_key: the key of the action in a ``Composite`` action spec and in the
                 tensordict (``out_keys[0]``). Defaults to ``"action"``.
             backend: where the policy runs (see the class). Defaults to ``"auto"``.
@@ -329,12 +333,12 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
         state_coding = RectangularCoarseCoding(
             s_low, s_high, n_state_features, s_cells, activation, max_sensitive,
-            seed=sub_seed(0), backend=backend,
+            seed=sub_seed(0), backend=backend, edges=edges,
         )
         a_sens = None if max_sensitive is None else min(max_sensitive, a_low.numel())
         action_coding = RectangularCoarseCoding(
             a_low, a_high, n_action_features, cells, activation, a_sens, seed=sub_seed(1),
-            backend=backend,
+            backend=backend, edges=edges,
         )
         return cls(
             state_coding, action_coding, in_keys=keys, out_keys=(action_key, "action_cells"),

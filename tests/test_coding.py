@@ -169,3 +169,31 @@ def test_compiled_and_torch_paths_give_the_same_indices_even_on_grid_lines():
     reference = coding.indices_from_active(torch_active)
     assert torch.equal(coding(x), reference)
     assert torch.equal(coding.indices_from_cells(c), reference)
+
+
+def _coverage(coding):
+    grid = torch.arange(int(coding.cells[0]))[:, None]
+    inside = (grid[:, None, :] >= coding.lower[None]) & (grid[:, None, :] < coding.upper[None])
+    return inside.all(-1).sum(-1).float()
+
+
+def test_even_edges_cover_the_edge_cells_as_often_as_the_others():
+    """Inside the box (the paper's), an edge cell lies in about half as many rectangles as a
+    middle one; with ``edges="even"`` in as many, on average over seeds."""
+    inside = torch.stack([_coverage(RectangularCoarseCoding([0.0], [1.0], 400, cells=20,
+                                                            seed=s)) for s in range(10)])
+    even = torch.stack([_coverage(RectangularCoarseCoding([0.0], [1.0], 400, cells=20, seed=s,
+                                                          edges="even")) for s in range(10)])
+    ends = [0, 19]
+    assert inside.mean(0)[ends].mean() < 0.6 * inside.mean(0)[5:15].mean()
+    assert abs(even.mean(0)[ends].mean() / even.mean(0)[5:15].mean() - 1.0) < 0.15
+    coding = RectangularCoarseCoding([0.0] * 3, [1.0] * 3, 300, cells=10, seed=0, edges="even")
+    assert (coding.lower >= 0).all() and (coding.upper <= 10).all()
+    assert (coding.upper > coding.lower).all()
+    x = torch.rand(64, 3)
+    assert coding(x).shape == (64, 300)  # still exactly T active with complements
+
+
+def test_unknown_edges_are_refused_by_name():
+    with pytest.raises(ValueError, match="unknown edges 'wrap'"):
+        RectangularCoarseCoding([0.0], [1.0], 10, cells=5, edges="wrap")

@@ -146,7 +146,7 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "gamma": _unit_interval, "alpha": _positive_real, "v_init": _finite,
                  "temperature": _positive_real, "lmbda": _unit_interval}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
-                   "trace": ["replacing", "accumulating"]}
+                   "trace": ["replacing", "accumulating"], "edges": ["inside", "even"]}
 
 
 def _add_settings(parser: argparse.ArgumentParser, otherwise: str,

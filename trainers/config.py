@@ -19,7 +19,7 @@ CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told other
 # what a resumed run keeps (steps may only grow)
 RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features",
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
-              "warmup_steps", "num_envs", "lmbda", "trace")
+              "warmup_steps", "num_envs", "lmbda", "trace", "edges")
 
 
 @dataclass
@@ -67,6 +67,9 @@ class TrainConfig:
             Q-learning ignores it.
         trace: how an active feature enters its NGAC(λ) trace: ``"replacing"`` or
             ``"accumulating"``.
+        edges: where the codings' rectangles may start at the box's edges: ``"inside"`` (the
+            paper's) or ``"even"`` (every cell equally often inside a rectangle; see
+            :class:`~rrcc_torch.RectangularCoarseCoding`).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -96,6 +99,7 @@ class TrainConfig:
     num_envs: int = 1  # envs stepped together; their transitions update in turn
     lmbda: float = 0.0  # NGAC(λ)'s trace decay; 0: the paper's NGAC
     trace: str = "replacing"  # how an active feature enters its trace
+    edges: str = "inside"  # rectangles wholly inside the box (the paper's), or "even"
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -141,6 +145,10 @@ class TrainConfig:
 
         if self.trace not in TRACES:
             raise ValueError(f"unknown trace {self.trace!r}; choose one of {list(TRACES)}")
+        from rrcc_torch.coding import EDGES
+
+        if self.edges not in EDGES:
+            raise ValueError(f"unknown edges {self.edges!r}; choose one of {list(EDGES)}")
 
 
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
@@ -171,4 +179,6 @@ HELP = {
                 "window and checkpoint_every count transitions over all envs)",
     "lmbda": "NGAC(λ)'s trace decay λ in [0, 1]; 0: the paper's NGAC (Q-learning ignores it)",
     "trace": "how an active feature enters its NGAC(λ) trace",
+    "edges": "where rectangles may start at the box's edges: inside (the paper's: edge cells "
+             "lie in half as many) or even (every cell equally often)",
 }

@@ -172,7 +172,8 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
     c = config or TrainConfig()
     policy_cls = GibbsBoltzmannPolicy if algo == "ngac" else QBoltzmannPolicy
     kwargs = {"cells": c.cells or task.cells, "n_state_features": c.n_state_features,
-              "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed}
+              "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed,
+              "edges": c.edges}
     if algo == "qlearning":
         kwargs.update(temperature=c.temperature, q_init=c.v_init)
     if unboxed_keys(env.observation_spec):

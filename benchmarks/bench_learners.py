@@ -1,0 +1,252 @@
+"""Side by side on gymnasium tasks: the paper's NGAC, NGAC(λ), the paper's Q-learning, SB3's PPO
+and SAC, and the uniform-random and zero-action floors.
+
+Each run trains one learner with one seed for ``--steps`` decision steps (SAC: ``--sac-steps``,
+its cost per step is ~10x the others'), and every ``--eval-every`` steps evaluates the greedy
+policy: the mean return of ``--episodes`` episodes on an env seeded ``10_000 + i`` (never a
+training seed). Training CPU seconds (``time.process_time``, evaluation excluded, one torch
+thread) are recorded at each evaluation. The floors are evaluated the same way, untrained.
+
+Learners (no tuning here; the same settings on every env):
+
+* ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
+  α_p 0.001, γ 0.9; 20 cells per action axis).
+* ``ngac-l0.9``: the same with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not searched.
+* ``qlearning``: the paper's Q-learning with the same coding.
+* ``sb3-ppo`` / ``sb3-sac``: RL Zoo's hyperparameters where the Zoo has the env (Pendulum-v1),
+  SB3's defaults otherwise. PPO collects whole rollouts (RL Zoo's Pendulum-v1: 4 envs × 1024
+  steps), so it ends at the first multiple of its rollout at or past ``--steps``.
+
+Each finished run is saved as ``<out>/runs/<env>/<learner>_seed<k>.json`` and skipped by a
+rerun, so the benchmark can be stopped and continued; ``<out>/<env>.csv`` (mean and std over
+seeds per evaluation) and ``<out>/<env>.png`` (greedy return against decision steps and against
+CPU seconds) are rewritten from the finished runs each time.
+
+Usage: ``python benchmarks/bench_learners.py --env Pendulum-v1 --seeds 3 --steps 100000
+[--learners ngac sb3-sac ...] [--out results/learners]``. Needs the ``bench`` extra (SB3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+LEARNERS = ["random", "zero", "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
+EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
+ZOO = {  # RL Zoo's hyperparameters (hyperparams/ppo.yml, sac.yml) for the envs it tunes
+    ("sb3-ppo", "Pendulum-v1"): {"n_envs": 4, "n_steps": 1024, "gae_lambda": 0.95,
+                                 "gamma": 0.9, "n_epochs": 10, "ent_coef": 0.0,
+                                 "learning_rate": 1e-3, "clip_range": 0.2, "use_sde": True,
+                                 "sde_sample_freq": 4},
+    ("sb3-sac", "Pendulum-v1"): {"learning_rate": 1e-3},
+}
+
+
+def evaluate(env_id: str, act, episodes: int) -> float:
+    """The mean return of ``episodes`` episodes of ``act(obs) -> action`` (numpy)."""
+    import gymnasium
+
+    env = gymnasium.make(env_id)
+    returns = []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=EVAL_SEED + i)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(act(obs))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    env.close()
+    return statistics.fmean(returns)
+
+
+def run_floor(env_id: str, learner: str, seed: int, episodes: int) -> dict:
+    import gymnasium
+
+    space = gymnasium.make(env_id).action_space
+    space.seed(seed)
+    if learner == "random":
+        def act(obs):
+            return space.sample()
+    else:
+        def act(obs):
+            return np.zeros(space.shape, dtype=space.dtype)
+    return {"steps": [0], "returns": [evaluate(env_id, act, episodes)], "cpu": [0.0]}
+
+
+def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
+             episodes: int) -> dict:
+    from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
+
+    settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
+                "qlearning": {"algo": "qlearning"}}[learner]
+    task = get_task(env_id)
+    config = TrainConfig(task=env_id, seed=seed, **settings)
+    config.check()
+    torch.manual_seed(seed)
+    env = task.env(seed)
+    policy, loss = make_agent(task, config.algo, env, seed, config)
+    loop = OnlineLoop(env, policy, loss, config.alpha_p)
+    loop.start()
+
+    def act(obs):
+        with torch.no_grad():
+            obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32).reshape(1, -1)
+            _, action, _, _ = policy.choose(obs_t, greedy=True)
+        return action.reshape(-1).numpy().astype(np.float32)
+
+    out = {"steps": [], "returns": [], "cpu": []}
+    cpu = 0.0
+    for done in range(every, steps + 1, every):
+        start = time.process_time()
+        for _ in range(every):
+            loop.step()
+        cpu += time.process_time() - start
+        out["steps"].append(done)
+        out["cpu"].append(cpu)
+        out["returns"].append(evaluate(env_id, act, episodes))
+    env.close()
+    return out
+
+
+def run_sb3(env_id: str, learner: str, seed: int, steps: int, every: int,
+            episodes: int) -> dict:
+    import gymnasium
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    params = dict(ZOO.get((learner, env_id), {}))
+    n_envs = params.pop("n_envs", 1)
+    env = make_vec_env(env_id, n_envs=n_envs, seed=seed) if n_envs > 1 else gymnasium.make(
+        env_id)
+    cls = PPO if learner == "sb3-ppo" else SAC
+    model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **params)
+    out = {"steps": [], "returns": [], "cpu": []}
+    clock = {"cpu": 0.0, "since": time.process_time(), "next": every}
+
+    def act(obs):
+        return model.predict(obs, deterministic=True)[0]
+
+    class Every(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= clock["next"]:
+                clock["cpu"] += time.process_time() - clock["since"]
+                out["steps"].append(int(self.num_timesteps))
+                out["cpu"].append(clock["cpu"])
+                out["returns"].append(evaluate(env_id, act, episodes))
+                clock["next"] += every
+                clock["since"] = time.process_time()
+            return True
+
+    model.learn(total_timesteps=steps, callback=Every())
+    if not out["steps"] or out["steps"][-1] < model.num_timesteps:  # the end, evaluated too
+        clock["cpu"] += time.process_time() - clock["since"]
+        out["steps"].append(int(model.num_timesteps))
+        out["cpu"].append(clock["cpu"])
+        out["returns"].append(evaluate(env_id, act, episodes))
+    env.close()
+    return out
+
+
+def aggregate(out: Path, env_id: str) -> None:
+    """``<env>.csv`` and ``<env>.png`` from the finished runs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows, curves = [], {}
+    for learner in LEARNERS:
+        runs = [json.loads(p.read_text()) for p in
+                sorted((out / "runs" / env_id).glob(f"{learner}_seed*.json"))]
+        if not runs:
+            continue
+        n = min(len(r["steps"]) for r in runs)
+        for i in range(n):
+            values = [r["returns"][i] for r in runs]
+            rows.append({"learner": learner, "step": runs[0]["steps"][i],
+                         "mean": statistics.fmean(values),
+                         "std": statistics.pstdev(values) if len(values) > 1 else 0.0,
+                         "cpu_s": statistics.fmean(r["cpu"][i] for r in runs),
+                         "runs": len(runs)})
+        curves[learner] = [r for r in rows if r["learner"] == learner]
+    with (out / f"{env_id}.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=["learner", "step", "mean", "std", "cpu_s",
+                                                "runs"])
+        writer.writeheader()
+        writer.writerows(rows)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for learner, points in curves.items():
+        mean = np.array([p["mean"] for p in points])
+        std = np.array([p["std"] for p in points])
+        if len(points) == 1:  # a floor: a line across
+            for ax in axes:
+                ax.axhline(mean[0], ls="--", lw=1, label=f"{learner} (n={points[0]['runs']})")
+            continue
+        for ax, key in zip(axes, ("step", "cpu_s"), strict=True):
+            x = np.array([p[key] for p in points])
+            ax.plot(x, mean, label=f"{learner} (n={points[0]['runs']})")
+            ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+    axes[0].set_xlabel("decision steps")
+    axes[1].set_xlabel("training CPU seconds")
+    axes[0].set_ylabel(f"greedy return ({env_id})")
+    axes[1].set_xscale("log")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / f"{env_id}.png", dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="Pendulum-v1")
+    parser.add_argument("--learners", nargs="+", default=LEARNERS, choices=LEARNERS)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--sac-steps", type=int, default=20_000)
+    parser.add_argument("--eval-every", type=int, default=5_000)
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=Path("results/learners"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    folder = args.out / "runs" / args.env
+    folder.mkdir(parents=True, exist_ok=True)
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        for learner in args.learners:
+            path = folder / f"{learner}_seed{seed}.json"
+            if path.is_file():
+                continue
+            start = time.perf_counter()
+            if learner in ("random", "zero"):
+                result = run_floor(args.env, learner, seed, args.episodes)
+            elif learner.startswith("sb3-"):
+                n = args.sac_steps if learner == "sb3-sac" else args.steps
+                result = run_sb3(args.env, learner, seed, n, args.eval_every, args.episodes)
+            else:
+                result = run_ours(args.env, learner, seed, args.steps, args.eval_every,
+                                  args.episodes)
+            result.update(env=args.env, learner=learner, seed=seed,
+                          wall_s=time.perf_counter() - start)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(result) + "\n")
+            tmp.replace(path)
+            last = result["returns"][-1]
+            per_k = (result["cpu"][-1] / result["steps"][-1] * 1000 if result["steps"][-1]
+                     else 0.0)
+            print(f"{args.env} {learner} seed {seed}: return {last:.1f} at "
+                  f"{result['steps'][-1]:,} steps, {per_k:.2f} CPU s per 1000 transitions "
+                  f"({result['wall_s']:.0f} s)", flush=True)
+            aggregate(args.out, args.env)
+
+
+if __name__ == "__main__":
+    main()
