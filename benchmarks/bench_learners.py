@@ -246,6 +246,8 @@ def main() -> None:
                   f"{result['steps'][-1]:,} steps, {per_k:.2f} CPU s per 1000 transitions "
                   f"({result['wall_s']:.0f} s)", flush=True)
             aggregate(args.out, args.env)
+    aggregate(args.out, args.env)  # also when every run was already done
+    print(f"wrote {args.out / (args.env + '.csv')} and .png")
 
 
 if __name__ == "__main__":

@@ -462,6 +462,65 @@ def ngac_step(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, the
 
 
 @_jit
+def ngac_trace_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended, critic, w,
+                     theta, z, big_z, gamma, decay, critic_rate, pair_rate, alpha_p, replacing,
+                     diag):  # pragma: no cover - compiled
+    """NGAC(λ) on each of ``B`` transitions in turn, in place: the traces ``z`` (critic) and
+    ``big_z`` (the pairs of ``w``) decay by ``decay`` (γλ) and take the transition's active
+    features (set to 1 when ``replacing``, else 1 added), the critic moves by ``critic_rate δ
+    z``, ``w`` by ``pair_rate (δ Z - Â Ψ)``, ``θ`` by ``α_p w``; both traces restart at zero
+    after a transition with ``bootstrap = 0`` or ``ended``. ``diag [B, 3]`` gets ``δ``, ``Â``
+    and ``V(s)``. Returns the first row whose TD error is NaN or inf (not applied), else
+    ``B``."""
+    batch, n_s = state_idx.shape
+    n_a = action_idx.shape[1]
+    adv = np.empty(1, dtype=np.float64)
+    for b in range(batch):
+        value = 0.0
+        next_value = 0.0
+        for j in range(n_s):
+            value += critic[state_idx[b, j]]
+            next_value += critic[next_idx[b, j]]
+        value /= n_s
+        next_value /= n_s
+        delta = reward[b] + gamma * bootstrap[b] * next_value - value
+        pair_sum(state_idx[b:b + 1], action_idx[b:b + 1], w, adv)
+        advantage = adv[0] / (n_s * n_a)
+        diag[b, 0] = delta
+        diag[b, 1] = advantage
+        diag[b, 2] = value
+        if not np.isfinite(delta):
+            return b
+        for i in range(z.shape[0]):
+            z[i] *= decay
+        for i in range(big_z.shape[0]):
+            for c in range(big_z.shape[1]):
+                big_z[i, c] *= decay
+        for j in range(n_s):
+            row = state_idx[b, j]
+            z[row] = 1.0 if replacing else z[row] + 1.0
+            for k in range(n_a):
+                col = action_idx[b, k]
+                big_z[row, col] = 1.0 if replacing else big_z[row, col] + 1.0
+        step = critic_rate * delta
+        for i in range(z.shape[0]):
+            critic[i] += step * z[i]
+        pair_step = pair_rate * delta
+        for i in range(w.shape[0]):
+            for c in range(w.shape[1]):
+                w[i, c] += pair_step * big_z[i, c]
+        minus = pair_rate * advantage
+        for j in range(n_s):
+            for k in range(n_a):
+                w[state_idx[b, j], action_idx[b, k]] -= minus
+        add_scaled(theta, w, alpha_p)
+        if bootstrap[b] == 0.0 or ended[b]:
+            z[:] = 0.0
+            big_z[:] = 0.0
+    return batch
+
+
+@_jit
 def q_steps(state_idx, action_idx, next_idx, reward, bootstrap, starts, theta, n_a, norm, gamma,
             pair_rate, lower, upper, inside_bits, sensitive_bits, n_cells, max_sweeps,
             diag):  # pragma: no cover - compiled

@@ -198,6 +198,14 @@ class TorchBackend:
         when none), or None: the loss then steps row by row in torch ops."""
         return None
 
+    def ngac_trace_steps(self, loss: Any, tr: Transition, ended: torch.Tensor,
+                         critic_rate: float, pair_rate: float,
+                         alpha_p: float) -> tuple[torch.Tensor, int] | None:
+        """NGAC(λ) on each transition in turn in one call (``NGACLoss``'s trace recursion),
+        returning ``(δ, Â, V(s))`` per transition ``[B, 3]`` float64 and the first row whose
+        TD error is not finite (``B`` when none), or None: the loss then steps in torch ops."""
+        return None
+
     def ngac_step(self, loss: Any, tr: Transition, critic_step: float, advantage_step: float,
                   alpha_p: float, sequential: bool = False) -> torch.Tensor | None:
         """Fig. 3 steps 2-5 in one call (each active critic weight moves by ``critic_step · δ``,
@@ -442,6 +450,22 @@ class NumbaBackend(TorchBackend):
             loss.gamma, pair_rate, *self._tables(policy.gibbs), loss.max_sweeps, diag.numpy())
         if done < 0:
             policy.gibbs.refuse_off_grid("starts")
+        return diag, int(done)
+
+    def ngac_trace_steps(self, loss, tr, ended, critic_rate, pair_rate, alpha_p):
+        params = (loss.critic_weights, loss.advantage_weights, loss.actor_network.theta,
+                  loss.critic_trace, loss.advantage_trace)
+        if not (self._compiles(loss.actor_network) and all(
+                p.is_contiguous() and self._serves(p) for p in params)):
+            return None
+        loss.actor_network.check_theta()
+        diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
+        done = _kernels.ngac_trace_steps(
+            tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
+            tr.next_state_idx.contiguous().numpy(), tr.reward.numpy(), tr.bootstrap.numpy(),
+            ended.to(torch.bool).contiguous().numpy(),
+            *(p.detach().numpy() for p in params), loss.gamma, loss.gamma * loss.lmbda,
+            critic_rate, pair_rate, alpha_p, loss.trace == "replacing", diag.numpy())
         return diag, int(done)
 
     def in_range(self, idx, size):

@@ -67,9 +67,9 @@ class NGACLoss(LinearTDLoss):
     in Bhatnagar et al.'s incremental NAC with traces). Both traces restart at zero after a
     transition that ends its episode (``bootstrap = 0``, or ``ended`` given to
     :meth:`update`). The traces are dense (``2T_s`` and ``2T_s × 2T_a`` entries, a few passes
-    over ``Z`` per transition) and updated in torch ops, one transition at a time
-    (``update(..., sequential=True)`` for a batch): at the paper's sizes ~1.2 ms per
-    transition on one core, against ~0.2 ms for the compiled ``λ = 0`` update.
+    over ``Z`` per transition), updated one transition at a time (``update(...,
+    sequential=True)`` for a batch) in one compiled call where numba serves the weights, else
+    in torch ops.
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`.
@@ -361,6 +361,14 @@ class NGACLoss(LinearTDLoss):
         n_a = tr.action_idx.shape[-1]
         critic_rate = self.alpha * self._critic_scale / n_s
         pair_rate = self.alpha * self._advantage_scale / (n_s * n_a)
+        flags = torch.zeros(batch, dtype=torch.bool) if ended is None else ended.reshape(batch)
+        fused = self.actor_network.backend.ngac_trace_steps(self, tr, flags, critic_rate,
+                                                            pair_rate, alpha_p)
+        if fused is not None:
+            diag, done = fused
+            if done < batch:  # the rows before it are applied, as in turn they would be
+                check_finite_update(float(diag[done, 0]))
+            return diag
         decay = self.gamma * self.lmbda
         z, big_z = self.critic_trace, self.advantage_trace
         out = []

@@ -144,3 +144,17 @@ def test_train_with_traces_resumes_exactly(tmp_path):
     straight = train(**run)
     assert [r["avg_reward"] for r in resumed.curve] == [r["avg_reward"] for r in straight.curve]
     assert torch.equal(resumed.loss.advantage_trace, straight.loss.advantage_trace)
+
+
+def test_the_compiled_trace_update_equals_the_torch_one_to_rounding():
+    torch_policy = _policy().use_backend("torch")
+    compiled_policy = copy.deepcopy(torch_policy).use_backend("numba")
+    a = NGACLoss(torch_policy, lmbda=0.8).double()
+    b = NGACLoss(compiled_policy, lmbda=0.8).double()
+    td = _batch(torch_policy, 50)
+    da = a.update(a.transition(td), 0.01, sequential=True)
+    db = b.update(b.transition(td), 0.01, sequential=True)
+    torch.testing.assert_close(da.double(), db, rtol=1e-9, atol=1e-12)
+    for x, y in ((a.advantage_weights, b.advantage_weights), (a.critic_trace, b.critic_trace),
+                 (a.actor_network.theta, b.actor_network.theta)):
+        torch.testing.assert_close(x, y, rtol=1e-9, atol=1e-12)
