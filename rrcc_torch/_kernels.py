@@ -429,6 +429,18 @@ def spread(v, c0, cells, lower, upper, out):  # pragma: no cover - compiled
 
 
 @_jit
+def _values(critic, state_idx, next_idx):  # pragma: no cover - compiled
+    """``V(s)`` and ``V(s')`` of Eq. 3: the means of the critic weights of the active
+    features ``state_idx [T_s]`` and ``next_idx [T_s]``, summed in index order."""
+    value = 0.0
+    next_value = 0.0
+    for j in range(state_idx.shape[0]):
+        value += critic[state_idx[j]]
+        next_value += critic[next_idx[j]]
+    return value / state_idx.shape[0], next_value / state_idx.shape[0]
+
+
+@_jit
 def ngac_step(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, theta, gamma,
               critic_rate, advantage_rate, alpha_p, diag):  # pragma: no cover - compiled
     """Fig. 3 steps 2-5 for a batch of ``B`` transitions, in place, mean-reduced.
@@ -441,13 +453,7 @@ def ngac_step(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, the
     adv = np.empty(batch, dtype=np.float64)
     pair_sum(state_idx, action_idx, w, adv)
     for b in range(batch):
-        value = 0.0
-        next_value = 0.0
-        for j in range(n_s):
-            value += critic[state_idx[b, j]]
-            next_value += critic[next_idx[b, j]]
-        value /= n_s
-        next_value /= n_s
+        value, next_value = _values(critic, state_idx[b], next_idx[b])
         diag[b, 0] = reward[b] + gamma * bootstrap[b] * next_value - value  # step 3: δ
         diag[b, 1] = adv[b] / (n_s * n_a)  # step 2: Â = ψᵀw
         diag[b, 2] = value
@@ -476,13 +482,7 @@ def ngac_trace_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended, 
     n_a = action_idx.shape[1]
     adv = np.empty(1, dtype=np.float64)
     for b in range(batch):
-        value = 0.0
-        next_value = 0.0
-        for j in range(n_s):
-            value += critic[state_idx[b, j]]
-            next_value += critic[next_idx[b, j]]
-        value /= n_s
-        next_value /= n_s
+        value, next_value = _values(critic, state_idx[b], next_idx[b])
         delta = reward[b] + gamma * bootstrap[b] * next_value - value
         pair_sum(state_idx[b:b + 1], action_idx[b:b + 1], w, adv)
         advantage = adv[0] / (n_s * n_a)
