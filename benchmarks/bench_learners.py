@@ -189,7 +189,8 @@ def aggregate(out: Path, env_id: str) -> None:
         std = np.array([p["std"] for p in points])
         if len(points) == 1:  # a floor: a line across
             for ax in axes:
-                ax.axhline(mean[0], ls="--", lw=1, label=f"{learner} (n={points[0]['runs']})")
+                ax.axhline(mean[0], ls="--", lw=1, color="grey" if learner == "random" else "k",
+                           label=f"{learner} (n={points[0]['runs']})")
             continue
         for ax, key in zip(axes, ("step", "cpu_s"), strict=True):
             x = np.array([p[key] for p in points])
