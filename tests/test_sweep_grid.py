@@ -90,6 +90,7 @@ def test_a_grid_over_longer_finished_runs_is_refused_and_changes_nothing(tmp_pat
     ({"alpha_p": [-1.0]}, {}, "alpha_p"),
     ({"speed": [1]}, {}, "'speed' is not a setting"),
     ({"alpha_p": [0.001, 0.001]}, {}, r"names some runs twice \(alpha_p=0.001\)"),
+    ({"alpha_p": [0.001]}, {"steps": 250}, "steps must be a multiple of window in a grid"),
 ])
 def test_bad_grids_are_refused_before_anything_is_written(tmp_path, grid, settings, message):
     with pytest.raises(ValueError, match=message):

@@ -488,5 +488,19 @@ def test_cells_of_the_wrong_length_or_value_are_refused_and_no_run_is_written(tm
                                                                              message):
     with pytest.raises(ValueError, match=message):
         train(task="target-2", cells=cells, steps=100, window=100, out=tmp_path / "run")
-    assert not (tmp_path / "run" / "checkpoint.pt").exists()
-    assert not (tmp_path / "run" / "curve.csv").exists()
+    assert not (tmp_path / "run").exists()  # no folder, no lock left behind
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "target-2", "--cells", "4,7,9"], "cannot build the ngac agent for target-2: "
+                                                 "cells must be one int, or one per action"),
+    (["--env", "CartPole-v1"], "discrete actions are not supported"),
+])
+def test_cli_train_with_settings_that_do_not_fit_the_env_says_so_and_leaves_no_folder(
+        tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(["train", *argv, "--steps", "100", "--out", str(tmp_path / "run"),
+                  "--no-progress"])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -550,11 +550,11 @@ def _is_ours(err: BaseException) -> bool:
     """Whether ``err`` is one the commands raise for bad input or a failed write (a message for
     the user, not a bug's traceback)."""
     from rrcc_torch.trainers.checkpoint import CheckpointError
-    from rrcc_torch.trainers.online import ResumeError, RunFolderError
+    from rrcc_torch.trainers.online import AgentError, ResumeError, RunFolderError
     from rrcc_torch.trainers.sweep import BackendMissing, SweepError
 
     return isinstance(err, (UsageError, CheckpointError, ResumeError, RunFolderError, SweepError,
-                            BackendMissing, OSError))
+                            BackendMissing, AgentError, OSError))
 
 
 if __name__ == "__main__":

@@ -61,6 +61,10 @@ def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], se
             combo = dict(zip(grid, values, strict=True))
             config = TrainConfig(**{**settings, **combo, "seed": seed})
             config.check()
+            if config.steps % config.window:  # a curve of whole windows is what says done
+                raise ValueError(f"steps must be a multiple of window in a grid (a run of "
+                                 f"{config.steps} steps would never finish its last window of "
+                                 f"{config.window}), got steps={config.steps}")
             label = _label(combo)
             run_settings = {k: v for k, v in asdict(config).items()
                             if k in settings or k in combo or k in ("seed", "steps")}

@@ -49,7 +49,8 @@ from rrcc_torch.trainers.config import (
 from rrcc_torch.trainers.loop import OnlineLoop
 from rrcc_torch.trainers.tasks import Task, get_task
 
-__all__ = ["ALGOS", "CHECKPOINT_EVERY", "LOGGERS", "UPDATES", "ResumeError", "RunFolderError",
+__all__ = ["ALGOS", "CHECKPOINT_EVERY", "LOGGERS", "UPDATES", "AgentError", "ResumeError",
+           "RunFolderError",
            "TrainConfig", "TrainResult", "has_tensorboard", "make_agent", "make_logger",
            "train"]
 
@@ -85,6 +86,22 @@ class RunFolderError(ValueError):
         ...     train(task="target-2", steps=100, window=50, out=out)
         ... except RunFolderError as err:
         ...     print("--resume" in str(err))
+        True
+    """
+
+
+class AgentError(ValueError):
+    """Settings that do not fit the env: a ``cells`` tuple of the wrong length, a discrete or
+    unbounded action spec, an observation the coding cannot box. Raised after the env is built
+    and before the run writes anything (no lock, no folder of its own is left behind).
+
+    Example:
+        >>> from rrcc_torch.trainers import train
+        >>> from rrcc_torch.trainers.online import AgentError
+        >>> try:
+        ...     train(task="target-2", cells=(4, 7, 9), steps=100, window=100)
+        ... except AgentError as err:
+        ...     print("one per action axis (2)" in str(err))
         True
     """
 
@@ -312,7 +329,24 @@ def _folder_lock(out: Path | None) -> Iterator[None]:
     if out is None or fcntl is None:
         yield
         return
+    created, had_lock = not out.exists(), (out / LOCK).exists()
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        with _held(out) as fh:
+            yield fh
+    except BaseException:
+        # refused before the run wrote anything (a setting that does not fit the env): leave
+        # no lock behind, and no folder this call made
+        if not had_lock and not _run_files(out):
+            (out / LOCK).unlink(missing_ok=True)
+            if created and not any(out.iterdir()):
+                out.rmdir()
+        raise
+
+
+@contextlib.contextmanager
+def _held(out: Path) -> Iterator[Any]:
+    """``out/.lock`` held (flock) for the block, else ``RunFolderError``."""
     with (out / LOCK).open("a+") as fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -326,7 +360,7 @@ def _folder_lock(out: Path | None) -> Iterator[None]:
         fh.write(f"pid {os.getpid()}\n")
         fh.flush()
         try:
-            yield
+            yield fh
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
@@ -461,6 +495,8 @@ def train(
             given, or another process is training into it.
         ResumeError: ``resume`` with no checkpoint in ``out``, or with one trained with other
             settings or already past ``steps``.
+        AgentError: settings that do not fit the env (``cells`` of the wrong length, discrete
+            or unbounded actions), found once the env is built; nothing is left in ``out``.
         CheckpointError: a checkpoint in ``out`` that cannot be resumed (damaged, truncated,
             for another task or algorithm, a shipped pretrained file).
         OSError: a checkpoint or curve that could not be written (the previous one is kept).
@@ -566,7 +602,11 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
     torch.manual_seed(config.seed)
     env = task.envs(config.seed, config.num_envs)
     try:
-        policy, loss = make_agent(task, config.algo, env, config.seed, config)
+        try:
+            policy, loss = make_agent(task, config.algo, env, config.seed, config)
+        except ValueError as err:  # the env's specs and the settings do not fit
+            raise AgentError(f"cannot build the {config.algo} agent for {config.task}: "
+                             f"{err}") from err
         if force and out_dir is not None:  # the new run can start: only now the old one goes
             for name in _run_files(out_dir):
                 path = out_dir / name
