@@ -13,9 +13,11 @@ Learners (no tuning here; the same settings on every env):
   α_p 0.001, γ 0.9; 20 cells per action axis).
 * ``ngac-l0.9``: the same with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not searched.
 * ``qlearning``: the paper's Q-learning with the same coding.
-* ``sb3-ppo`` / ``sb3-sac``: RL Zoo's hyperparameters where the Zoo has the env (Pendulum-v1),
-  SB3's defaults otherwise. PPO collects whole rollouts (RL Zoo's Pendulum-v1: 4 envs × 1024
-  steps), so it ends at the first multiple of its rollout at or past ``--steps``.
+* ``sb3-ppo`` / ``sb3-sac``: RL Zoo's hyperparameters where the Zoo has the env (Pendulum-v1,
+  MountainCarContinuous-v0; ``normalize`` as a ``VecNormalize`` whose running statistics the
+  evaluation uses too), SB3's defaults otherwise. PPO collects whole rollouts (RL Zoo's
+  Pendulum-v1: 4 envs × 1024 steps), so it ends at the first multiple of its rollout at or past
+  ``--steps``.
 
 Each finished run is saved as ``<out>/runs/<env>/<learner>_seed<k>.json`` and skipped by a
 rerun, so the benchmark can be stopped and continued; ``<out>/<env>.csv`` (mean and std over
@@ -46,6 +48,16 @@ ZOO = {  # RL Zoo's hyperparameters (hyperparams/ppo.yml, sac.yml) for the envs 
                                  "learning_rate": 1e-3, "clip_range": 0.2, "use_sde": True,
                                  "sde_sample_freq": 4},
     ("sb3-sac", "Pendulum-v1"): {"learning_rate": 1e-3},
+    ("sb3-ppo", "MountainCarContinuous-v0"): {
+        "normalize": True, "n_envs": 1, "batch_size": 256, "n_steps": 8, "gamma": 0.9999,
+        "learning_rate": 7.77e-05, "ent_coef": 0.00429, "clip_range": 0.1, "n_epochs": 10,
+        "gae_lambda": 0.9, "max_grad_norm": 5, "vf_coef": 0.19, "use_sde": True,
+        "policy_kwargs": {"log_std_init": -3.29, "ortho_init": False}},
+    ("sb3-sac", "MountainCarContinuous-v0"): {
+        "learning_rate": 3e-4, "buffer_size": 50000, "batch_size": 512, "ent_coef": 0.1,
+        "train_freq": 32, "gradient_steps": 32, "gamma": 0.9999, "tau": 0.01,
+        "learning_starts": 0, "use_sde": True,
+        "policy_kwargs": {"log_std_init": -3.67, "net_arch": [64, 64]}},
 }
 
 
@@ -122,17 +134,22 @@ def run_sb3(env_id: str, learner: str, seed: int, steps: int, every: int,
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
 
     params = dict(ZOO.get((learner, env_id), {}))
-    n_envs = params.pop("n_envs", 1)
-    env = make_vec_env(env_id, n_envs=n_envs, seed=seed) if n_envs > 1 else gymnasium.make(
-        env_id)
+    n_envs, normalize = params.pop("n_envs", 1), params.pop("normalize", False)
+    env = make_vec_env(env_id, n_envs=n_envs, seed=seed) if n_envs > 1 or normalize else (
+        gymnasium.make(env_id))
+    if normalize:  # RL Zoo's normalize: true (observations and rewards, running statistics)
+        env = VecNormalize(env)
     cls = PPO if learner == "sb3-ppo" else SAC
     model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **params)
     out = {"steps": [], "returns": [], "cpu": []}
     clock = {"cpu": 0.0, "since": time.process_time(), "next": every}
 
     def act(obs):
+        if normalize:  # the policy sees observations as it was trained on them
+            obs = env.normalize_obs(obs)
         return model.predict(obs, deterministic=True)[0]
 
     class Every(BaseCallback):
