@@ -49,23 +49,21 @@ def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], se
     for key, values in grid.items():
         if isinstance(values, str) or not isinstance(values, Sequence) or not values:
             raise ValueError(f"grid[{key!r}] must be a non-empty list of values, got {values!r}")
-    labels = [_label(dict(zip(grid, values, strict=True)))
-              for values in itertools.product(*grid.values())]
+    combos = [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
+    labels = [_label(combo) for combo in combos]
     twice = sorted({label for label in labels if labels.count(label) > 1})
     if twice:
         raise ValueError(f"the grid names some runs twice ({', '.join(twice)}): give each value "
                          "once")
     runs = []
     for seed in range(seeds):
-        for values in itertools.product(*grid.values()):
-            combo = dict(zip(grid, values, strict=True))
+        for combo, label in zip(combos, labels, strict=True):
             config = TrainConfig(**{**settings, **combo, "seed": seed})
             config.check()
             if config.steps % config.window:  # a curve of whole windows is what says done
                 raise ValueError(f"steps must be a multiple of window in a grid (a run of "
                                  f"{config.steps} steps would never finish its last window of "
                                  f"{config.window}), got steps={config.steps}")
-            label = _label(combo)
             run_settings = {k: v for k, v in asdict(config).items()
                             if k in settings or k in combo or k in ("seed", "steps")}
             runs.append(Run(f"{label} seed {seed}", f"{label}_seed{seed}",

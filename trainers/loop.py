@@ -159,5 +159,5 @@ class OnlineLoop:
         self.ended = ended
         td_sum = float(diag[:, 0].to(torch.float32).double().sum())
         # where no episode restarted, the root holds the next states just coded
-        self._td, self._next_idx = root, None if nxt.get("done").any() else next_idx
+        self._td, self._next_idx = root, None if ended.any() else next_idx
         return float(reward.sum()), td_sum, cells

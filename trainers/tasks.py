@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the CLI's help reads the task names without importing torchrl
     from torchrl.envs import EnvBase
@@ -219,10 +219,10 @@ def gym_task(env_id: str) -> Task:
         raise ValueError(f"unknown task or gymnasium id {env_id!r}; choose one of "
                          f"{sorted(TASKS)} or a registered gymnasium id such as 'Pendulum-v1'")
 
-    def make(seed: int | None) -> EnvBase:
+    def make(seed: int | None, **kwargs: Any) -> EnvBase:
         from torchrl.envs import GymEnv
 
-        env = GymEnv(env_id)
+        env = GymEnv(env_id, **kwargs)
         if seed is not None:
             env.set_seed(seed)
         return env
@@ -248,13 +248,8 @@ def gym_task(env_id: str) -> Task:
     def make_render(seed: int | None) -> EnvBase:
         import os
 
-        from torchrl.envs import GymEnv
-
         os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo's off-screen context, no display
-        env = GymEnv(env_id, render_mode="rgb_array")
-        if seed is not None:
-            env.set_seed(seed)
-        return env
+        return make(seed, render_mode="rgb_array")
 
     return Task(env_id, make, GYM_CELLS, make_envs=make_vec, make_render=make_render)
 
