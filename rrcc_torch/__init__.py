@@ -14,12 +14,14 @@ if TYPE_CHECKING:
     from rrcc_torch.coding import RectangularCoarseCoding, RegularGridCoding
     from rrcc_torch.gibbs import GibbsSampler
     from rrcc_torch.ngac import NGACLoss
+    from rrcc_torch.ngac_lambda import NGACLambdaLoss
     from rrcc_torch.policy import GibbsBoltzmannPolicy, QBoltzmannPolicy
     from rrcc_torch.qlearning import QLearningLoss
 
 _HOMES = {
     "GibbsBoltzmannPolicy": "rrcc_torch.policy",
     "GibbsSampler": "rrcc_torch.gibbs",
+    "NGACLambdaLoss": "rrcc_torch.ngac_lambda",
     "NGACLoss": "rrcc_torch.ngac",
     "QBoltzmannPolicy": "rrcc_torch.policy",
     "QLearningLoss": "rrcc_torch.qlearning",

@@ -211,6 +211,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         state_cells: int | None = None,
         activation: float = 0.1,
         max_sensitive: int | None = None,
+        action_activation: float | None = None,
         action_key: NestedKey = "action",
         backend: str | TorchBackend = "auto",
         observation_bounds: Mapping[NestedKey, tuple[Any, Any]] | None = None,
@@ -255,11 +256,13 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             state_cells: the state coding's cells per dimension of ``Bounded`` entries (an
                 int >= 1); ``None``: ``cells`` (its largest entry where it has one per axis).
                 Defaults to ``None``.
-            activation: both codings' expected activation, in ``(0, 1)``. Defaults to
-                ``0.1``.
+            activation: the state coding's expected activation (and the action coding's
+                unless ``action_activation`` is given), in ``(0, 1)``. Defaults to ``0.1``.
             max_sensitive: the largest number of sensitive dimensions per rectangle of the
                 state coding (in ``[1, d_s]``) and of the action coding (capped at ``D``);
                 ``None``: ``min(d, 4)`` for each coding. Defaults to ``None``.
+            action_activation: the action coding's expected activation, in ``(0, 1)``;
+                ``None``: ``activation``. Defaults to ``None``.
             edges: both codings' rectangle placement at the box's edges, ``"inside"`` (the
                 paper's) or ``"even"`` (:class:`~rrcc_torch.RectangularCoarseCoding`).
                 Defaults to ``"inside"``.
@@ -337,7 +340,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         )
         a_sens = None if max_sensitive is None else min(max_sensitive, a_low.numel())
         action_coding = RectangularCoarseCoding(
-            a_low, a_high, n_action_features, cells, activation, a_sens, seed=sub_seed(1),
+            a_low, a_high, n_action_features, cells,
+            activation if action_activation is None else action_activation, a_sens,
+            seed=sub_seed(1),
             backend=backend, edges=edges,
         )
         return cls(

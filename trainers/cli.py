@@ -77,6 +77,16 @@ def _positive_real(text: str) -> float:
     return _real(text, lambda value: value > 0, "a finite number > 0")
 
 
+def _flag(text: str) -> bool:
+    """argparse type: 1/0 (or true/false, yes/no, on/off)."""
+    value = text.strip().lower()
+    if value in ("1", "true", "yes", "on"):
+        return True
+    if value in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"must be 1 or 0, got {text!r}")
+
+
 def _finite(text: str) -> float:
     """argparse type: a finite number."""
     return _real(text, lambda value: True, "a finite number")
@@ -144,7 +154,9 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "n_state_features": _positive, "n_action_features": _positive,
                  "sweeps": _positive, "warmup_steps": _positive, "num_envs": _positive,
                  "gamma": _unit_interval, "alpha": _positive_real, "v_init": _finite,
-                 "temperature": _positive_real, "lmbda": _unit_interval}
+                 "temperature": _positive_real, "lmbda": _unit_interval,
+                 "state_activation": _positive_real, "target_entropy": _unit_interval,
+                 "normalize_reward": _flag}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
                    "trace": ["replacing", "accumulating"], "edges": ["inside", "even"]}
 
@@ -278,7 +290,10 @@ def _parser() -> argparse.ArgumentParser:
                     metavar="SETTING=V1,V2", help="a setting and the values the grid gives it "
                     "(repeat for more settings: every combination runs)")
     sw.add_argument("--seeds", type=_positive, default=3,
-                    help="runs seeds 0..N-1 of each grid point (default: 3)")
+                    help="runs N seeds of each grid point, from --first-seed (default: 3)")
+    sw.add_argument("--first-seed", type=_seed, default=0,
+                    help="the first seed, e.g. to keep a search's seeds apart from a "
+                    "benchmark's (default: 0)")
     sw.add_argument("--results", type=_out_dir, default=Path("runs") / "sweep",
                     help="the folder of the curves and summary.csv (default: runs/sweep)")
     sw.add_argument("--workers", type=_positive, default=2,
@@ -504,10 +519,11 @@ def _sweep(args: argparse.Namespace) -> None:
                          "as a setting and in --grid: give each once")
     _check_sweep(args.backend or "local", args.address, args.work)
     try:
-        grid_runs(settings, grid, args.seeds, args.results)  # every run's settings, checked
+        grid_runs(settings, grid, args.seeds, args.results, args.first_seed)  # all checked
     except ValueError as err:
         raise UsageError(str(err)) from None
-    summary = run_grid(grid, seeds=args.seeds, results=args.results, storage=args.work,
+    summary = run_grid(grid, seeds=args.seeds, results=args.results,
+                       first_seed=args.first_seed, storage=args.work,
                        backend=args.backend or "local", workers=args.workers,
                        address=args.address, progress=True, **settings)
     print(f"wrote {summary}")

@@ -5,21 +5,36 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-__all__ = ["ALGOS", "CHECKPOINT_EVERY", "DEFAULTS", "HELP", "LOGGERS", "RUN_FIELDS", "UPDATES",
-           "TrainConfig"]
+__all__ = ["ALGOS", "ALGO_DEFAULTS", "CHECKPOINT_EVERY", "DEFAULTS", "HELP", "LOGGERS",
+           "RUN_FIELDS", "UPDATES", "TrainConfig", "resolve_settings"]
 
-ALGOS = ("ngac", "qlearning")
+ALGOS = ("ngac", "qlearning", "ngac-lambda")
 """The learners :func:`train` knows, by the name ``TrainConfig.algo`` takes: ``"ngac"``, the
-natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPolicy``), and
+natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPolicy``),
 ``"qlearning"``, the paper's Q-learning baseline (Sec. 5.1, Eq. 10: ``QLearningLoss`` with a
-``QBoltzmannPolicy``)."""
+``QBoltzmannPolicy``), and ``"ngac-lambda"``, the recommended learner beyond the paper
+(``NGACLambdaLoss`` with a ``GibbsBoltzmannPolicy``: compatible features, traces, reward
+scaling and a target entropy)."""
+_PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_init": 20.0,
+          "lmbda": 0.0, "target_entropy": None, "normalize_reward": False}
+ALGO_DEFAULTS = {
+    "ngac": _PAPER,
+    "qlearning": _PAPER,
+    # chosen on Pendulum-v1 and MountainCarContinuous-v0 (docs/learners.md), frozen
+    "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
+                    "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
+                    "normalize_reward": True},
+}
+"""The settings whose default depends on the learner: a ``TrainConfig`` field left at None
+takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
 UPDATES = ("step", "sgd")
 LOGGERS = ("csv", "tensorboard", "none")
 CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told otherwise
 # what a resumed run keeps (steps may only grow)
 RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features",
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
-              "warmup_steps", "num_envs", "lmbda", "trace", "edges")
+              "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
+              "target_entropy", "normalize_reward")
 
 
 @dataclass
@@ -27,12 +42,14 @@ class TrainConfig:
     """Everything that defines a run (saved in its checkpoints); the defaults are those of a
     bare ``rrcc train`` (NGAC on the one-legged crawler, about a minute).
 
-    Building one checks nothing: :meth:`check` (which :func:`train` calls) does.
+    Building one checks nothing: :meth:`check` (which :func:`train` calls) does, and fills
+    the fields left at None whose default depends on ``algo`` from :data:`ALGO_DEFAULTS`.
 
     Args:
         task: the environment and its grid, a name in :data:`TASKS` (e.g. ``"crawler-2"``,
             ``"arm-8"``, or the fast toy task ``"target-2"``).
-        algo: the learner, a name in :data:`ALGOS`: ``"ngac"`` or ``"qlearning"``.
+        algo: the learner, a name in :data:`ALGOS`: ``"ngac"``, ``"qlearning"`` or
+            ``"ngac-lambda"``.
         steps: decision steps to train, an int >= 1 (one update per step); a larger value
             with ``resume`` extends a run.
         seed: seeds the env, the codings and the policy's draws (and torch's global
@@ -48,12 +65,15 @@ class TrainConfig:
         cells: the action grid's cells per axis (and the state coding's for bounded
             entries), an int >= 1, or one per action axis (a tuple; the state coding then takes
             the largest); ``None``: the task's (the paper's 100 or 10; 20 on a gymnasium env).
-        n_state_features: ``T_s``, rectangles of the state coding, an int >= 1.
+        n_state_features: ``T_s``, rectangles of the state coding, an int >= 1; ``None``:
+            the algo's (:data:`ALGO_DEFAULTS`: 200, 1000 for ``"ngac-lambda"``).
         n_action_features: ``T_a``, rectangles of the action coding, an int >= 1.
         sweeps: Gibbs scans per action, an int >= 1; ``None``: ``5 D`` (Sec. 5.1).
-        gamma: the discount ``γ``, in ``[0, 1]``.
+        gamma: the discount ``γ``, in ``[0, 1]``; ``None``: the algo's (0.9, 0.98 for
+            ``"ngac-lambda"``).
         alpha: the critic's (and advantage's) step size ``α``, a number > 0.
-        v_init: NGAC's initial state value ``V`` (Q-learning's initial ``Q``), finite.
+        v_init: NGAC's initial state value ``V`` (Q-learning's initial ``Q``), finite;
+            ``None``: the algo's (20, 0 for ``"ngac-lambda"``, whose rewards are scaled).
         temperature: Q-learning's Boltzmann temperature ``T`` (Eq. 10), a number > 0; NGAC
             ignores it.
         warmup_steps: random decision steps that size the box of observation entries the
@@ -64,12 +84,20 @@ class TrainConfig:
             over all envs, so they must be multiples of it.
         lmbda: NGAC(λ)'s ``λ`` in ``[0, 1]`` (:class:`~rrcc_torch.NGACLoss`): eligibility
             traces for the critic and the advantage weights; 0 is the paper's NGAC exactly.
-            Q-learning ignores it.
+            Q-learning ignores it. ``None``: the algo's (0, 0.7 for ``"ngac-lambda"``).
         trace: how an active feature enters its NGAC(λ) trace: ``"replacing"`` or
             ``"accumulating"``.
         edges: where the codings' rectangles may start at the box's edges: ``"inside"`` (the
             paper's) or ``"even"`` (every cell equally often inside a rectangle; see
             :class:`~rrcc_torch.RectangularCoarseCoding`).
+        state_activation: the state coding's expected activation, in ``(0, 1)`` (the action
+            coding keeps 0.1); ``None``: the algo's (0.1, 0.05 for ``"ngac-lambda"``).
+        target_entropy: ``"ngac-lambda"``'s target collision entropy, a fraction of the
+            largest in ``(0, 1]`` (:class:`~rrcc_torch.NGACLambdaLoss`); ``None``: the
+            algo's (0.2; the others have none and ignore it). Pass ``0`` to keep its
+            temperature fixed.
+        normalize_reward: ``"ngac-lambda"``: divide rewards by their running standard
+            deviation; ``None``: the algo's (on; the others ignore it).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -88,18 +116,21 @@ class TrainConfig:
     update: str = "step"  # "step": in-place Fig. 3; "sgd": autograd + torch.optim.SGD (identical)
     # the learner's settings (the paper's by default, Sec. 5.1)
     cells: int | tuple[int, ...] | None = None  # action grid cells (per axis); None: the task's
-    n_state_features: int = 200
+    n_state_features: int | None = None  # None: the algo's (ALGO_DEFAULTS)
     n_action_features: int = 200
     sweeps: int | None = None  # Gibbs scans per action; None: 5 D
-    gamma: float = 0.9
+    gamma: float | None = None
     alpha: float = 0.2
-    v_init: float = 20.0  # NGAC's initial V (Q-learning's initial Q)
+    v_init: float | None = None  # NGAC's initial V (Q-learning's initial Q)
     temperature: float = 0.4  # Q-learning's Boltzmann temperature (Eq. 10)
     warmup_steps: int = 1000  # random steps that size unbounded observations (from_env)
     num_envs: int = 1  # envs stepped together; their transitions update in turn
-    lmbda: float = 0.0  # NGAC(λ)'s trace decay; 0: the paper's NGAC
+    lmbda: float | None = None  # NGAC(λ)'s trace decay; 0: the paper's NGAC
     trace: str = "replacing"  # how an active feature enters its trace
     edges: str = "inside"  # rectangles wholly inside the box (the paper's), or "even"
+    state_activation: float | None = None  # the state coding's expected activation
+    target_entropy: float | None = None  # ngac-lambda's, a fraction of log(cells); 0: off
+    normalize_reward: bool | None = None  # ngac-lambda: rewards over their running std
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -115,12 +146,15 @@ class TrainConfig:
             ...
             ValueError: window must be an int >= 1, got 2.5
         """
-        from rrcc_torch.checks import as_cells, as_int, as_real, as_seed
+        from rrcc_torch.checks import as_cells, as_flag, as_int, as_real, as_seed
         from rrcc_torch.trainers.tasks import get_task
 
         get_task(self.task)
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {ALGOS}")
+        for name, value in ALGO_DEFAULTS[self.algo].items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
         if self.update not in UPDATES:
             raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
         for name in ("steps", "window", "checkpoint_every", "n_state_features",
@@ -141,6 +175,16 @@ class TrainConfig:
         self.v_init = as_real(self.v_init, "v_init")
         self.temperature = as_real(self.temperature, "temperature", above=0.0)
         self.lmbda = as_real(self.lmbda, "lmbda", at_least=0.0, at_most=1.0)
+        self.state_activation = as_real(self.state_activation, "state_activation", above=0.0,
+                                        below=1.0)
+        if self.target_entropy is not None:
+            self.target_entropy = as_real(self.target_entropy, "target_entropy",
+                                          at_least=0.0, at_most=1.0)
+        if self.normalize_reward is not None:
+            self.normalize_reward = as_flag(self.normalize_reward, "normalize_reward")
+        if self.algo == "ngac-lambda" and self.update != "step":
+            raise ValueError("algo 'ngac-lambda' learns by its in-place update only: "
+                             "update must be 'step'")
         from rrcc_torch.ngac import TRACES
 
         if self.trace not in TRACES:
@@ -152,6 +196,23 @@ class TrainConfig:
 
 
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
+
+
+def resolve_settings(settings: dict) -> dict:
+    """``settings`` (some ``TrainConfig`` fields, as a checkpoint or a sweep stores them) with
+    every other field at its default, and those left at None whose default depends on the
+    algo at its algo's (:data:`ALGO_DEFAULTS`; an unknown algo: the paper's).
+
+    Example:
+        >>> from rrcc_torch.trainers.config import resolve_settings
+        >>> resolve_settings({"algo": "ngac-lambda"})["gamma"]
+        0.98
+    """
+    full = {**DEFAULTS, **settings}
+    for name, value in ALGO_DEFAULTS.get(full["algo"], _PAPER).items():
+        if full[name] is None:
+            full[name] = value
+    return full
 # each field's help for the command line, with its unit (the default is appended there)
 HELP = {
     "task": "the environment and its grid: a paper task, target-2, or a gymnasium id such as "
@@ -167,18 +228,26 @@ HELP = {
     "cells": "action grid cells per axis, one number or one per action axis (10,20,20); "
              "state cells of bounded entries: the largest; default the task's: 100 or 10 on "
              "the paper's tasks, 20 on a gymnasium env",
-    "n_state_features": "rectangles of the state coding (T_s)",
+    "n_state_features": "rectangles of the state coding (T_s); default the algo's: 200, 1000 "
+                        "for ngac-lambda",
     "n_action_features": "rectangles of the action coding (T_a)",
     "sweeps": "Gibbs scans per action; default 5 x the action dimension",
-    "gamma": "the discount γ, in [0, 1]",
+    "gamma": "the discount γ, in [0, 1]; default the algo's: 0.9, 0.98 for ngac-lambda",
     "alpha": "the critic's step size α (value units per step)",
-    "v_init": "NGAC's initial state value V (Q-learning's initial Q), in reward units",
+    "v_init": "NGAC's initial state value V (Q-learning's initial Q), in reward units; "
+              "default the algo's: 20, 0 for ngac-lambda",
     "temperature": "Q-learning's Boltzmann temperature T (Eq. 10)",
     "warmup_steps": "random decision steps that size observations the env leaves unbounded",
     "num_envs": "envs stepped together, their transitions learned from in turn (steps, "
                 "window and checkpoint_every count transitions over all envs)",
-    "lmbda": "NGAC(λ)'s trace decay λ in [0, 1]; 0: the paper's NGAC (Q-learning ignores it)",
+    "lmbda": "NGAC(λ)'s trace decay λ in [0, 1]; 0: the paper's NGAC (Q-learning ignores it); "
+             "default the algo's: 0, 0.7 for ngac-lambda",
     "trace": "how an active feature enters its NGAC(λ) trace",
     "edges": "where rectangles may start at the box's edges: inside (the paper's: edge cells "
              "lie in half as many) or even (every cell equally often)",
+    "state_activation": "the state coding's expected activation in (0, 1); default the algo's: "
+                        "0.1, 0.05 for ngac-lambda",
+    "target_entropy": "ngac-lambda's target collision entropy, a fraction of log(cells) in "
+                      "[0, 1]; 0 keeps its temperature fixed; default 0.2",
+    "normalize_reward": "ngac-lambda: divide rewards by their running std (1 or 0); default 1",
 }

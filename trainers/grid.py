@@ -32,7 +32,7 @@ def _label(combo: Mapping[str, Any]) -> str:
 
 
 def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], seeds: int,
-              results: str | Path) -> list[Run]:
+              results: str | Path, first_seed: int = 0) -> list[Run]:
     """The grid's runs, seed by seed, then in the grid's order (the last key varies fastest);
     every run's settings are checked (:meth:`TrainConfig.check`) before any is returned."""
     from rrcc_torch.trainers.config import TrainConfig
@@ -56,7 +56,7 @@ def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], se
         raise ValueError(f"the grid names some runs twice ({', '.join(twice)}): give each value "
                          "once")
     runs = []
-    for seed in range(seeds):
+    for seed in range(first_seed, first_seed + seeds):
         for combo, label in zip(combos, labels, strict=True):
             config = TrainConfig(**{**settings, **combo, "seed": seed})
             config.check()
@@ -73,7 +73,8 @@ def grid_runs(settings: Mapping[str, Any], grid: Mapping[str, Sequence[Any]], se
 
 
 def run_grid(grid: Mapping[str, Sequence[Any]] | None = None, seeds: int = 3,
-             results: str | Path = "runs/sweep", storage: str | Path | None = None,
+             results: str | Path = "runs/sweep", first_seed: int = 0,
+             storage: str | Path | None = None,
              backend: str = "local", workers: int = 2, address: str | None = None,
              log: Callable[[str], None] = print, progress: bool = False,
              **settings: Any) -> Path:
@@ -82,8 +83,10 @@ def run_grid(grid: Mapping[str, Sequence[Any]] | None = None, seeds: int = 3,
     Args:
         grid: setting -> the values it takes (fields of
             :class:`~rrcc_torch.trainers.TrainConfig` but ``seed``); None: one setting.
-        seeds: seeds ``0 .. seeds - 1`` of each grid point.
+        seeds: how many seeds of each grid point: ``first_seed .. first_seed + seeds - 1``.
         results: the curves and the summary (see the module docstring).
+        first_seed: the first seed (an int >= 0), e.g. to keep a search's seeds apart from
+            those a benchmark reports. Defaults to ``0``.
         storage: the runs' checkpoints: a folder or a ``pyarrow.fs`` URI (default
             ``<results>/work``).
         backend: ``"local"`` (a process pool) or ``"ray"``.
@@ -116,8 +119,9 @@ def run_grid(grid: Mapping[str, Sequence[Any]] | None = None, seeds: int = 3,
     from rrcc_torch.trainers.paper.reproduce import tail_mean
 
     seeds = as_int(seeds, "seeds")
+    first_seed = as_int(first_seed, "first_seed", minimum=0)
     check_backend(backend, address)
-    runs = grid_runs(settings, grid or {}, seeds, results)
+    runs = grid_runs(settings, grid or {}, seeds, results, first_seed)
     store = Storage(Path(results) / "work" if storage is None else storage)
     todo = plan(runs, store, hint=f"pass another results= (and storage=) than {results}")
     log(f"{len(runs) - len(todo)} of {len(runs)} runs done in {results}, {len(todo)} to run")

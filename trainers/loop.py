@@ -18,7 +18,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
-from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QLearningLoss
+from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss, NGACLoss, QLearningLoss
 from rrcc_torch._td_loss import Transition
 
 __all__ = ["OnlineLoop"]
@@ -60,7 +60,7 @@ class OnlineLoop:
     """
 
     def __init__(self, env: EnvBase, policy: GibbsBoltzmannPolicy,
-                 loss: NGACLoss | QLearningLoss, alpha_p: float,
+                 loss: NGACLoss | NGACLambdaLoss | QLearningLoss, alpha_p: float,
                  optimizer: torch.optim.Optimizer | None = None):
         self.env, self.policy, self.loss = env, policy, loss
         self.alpha_p, self.optimizer = float(alpha_p), optimizer
@@ -69,7 +69,7 @@ class OnlineLoop:
         self._reward_key = keys.reward
         self._ended_key = keys.terminated if keys.terminated in env.full_done_spec.keys(
             True, True) else keys.done
-        self._ngac = isinstance(loss, NGACLoss)
+        self._ngac = isinstance(loss, NGACLoss | NGACLambdaLoss)  # they take alpha_p
         self._td: TensorDictBase | None = None  # the root: the states the next step acts from
         self._next_idx: torch.Tensor | None = None  # those states coded, if they are
         self._chosen: tuple[torch.Tensor, ...] = ()  # cells, state and action features

@@ -33,11 +33,18 @@ try:
 except ImportError:  # not on Windows: no lock against two runs in one folder
     fcntl = None
 
-from rrcc_torch import GibbsBoltzmannPolicy, NGACLoss, QBoltzmannPolicy, QLearningLoss
+from rrcc_torch import (
+    GibbsBoltzmannPolicy,
+    NGACLambdaLoss,
+    NGACLoss,
+    QBoltzmannPolicy,
+    QLearningLoss,
+)
 from rrcc_torch.checks import as_flag, as_int
 from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.config import (
+    ALGO_DEFAULTS,
     ALGOS,
     CHECKPOINT_EVERY,
     DEFAULTS,
@@ -45,6 +52,7 @@ from rrcc_torch.trainers.config import (
     RUN_FIELDS,
     UPDATES,
     TrainConfig,
+    resolve_settings,
 )
 from rrcc_torch.trainers.loop import OnlineLoop
 from rrcc_torch.trainers.tasks import Task, get_task
@@ -139,14 +147,14 @@ class TrainResult:
     config: TrainConfig
     curve: list[dict[str, float]]  # one row per window
     policy: GibbsBoltzmannPolicy
-    loss: NGACLoss | QLearningLoss
+    loss: NGACLoss | NGACLambdaLoss | QLearningLoss
     seconds: float
     out: Path | None
 
 
 def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
                config: TrainConfig | None = None
-               ) -> tuple[GibbsBoltzmannPolicy, NGACLoss | QLearningLoss]:
+               ) -> tuple[GibbsBoltzmannPolicy, NGACLoss | NGACLambdaLoss | QLearningLoss]:
     """The agent for ``task``: the paper's (200 + 200 rectangles, 5 × D sweeps, γ 0.9, α 0.2,
     V or Q starting at 20) unless ``config`` sets other learner settings.
 
@@ -186,11 +194,14 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
 
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
-    c = config or TrainConfig()
-    policy_cls = GibbsBoltzmannPolicy if algo == "ngac" else QBoltzmannPolicy
+    c = TrainConfig(**{**asdict(config or TrainConfig()), "algo": algo})
+    for name, value in ALGO_DEFAULTS[algo].items():  # what check() fills, without its checks
+        if getattr(c, name) is None:
+            setattr(c, name, value)
+    policy_cls = QBoltzmannPolicy if algo == "qlearning" else GibbsBoltzmannPolicy
     kwargs = {"cells": c.cells or task.cells, "n_state_features": c.n_state_features,
               "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed,
-              "edges": c.edges}
+              "edges": c.edges, "activation": c.state_activation, "action_activation": 0.1}
     if algo == "qlearning":
         kwargs.update(temperature=c.temperature, q_init=c.v_init)
     if unboxed_keys(env.observation_spec):
@@ -200,6 +211,10 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
     if algo == "ngac":
         return policy, NGACLoss(policy, gamma=c.gamma, alpha=c.alpha, v_init=c.v_init,
                                 lmbda=c.lmbda, trace=c.trace)
+    if algo == "ngac-lambda":
+        return policy, NGACLambdaLoss(policy, gamma=c.gamma, alpha=c.alpha, lmbda=c.lmbda,
+                                      v_init=c.v_init, target_entropy=c.target_entropy or None,
+                                      normalize_reward=c.normalize_reward)
     return policy, QLearningLoss(policy, gamma=c.gamma, alpha=c.alpha)
 
 
@@ -579,7 +594,8 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
     checkpoint past ``config.steps``."""
     state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
     saved = state["config"]
-    known = {key: saved.get(key, DEFAULTS[key]) for key in RUN_FIELDS}  # older: defaults
+    resolved = resolve_settings({k: v for k, v in saved.items() if k in DEFAULTS})
+    known = {key: resolved[key] for key in RUN_FIELDS}  # older checkpoints: the defaults
     changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
                if known[key] != getattr(config, key)]
     if changed:
@@ -620,7 +636,7 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
 
 def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None,
          env: EnvBase, task: Task, policy: GibbsBoltzmannPolicy,
-         loss: NGACLoss | QLearningLoss, logger: Logger | None, progress: bool,
+         loss: NGACLoss | NGACLambdaLoss | QLearningLoss, logger: Logger | None, progress: bool,
          on_window: Callable[[dict[str, float]], None] | None,
          on_checkpoint: Callable[[int], None] | None,
          stop_after: int | None) -> TrainResult:

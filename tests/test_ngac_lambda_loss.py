@@ -1,0 +1,200 @@
+"""NGACLambdaLoss, the ``ngac-lambda`` learner: its update against a plain NumPy loop, the
+temperature controller reaching its target entropy, exact resume through train(), and bad
+settings named."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded
+
+from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss, QBoltzmannPolicy
+from rrcc_torch.trainers import TrainConfig, load_checkpoint, train
+
+N_S, N_A = 30, 12
+
+
+def _policy(seed: int = 0) -> GibbsBoltzmannPolicy:
+    return GibbsBoltzmannPolicy.from_specs(
+        Bounded(0.0, 1.0, shape=(2,)), Bounded(-1.0, 1.0, shape=(1,)), cells=7,
+        n_state_features=N_S, n_action_features=N_A, activation=0.2, seed=seed)
+
+
+def g(idx: torch.Tensor) -> np.ndarray:
+    """``G(a) / (T_a ρ_a)`` from one row of action features."""
+    out = np.zeros(N_A)
+    out[idx[idx < N_A].numpy()] = 1.0 / (N_A * 0.2)
+    return out
+
+
+def _batch(policy, obs, next_obs, reward, terminated):
+    td = policy(TensorDict({"observation": obs}, [1]))
+    td["next"] = TensorDict({"observation": next_obs, "reward": reward.reshape(1, 1),
+                             "terminated": terminated.reshape(1, 1)}, [1])
+    return td
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact):
+    """Traces, compatible features (``E_π g`` exact, or from a second draw ``a'``), reward
+    scaling and the temperature, transition by transition: a twin policy (same seed) draws
+    the same actions from the reference's θ."""
+    policy, twin = _policy(), _policy()
+    gamma, alpha, lmbda, kappa, target, alpha_p = 0.9, 0.3, 0.6, 0.05, 0.4, 0.01
+    loss = NGACLambdaLoss(policy, gamma=gamma, alpha=alpha, lmbda=lmbda, v_init=0.5,
+                          target_entropy=target, entropy_rate=kappa,
+                          exact_cells=4096 if exact else 0)
+    every_g = policy.action_coding.active_from_cells(torch.arange(7)[:, None]).double().numpy()
+    rho = 0.2 * 0.2
+    cells = 7
+    v = np.full(N_S, 0.5)
+    w = np.zeros((N_S, N_A))
+    theta, theta_nat = np.zeros((N_S, N_A)), np.zeros((N_S, N_A))
+    z, big_z = np.zeros(N_S), np.zeros((N_S, N_A))
+    rewards: list[float] = []
+    collision, beta = 1.0 / cells, 1.0
+    gen = torch.Generator().manual_seed(5)
+    for t in range(100):
+        obs, next_obs = torch.rand(1, 2, generator=gen), torch.rand(1, 2, generator=gen)
+        reward = torch.randn(1, generator=gen) * 3
+        terminated = torch.tensor([t % 17 == 16])
+        td = _batch(policy, obs, next_obs, reward, terminated)
+        diag = loss.update(loss.transition(td), alpha_p=alpha_p)
+        # the reference, with the twin's θ set to its own and its draws made in the same order
+        with torch.no_grad():
+            twin.theta.zero_()
+            twin.theta[:N_S, :N_A] = torch.as_tensor(theta, dtype=torch.float32)
+        cells_a, _, s_idx, a_idx = twin.choose(obs)
+        s_in = s_idx[0][s_idx[0] < N_S].numpy()
+        energy = theta[s_in].sum(0) @ every_g.T / (N_S * N_A)
+        probs = np.exp(energy - energy.max())
+        probs /= probs.sum()
+        if exact:
+            expected, same = probs @ every_g / (N_A * 0.2), float((probs ** 2).sum())
+        else:
+            cells_b, _, _, b_idx = twin.choose(None, s_idx)
+            expected = g(b_idx[0])
+            same = float(bool((cells_a == cells_b).all()))
+        s2 = policy.state_coding(next_obs)[0]
+        s2_in = s2[s2 < N_S].numpy()
+
+        rewards.append(float(reward))
+        std = float(np.std(rewards)) if len(rewards) > 1 else 1.0
+        r = float(reward) / std
+        value = v[s_in].mean() if len(s_in) else 0.0
+        next_value = v[s2_in].mean() if len(s2_in) else 0.0
+        delta = r + gamma * (0.0 if bool(terminated) else 1.0) * next_value - value
+        psi = g(a_idx[0]) - expected
+        adv = (w[s_in].sum(0) @ psi) / len(s_in) if len(s_in) else 0.0
+        z *= gamma * lmbda
+        z[s_in] = 1.0
+        v += alpha * delta * z
+        big_z *= gamma * lmbda
+        big_z[s_in] += psi
+        w += alpha * delta * big_z
+        w[s_in] -= alpha * adv * psi
+        if bool(terminated):
+            z[:], big_z[:] = 0.0, 0.0
+        collision += kappa * (same - collision)
+        beta *= math.exp(kappa * (-math.log(collision) / math.log(cells) - target))
+        theta_nat += alpha_p * w
+        theta = beta * theta_nat / rho
+        np.testing.assert_allclose(diag[0].numpy(), [delta, adv, value], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(loss.critic_weights.detach().numpy(), v, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(loss.advantage_weights.detach().numpy(), w, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(policy.theta[:N_S, :N_A].detach().numpy(), theta, rtol=1e-3,
+                               atol=1e-4)
+    assert float(loss.inverse_temperature) == pytest.approx(beta, rel=1e-6)
+    assert policy.theta[N_S:].abs().sum() == 0 and policy.theta[:, N_A:].abs().sum() == 0
+
+
+def _collision_entropy(policy: GibbsBoltzmannPolicy, obs: torch.Tensor) -> float:
+    """The policy's exact collision entropy ``-log Σ π²`` over its grid, as a fraction of
+    ``log C``, averaged over the states ``obs``."""
+    coding = policy.action_coding
+    grid = torch.arange(int(coding.cells[0]))[:, None]
+    dense = coding.dense(coding.cell_centres(grid))  # [C, 2 T_a]
+    theta_sa = policy.state_action_weights(policy.state_coding(obs))  # [B, 2 T_a]
+    energy = theta_sa @ dense.T / (policy.n_state_features * policy.n_action_features)
+    probs = torch.softmax(energy, -1)
+    return float((-torch.log((probs ** 2).sum(-1))).mean() / math.log(grid.shape[0]))
+
+
+def test_the_temperature_controller_reaches_its_target_entropy_on_a_toy_task():
+    """On a bandit (one reward per action, any state) the policy would turn greedy; the
+    controller holds its collision entropy at the target instead."""
+    policy = _policy(seed=3)
+    target = 0.3
+    loss = NGACLambdaLoss(policy, gamma=0.0, lmbda=0.0, target_entropy=target,
+                          entropy_rate=0.02)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(3000):
+        obs = torch.rand(1, 2, generator=gen)
+        td = policy(TensorDict({"observation": obs}, [1]))
+        reward = -(td["action"] - 0.5).abs().reshape(1) * 4  # best near +0.5
+        td["next"] = TensorDict({"observation": torch.rand(1, 2, generator=gen),
+                                 "reward": reward.reshape(1, 1),
+                                 "terminated": torch.ones(1, 1, dtype=torch.bool)}, [1])
+        loss.update(loss.transition(td), alpha_p=0.05)
+    probe = torch.rand(200, 2, generator=gen)
+    assert _collision_entropy(policy, probe) == pytest.approx(target, abs=0.08)
+    greedy, *_ = policy.choose(probe, greedy=True)
+    assert (greedy.float().mean() - 4.5).abs() < 1.0  # cell 4-5 of 7 hold +0.5 (learned)
+    assert float(loss.inverse_temperature) != 1.0
+
+
+def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path):
+    run = {"env": "Pendulum-v1", "algo": "ngac-lambda", "steps": 300, "window": 100,
+           "checkpoint_every": 100, "seed": 1, "n_state_features": 100}
+    straight = train(**run)
+    out = tmp_path / "run"
+    train(**run, out=out, stop_after=150)
+    resumed = train(**run, out=out, resume=True)
+    assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
+    for name in ("critic_weights", "advantage_weights", "advantage_trace", "reward_stats",
+                 "collision", "inverse_temperature"):
+        assert torch.equal(getattr(straight.loss, name), getattr(resumed.loss, name)), name
+    assert torch.equal(straight.policy.theta, resumed.policy.theta)
+    saved = load_checkpoint(out / "checkpoint.pt")["config"]
+    assert (saved["gamma"], saved["lmbda"], saved["target_entropy"],
+            saved["normalize_reward"], saved["state_activation"]) == (0.98, 0.7, 0.2, True, 0.05)
+
+
+def test_the_algo_defaults_fill_only_what_is_left_out():
+    config = TrainConfig(task="Pendulum-v1", algo="ngac-lambda", gamma=0.9)
+    config.check()
+    assert (config.gamma, config.n_state_features, config.v_init) == (0.9, 1000, 0.0)
+    paper = TrainConfig(task="Pendulum-v1")
+    paper.check()
+    assert (paper.gamma, paper.n_state_features, paper.v_init, paper.lmbda) == (0.9, 200,
+                                                                                   20.0, 0.0)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"lmbda": 1.5}, "lmbda must be a finite number >= 0 and <= 1"),
+    ({"target_entropy": -0.1}, "target_entropy must be a finite number > 0 and <= 1"),
+    ({"target_entropy": 1.2}, "target_entropy must be a finite number > 0 and <= 1"),
+    ({"entropy_rate": 0.0}, "entropy_rate must be a finite number > 0 and <= 1"),
+    ({"normalize_reward": "yes"}, "normalize_reward"),
+])
+def test_bad_settings_are_refused_naming_them(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        NGACLambdaLoss(_policy(), **kwargs)
+
+
+def test_a_policy_that_scales_its_own_energy_and_a_batch_without_sequential_are_refused():
+    q_policy = QBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(2,)),
+                                           Bounded(-1.0, 1.0, shape=(1,)), cells=7, seed=0)
+    with pytest.raises(TypeError, match="GibbsBoltzmannPolicy itself"):
+        NGACLambdaLoss(q_policy)
+    policy = _policy()
+    loss = NGACLambdaLoss(policy)
+    td = policy(TensorDict({"observation": torch.rand(3, 2)}, [3]))
+    td["next"] = TensorDict({"observation": torch.rand(3, 2), "reward": torch.ones(3, 1),
+                             "terminated": torch.zeros(3, 1, dtype=torch.bool)}, [3])
+    with pytest.raises(ValueError, match="needs sequential=True"):
+        loss.update(loss.transition(td))
+    with pytest.raises(ValueError, match="update must be 'step'"):
+        train(env="Pendulum-v1", algo="ngac-lambda", steps=100, window=50, update="sgd")
