@@ -1,5 +1,5 @@
-"""Side by side on gymnasium tasks: the paper's NGAC, NGAC(λ), the paper's Q-learning, SB3's PPO
-and SAC, and the uniform-random and zero-action floors.
+"""Side by side on gymnasium tasks: the recommended ``ngac-lambda``, the paper's NGAC, NGAC(λ),
+the paper's Q-learning, SB3's PPO and SAC, and the uniform-random and zero-action floors.
 
 Each run trains one learner with one seed for ``--steps`` decision steps (SAC: ``--sac-steps``,
 its cost per step is ~10x the others'), and every ``--eval-every`` steps evaluates the greedy
@@ -9,6 +9,9 @@ thread) are recorded at each evaluation. The floors are evaluated the same way, 
 
 Learners (no tuning here; the same settings on every env):
 
+* ``ngac-lambda``: ``algo="ngac-lambda"`` with its frozen defaults (``ALGO_DEFAULTS``, chosen
+  by ``benchmarks/search_ngac_lambda.py`` on training seeds 100+ of Pendulum-v1 and
+  MountainCarContinuous-v0, by training reward; never on these evaluation episodes' seeds).
 * ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
   α_p 0.001, γ 0.9; 20 cells per action axis).
 * ``ngac-l0.9``: the same with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not searched.
@@ -40,7 +43,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-LEARNERS = ["random", "zero", "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
+LEARNERS = ["random", "zero", "ngac-lambda", "ngac", "ngac-l0.9", "qlearning", "sb3-ppo",
+            "sb3-sac"]
 EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
 ZOO = {  # RL Zoo's hyperparameters (hyperparams/ppo.yml, sac.yml) for the envs it tunes
     ("sb3-ppo", "Pendulum-v1"): {"n_envs": 4, "n_steps": 1024, "gae_lambda": 0.95,
@@ -98,7 +102,8 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
     from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
 
     settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
-                "qlearning": {"algo": "qlearning"}}[learner]
+                "qlearning": {"algo": "qlearning"},
+                "ngac-lambda": {"algo": "ngac-lambda"}}[learner]
     task = get_task(env_id)
     config = TrainConfig(task=env_id, seed=seed, **settings)
     config.check()

@@ -105,3 +105,32 @@ def test_export_of_an_unknown_task_names_the_known_ones(tmp_path):
 
     with pytest.raises(ValueError, match=r"unknown task.*crawler-9.*arm-4"):
         export_best(tmp_path, out=tmp_path / "out", tasks=["crawler-9"])
+
+
+def test_export_of_one_run_ships_it_beside_the_others_or_writes_nothing(tmp_path):
+    import json
+
+    from rrcc_torch.trainers import train
+    from rrcc_torch.trainers.paper.pretrain import export_run
+
+    out = tmp_path / "out"
+    out.mkdir()
+    kept = {"not_shipped": {"arm-4-qlearning": "kept reason"},
+            "arm-4-ngac": {"source": "gone", "eval_reward": 0.3, "random_reward": 0.01}}
+    (out / "manifest.json").write_text(json.dumps(kept))
+    run = tmp_path / "run"
+    train(env="Pendulum-v1", algo="ngac-lambda", steps=200, window=100, seed=0, out=run,
+          n_state_features=100)
+    try:
+        manifest = export_run(run, out=out, eval_steps=50)
+    except ValueError as err:  # 200 steps: either outcome may come
+        assert "below the shipping margin, nothing exported" in str(err)
+        assert [p.name for p in out.iterdir()] == ["manifest.json"]
+        assert json.loads((out / "manifest.json").read_text()) == kept
+    else:
+        entry = manifest["Pendulum-v1-ngac-lambda"]
+        assert (entry["source"], entry["steps"], entry["algo"]) == (str(run), 200, "ngac-lambda")
+        assert manifest["arm-4-ngac"] == kept["arm-4-ngac"]
+        assert sorted(p.name for p in out.glob("*.pt")) == ["Pendulum-v1-ngac-lambda.pt"]
+    assert task_of("Pendulum-v1-ngac-lambda") == "Pendulum-v1"
+    assert task_of("crawler-2-qlearning") == "crawler-2"

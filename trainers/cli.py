@@ -331,6 +331,9 @@ def _parser() -> argparse.ArgumentParser:
     pre.add_argument("--tasks", nargs="+", choices=sorted(set(FIGURES.values())), default=None,
                      help="re-export only these tasks, keeping the other shipped policies "
                           "(default: every task)")
+    pre.add_argument("--run", type=Path, default=None,
+                     help="export only this finished run folder (rrcc train --out, any task "
+                          "and algo) as <task>-<algo>, keeping every other shipped policy")
     return parser
 
 
@@ -543,6 +546,13 @@ def _paper(args: argparse.Namespace) -> None:
             raise UsageError(str(err)) from None
         for path in written:
             print(f"wrote {path}")
+    elif args.run is not None:
+        from rrcc_torch.trainers.paper.pretrain import export_run
+
+        try:
+            export_run(args.run, eval_steps=args.eval_steps)
+        except ValueError as err:  # CheckpointError too
+            raise UsageError(str(err)) from None
     else:
         from rrcc_torch.trainers.paper.pretrain import export_best
 

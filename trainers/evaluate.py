@@ -16,7 +16,7 @@ from rrcc_torch.checks import as_int, as_seed
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
-from rrcc_torch.trainers.config import TrainConfig
+from rrcc_torch.trainers.config import ALGOS, TrainConfig
 from rrcc_torch.trainers.online import make_agent
 from rrcc_torch.trainers.tasks import TASKS, Task, get_task
 
@@ -114,8 +114,14 @@ def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
 
 def task_of(name: str) -> str:
     """The task a pretrained name is for: ``"crawler-4-ngac"`` and ``"crawler-4"`` give
-    ``"crawler-4"`` (any other name: the part before its last ``-``)."""
-    return name if name in TASKS else name.rsplit("-", 1)[0]
+    ``"crawler-4"``, ``"Pendulum-v1-ngac-lambda"`` gives ``"Pendulum-v1"`` (a name ending in
+    no known algo: the part before its last ``-``)."""
+    if name in TASKS:
+        return name
+    for algo in sorted(ALGOS, key=len, reverse=True):  # "ngac-lambda" before "ngac"
+        if name.endswith(f"-{algo}"):
+            return name[:-len(algo) - 1]
+    return name.rsplit("-", 1)[0]
 
 
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:

@@ -10,6 +10,11 @@ task without one has none.
 
     rrcc paper pretrain [--work results/work] [--eval-steps 1000]
         [--extra runs/long] [--tasks arm-8 ...]
+    rrcc paper pretrain --run runs/pendulum    # one finished run of any task or algo
+
+``--run`` exports that one ``rrcc train --out`` folder as ``<task>-<algo>.pt`` (a gymnasium
+env's policy, or ``ngac-lambda``'s on a paper task) if it beats random as above (off the
+paper's tasks: by a tenth of random's reward per step), and keeps every other entry.
 
 ``--extra`` adds the runs found in other folders (each a ``rrcc train --out`` folder), such as
 runs extended past the sweep's length with ``rrcc train ... --steps N --resume``. ``--tasks``
@@ -33,13 +38,15 @@ from rrcc_torch.trainers.evaluate import (
     pretrained_manifest,
     task_of,
 )
-from rrcc_torch.trainers.online import ALGOS, read_curve
+from rrcc_torch.trainers.online import read_curve
 from rrcc_torch.trainers.paper.reproduce import FIGURES, LABELS, tail_mean
 
-__all__ = ["EVAL_SEED", "RANDOM_REWARD", "TASKS", "beats_random", "export_best"]
+__all__ = ["EVAL_SEED", "PAPER_ALGOS", "RANDOM_REWARD", "TASKS", "beats_random", "export_best",
+           "export_run"]
 
 EVAL_SEED = 2024  # a seed no training run used
 TASKS = sorted(FIGURES.values())  # the tasks a policy is exported for, one per figure
+PAPER_ALGOS = ("ngac", "qlearning")  # the sweep's learners (NGAC first)
 
 
 # a uniform random policy's expected reward per decision step (docs/envs.md: the crawler's
@@ -54,7 +61,9 @@ def beats_random(task: str, trained: float, random: float) -> bool:
     average stays within about 0.03 cm of 0); arm: twice random's reward and at least 0.01."""
     if task.startswith("crawler"):
         return trained > random + 0.1
-    return trained > 2 * random and trained > 0.01
+    if task.startswith("arm"):
+        return trained > 2 * random and trained > 0.01
+    return trained > random + 0.1 * abs(random)  # any other task
 
 
 def _score(curve: Path) -> float | None:
@@ -102,7 +111,7 @@ def export_best(work: str | Path = "results/work", out: str | Path = PRETRAINED_
     for figure, task in FIGURES.items():
         if tasks is not None and task not in tasks:
             continue
-        for algo in ALGOS:  # NGAC first: Q-learning ships only if it trained better
+        for algo in PAPER_ALGOS:  # NGAC first: Q-learning ships only if it trained better
             best = None
             for run, payload in _candidates(work / figure, task, algo, extra_runs):
                 if payload["step"] < min_steps:
@@ -122,20 +131,7 @@ def export_best(work: str | Path = "results/work", out: str | Path = PRETRAINED_
                 manifest["not_shipped"][name] = (f"Q-learning trained worse than NGAC "
                                                  f"({score:.4f} vs {ngac['train_end_reward']:.4f})")
                 continue
-            save_checkpoint(target, {
-                "config": payload["config"], "step": payload["step"],
-                "loss": {k: v for k, v in payload["loss"].items()
-                         if k.startswith("actor_network.")},
-            })
-            policy, task_obj = load_policy(target)
-            policy.generator.manual_seed(EVAL_SEED)
-            torch.manual_seed(EVAL_SEED)
-            env = task_obj.env(EVAL_SEED)
-            trained = average_reward(env, policy, eval_steps)
-            env.close()
-            env = task_obj.env(EVAL_SEED)
-            random = average_reward(env, None, eval_steps)
-            env.close()
+            trained, random = _save_and_evaluate(target, payload, eval_steps)
             expected = RANDOM_REWARD.get(task, 0.0)
             if not (beats_random(task, trained, random) and beats_random(task, trained, expected)):
                 target.unlink()
@@ -151,10 +147,85 @@ def export_best(work: str | Path = "results/work", out: str | Path = PRETRAINED_
             }
             print(f"{name}: from {run} (end of training {score:.4f}); eval {trained:.4f} vs "
                   f"random {random:.4f}")
-    # One order whatever was re-exported, so that a partial re-export diffs only its entries.
-    names = [f"{task}-{algo}" for task in FIGURES.values() for algo in ALGOS]
-    manifest = {"not_shipped": {name: manifest["not_shipped"][name] for name in names
-                                if name in manifest["not_shipped"]},
-                **{name: manifest[name] for name in names if name in manifest}}
+    others = {name: entry for name, entry in pretrained_manifest(out).items()
+              if name != "not_shipped" and task_of(name) not in TASKS}  # export_run's
+    return _write_manifest(out, manifest | others)
+
+
+def _save_and_evaluate(target: Path, payload: dict, eval_steps: int) -> tuple[float, float]:
+    """Write the policy of a checkpoint ``payload`` to ``target`` (weights and config only)
+    and evaluate it and a uniform random policy on ``EVAL_SEED``: their average rewards."""
+    save_checkpoint(target, {
+        "config": payload["config"], "step": payload["step"],
+        "loss": {k: v for k, v in payload["loss"].items() if k.startswith("actor_network.")},
+    })
+    policy, task_obj = load_policy(target)
+    policy.generator.manual_seed(EVAL_SEED)
+    torch.manual_seed(EVAL_SEED)
+    env = task_obj.env(EVAL_SEED)
+    trained = average_reward(env, policy, eval_steps)
+    env.close()
+    env = task_obj.env(EVAL_SEED)
+    random = average_reward(env, None, eval_steps)
+    env.close()
+    return trained, random
+
+
+def _write_manifest(out: Path, manifest: dict) -> dict:
+    """Write ``manifest.json`` in one order whatever was re-exported (the paper's tasks and
+    learners first, then the other entries by name), so that a re-export diffs only its
+    entries; returns it."""
+    names = [f"{task}-{algo}" for task in FIGURES.values() for algo in PAPER_ALGOS]
+    rest = sorted(name for name in manifest if name not in names and name != "not_shipped")
+    shipped = manifest.get("not_shipped", {})
+    manifest = {"not_shipped": {name: shipped[name] for name in [*names, *sorted(shipped)]
+                                if name in shipped},
+                **{name: manifest[name] for name in [*names, *rest] if name in manifest}}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
+
+
+def export_run(run: str | Path, out: str | Path = PRETRAINED_DIR, eval_steps: int = 1000
+               ) -> dict:
+    """Export one finished ``rrcc train --out`` run as ``<out>/<task>-<algo>.pt`` if it beats
+    random (:func:`beats_random`); every other shipped policy and manifest entry is kept.
+
+    Args:
+        run: the run's folder (it holds ``checkpoint.pt`` and ``curve.csv``).
+        out: the pretrained folder. Defaults to ``PRETRAINED_DIR``, the package's.
+        eval_steps: decision steps of the evaluation against random. Defaults to ``1000``.
+
+    Returns:
+        The manifest written.
+
+    Raises:
+        ValueError: the run does not beat random (nothing is written), or its folder holds no
+            curve.
+        CheckpointError: its checkpoint is missing or damaged.
+    """
+    run, out = Path(run), Path(out)
+    payload = load_checkpoint(run / "checkpoint.pt")
+    score = _score(run / "curve.csv")
+    if score is None:
+        raise ValueError(f"{run} holds no curve.csv: not a finished rrcc train folder")
+    config = payload["config"]
+    name = f"{config['task']}-{config['algo']}"
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"{name}.pt"
+    scratch = out / f".{name}.pt.new"
+    trained, random = _save_and_evaluate(scratch, payload, eval_steps)
+    if not beats_random(config["task"], trained, random):
+        scratch.unlink()
+        raise ValueError(f"{run} (step {payload['step']}) evaluated {trained:.4f} against random "
+                         f"{random:.4f}: below the shipping margin, nothing exported")
+    scratch.replace(target)
+    manifest = pretrained_manifest(out)
+    manifest.get("not_shipped", {}).pop(name, None)
+    manifest[name] = {
+        "source": str(run), "train_end_reward": score, "steps": payload["step"],
+        "algo": config["algo"], "eval_steps": eval_steps, "eval_seed": EVAL_SEED,
+        "eval_reward": trained, "random_reward": random,
+    }
+    print(f"{name}: from {run} (end of training {score:.4f}); eval {trained:.4f} vs random "
+          f"{random:.4f}")
+    return _write_manifest(out, manifest)

@@ -1,0 +1,72 @@
+"""The search behind ``ngac-lambda``'s frozen defaults: a grid of its target entropy and trace
+decay on two envs, judged by training reward only.
+
+Each grid point trains ``--seeds`` runs from seed ``--first-seed`` (100: apart from the seeds
+0, 1, 2 that ``bench_learners.py`` reports) for ``--steps`` decision steps through
+``rrcc sweep`` (:func:`~rrcc_torch.trainers.grid.run_grid`, resumable: finished runs are
+skipped), with every other setting at ``ngac-lambda``'s defaults. A point's score on an env is
+its mean training reward per step over the last fifth of the run (``end_of_training``; no
+evaluation episodes are played); the points are ranked on each env and the lowest mean rank
+wins. Writes ``<out>/<env>/`` (the sweep's curves and ``summary.csv``) and
+``<out>/search.csv`` (one row per point: its score on each env, its ranks, the mean rank).
+
+Usage: ``python benchmarks/search_ngac_lambda.py [--steps 50000] [--seeds 1]
+[--out results/learners/search]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+from pathlib import Path
+
+ENVS = ["Pendulum-v1", "MountainCarContinuous-v0"]
+GRID = {"target_entropy": [0.1, 0.2, 0.3], "lmbda": [0.4, 0.7, 0.9]}
+
+
+def main() -> None:
+    from rrcc_torch.trainers.grid import run_grid
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--window", type=int, default=5_000)
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--first-seed", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("results/learners/search"))
+    args = parser.parse_args()
+    scores: dict[str, dict[str, float]] = {}
+    for env in ENVS:
+        summary = run_grid(GRID, seeds=args.seeds, results=args.out / env,
+                           first_seed=args.first_seed, workers=args.workers,
+                           task=env, algo="ngac-lambda", steps=args.steps, window=args.window)
+        by_label: dict[str, list[float]] = {}
+        with summary.open() as fh:
+            for row in csv.DictReader(fh):
+                by_label.setdefault(row["label"], []).append(float(row["end_of_training"]))
+        scores[env] = {label: statistics.fmean(v) for label, v in by_label.items()}
+    labels = list(scores[ENVS[0]])
+    ranks = {env: {label: 1 + sorted(scores[env].values(), reverse=True).index(score)
+                   for label, score in scores[env].items()} for env in ENVS}
+    rows = []
+    for label in labels:
+        row = {"label": label}
+        for env in ENVS:
+            row[f"{env} reward/step"] = round(scores[env][label], 4)
+            row[f"{env} rank"] = ranks[env][label]
+        row["mean rank"] = statistics.fmean(ranks[env][label] for env in ENVS)
+        rows.append(row)
+    rows.sort(key=lambda r: (r["mean rank"], -r[f"{ENVS[0]} reward/step"]))
+    path = args.out / "search.csv"
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    for row in rows:
+        print(", ".join(f"{k} {v}" for k, v in row.items()))
+    print(f"best: {rows[0]['label']} (written to {path})")
+
+
+if __name__ == "__main__":
+    main()
