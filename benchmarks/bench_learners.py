@@ -57,6 +57,9 @@ ZOO = {  # RL Zoo's hyperparameters (hyperparams/ppo.yml, sac.yml) for the envs 
         "learning_rate": 7.77e-05, "ent_coef": 0.00429, "clip_range": 0.1, "n_epochs": 10,
         "gae_lambda": 0.9, "max_grad_norm": 5, "vf_coef": 0.19, "use_sde": True,
         "policy_kwargs": {"log_std_init": -3.29, "ortho_init": False}},
+    # RL Zoo's Swimmer-v3 PPO (its TimeFeatureWrapper left out: sb3-contrib is not a dependency)
+    ("sb3-ppo", "Swimmer-v5"): {"normalize": True, "gamma": 0.9999,
+                                "normalize_kwargs": {"norm_obs": True, "norm_reward": False}},
     ("sb3-sac", "MountainCarContinuous-v0"): {
         "learning_rate": 3e-4, "buffer_size": 50000, "batch_size": 512, "ent_coef": 0.1,
         "train_freq": 32, "gradient_steps": 32, "gamma": 0.9999, "tau": 0.01,
@@ -143,10 +146,11 @@ def run_sb3(env_id: str, learner: str, seed: int, steps: int, every: int,
 
     params = dict(ZOO.get((learner, env_id), {}))
     n_envs, normalize = params.pop("n_envs", 1), params.pop("normalize", False)
+    normalize_kwargs = params.pop("normalize_kwargs", {})
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed) if n_envs > 1 or normalize else (
         gymnasium.make(env_id))
-    if normalize:  # RL Zoo's normalize: true (observations and rewards, running statistics)
-        env = VecNormalize(env)
+    if normalize:  # RL Zoo's normalize: running statistics (observations and rewards unless
+        env = VecNormalize(env, **normalize_kwargs)  # its normalize_kwargs say otherwise)
     cls = PPO if learner == "sb3-ppo" else SAC
     model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **params)
     out = {"steps": [], "returns": [], "cpu": []}

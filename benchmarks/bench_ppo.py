@@ -1,7 +1,8 @@
 """Against TorchRL's PPO: what a user choosing between the two would want to know.
 
 Same task, same number of decision steps, same seeds: the paper's online NGAC
-(:func:`rrcc_torch.trainers.train`, one update per step, Gibbs actions on the 10-cell grid) and
+(:func:`rrcc_torch.trainers.train`, one update per step, Gibbs actions on the 10-cell grid), the
+recommended ``ngac-lambda`` (its frozen defaults, the same grid) and
 a standard TorchRL PPO (``ClipPPOLoss`` + ``GAE``, a 64-64 MLP ``TanhNormal`` actor and a 64-64
 critic on the concatenated observation, 1000-frame batches, 10 epochs of 64-transition
 minibatches, Adam 3e-4, γ 0.99, λ 0.95, clip 0.2, entropy 1e-3: common defaults, **not tuned**
@@ -9,8 +10,8 @@ for this task). Reported per run: wall seconds per 1000 decision steps (acting +
 one thread) and the average reward per step over the last 5000 steps and over the whole run.
 
 Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
-[--learners ngac ppo] [--json results/bench_ppo.json]``. One torch thread; no assertion on the
-numbers.
+[--learners ngac ngac-lambda ppo] [--json results/bench_ppo.json]``. One torch thread; no
+assertion on the numbers.
 """
 
 from __future__ import annotations
@@ -77,9 +78,13 @@ def ppo_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
     return curve, seconds
 
 
-def ngac_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
-    result = train(task=task_name, algo="ngac", steps=steps, seed=seed, window=BATCH)
-    return [row["avg_reward"] for row in result.curve], result.seconds
+def ours(algo: str):
+    """A run of one of this library's learners: window averages and wall seconds."""
+    def run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
+        result = train(task=task_name, algo=algo, steps=steps, seed=seed, window=BATCH,
+                       progress=False)
+        return [row["avg_reward"] for row in result.curve], result.seconds
+    return run
 
 
 def main() -> None:
@@ -87,13 +92,15 @@ def main() -> None:
     ap.add_argument("--task", default="crawler-2")
     ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--seeds", type=int, default=2)
-    ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"], choices=["ngac", "ppo"])
+    ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"],
+                    choices=["ngac", "ngac-lambda", "ppo"])
     ap.add_argument("--json", default=None, help="also write the numbers to this file")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = []
     for seed in range(args.seeds):
-        for key, name, run in (("ngac", "NGAC (rrcc-torch)", ngac_run),
+        for key, name, run in (("ngac", "NGAC (rrcc-torch)", ours("ngac")),
+                               ("ngac-lambda", "ngac-lambda (rrcc-torch)", ours("ngac-lambda")),
                                ("ppo", "PPO (TorchRL)", ppo_run)):
             if key not in args.learners:
                 continue

@@ -311,25 +311,34 @@ def add_scaled(target, source, alpha):  # pragma: no cover - compiled
 
 
 @_jit
-def energy_weights(state_idx, theta, n_a, norm, v, c0):  # pragma: no cover - compiled
+def energy_weights(state_idx, theta, n_a, norm, per_state, v, c0):  # pragma: no cover
     """Eq. 8 folded: ``u = F(s)ᵀθ``, ``v = (u[:n_a] - u[n_a:]) / norm``, ``c0 = Σ u[n_a:] /
-    norm`` for state features ``[B, T_s]``; ``u`` summed in the order of ``state_idx``.
-    False (nothing written for that row on) when an index is outside ``theta``."""
+    norm`` for state features ``[B, T_s]``; ``u`` summed in the order of ``state_idx``. With
+    ``per_state``, each row's ``norm`` is ``n_a`` times its number of features below
+    ``theta.shape[0] / 2`` (rectangles containing the state; at least 1). False (nothing
+    written for that row on) when an index is outside ``theta``."""
     batch, n_s = state_idx.shape
     u = np.empty(theta.shape[1], dtype=theta.dtype)
+    half = theta.shape[0] // 2
     for b in range(batch):
         u[:] = 0.0
+        inside = 0
         for j in range(n_s):
             row = state_idx[b, j]
             if row < 0 or row >= theta.shape[0]:
                 return False
+            if row < half:
+                inside += 1
             for c in range(u.shape[0]):
                 u[c] += theta[row, c]
+        row_norm = norm
+        if per_state:
+            row_norm = float(n_a * max(inside, 1))
         acc = 0.0
         for k in range(n_a):
-            v[b, k] = (u[k] - u[n_a + k]) / norm  # rounded once: as torch's float32 divide
+            v[b, k] = (u[k] - u[n_a + k]) / row_norm  # rounded once: as torch's float32 divide
             acc += u[n_a + k]
-        c0[b] = acc / norm
+        c0[b] = acc / row_norm
     return True
 
 
@@ -354,7 +363,8 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
 
 
 @_jit
-def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temperature,
+def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, per_state, u_width,
+        temperature,
         min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
         a_low, a_high, out_cells, out_action, out_action_idx, out_state
         ):  # pragma: no cover - compiled
@@ -363,13 +373,14 @@ def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, u_width, temp
     NaN or infinite observation."""
     if not grid_indices(x, s_low, s_scale, s_cells, s_lower, s_upper, out_state):
         return False
-    return act_coded(out_state, theta, norm, u_width, temperature, min_width, u_start,
+    return act_coded(out_state, theta, norm, per_state, u_width, temperature, min_width, u_start,
                      a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
                      a_low, a_high, out_cells, out_action, out_action_idx)
 
 
 @_jit
-def act_coded(state_idx, theta, norm, u_width, temperature, min_width, u_start, a_cells,
+def act_coded(state_idx, theta, norm, per_state, u_width, temperature, min_width, u_start,
+              a_cells,
               a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low, a_high,
               out_cells, out_action, out_action_idx):  # pragma: no cover - compiled
     """One Gibbs action per row of coded states ``state_idx [B, T_s]`` (in ``[0, 2T_s)``), each
@@ -385,7 +396,7 @@ def act_coded(state_idx, theta, norm, u_width, temperature, min_width, u_start, 
     real = theta.dtype.type
     v = np.empty((batch, n_a), dtype=theta.dtype)
     c0 = np.empty(batch, dtype=theta.dtype)
-    if not energy_weights(state_idx, theta, n_a, norm, v, c0):
+    if not energy_weights(state_idx, theta, n_a, norm, per_state, v, c0):
         return False
     scale = np.ones(batch, dtype=theta.dtype)
     if u_width.shape[0] > 0:
@@ -542,7 +553,7 @@ def q_steps(state_idx, action_idx, next_idx, reward, bootstrap, starts, theta, n
     for b in range(batch):
         pair_sum(state_idx[b:b + 1], action_idx[b:b + 1], theta, q64)
         q = real(q64[0] / norm)
-        energy_weights(next_idx[b:b + 1], theta, n_a, norm, v, c0)
+        energy_weights(next_idx[b:b + 1], theta, n_a, norm, False, v, c0)
         if not ascend(v, starts[b:b + 1], lower, upper, inside_bits, sensitive_bits, n_cells,
                       max_sweeps, best_cells, best):
             return -1

@@ -149,16 +149,28 @@ class TorchBackend:
     def theta_value(self, policy: GibbsBoltzmannPolicy, state_idx: torch.Tensor,
                     action_idx: torch.Tensor) -> torch.Tensor:
         """Θ(s, a) of Eq. 8 ``[*B]``, differentiable with respect to ``theta``."""
-        norm = policy.n_state_features * policy.n_action_features
         u = policy.state_action_weights(state_idx)
-        return u.gather(-1, action_idx).sum(-1) / norm
+        return u.gather(-1, action_idx).sum(-1) / self.energy_norm(policy, state_idx)
+
+    @staticmethod
+    def energy_norm(policy: GibbsBoltzmannPolicy, state_idx: torch.Tensor
+                    ) -> torch.Tensor | int:
+        """The divisor of Eq. 8's sum: ``T_s T_a``, or with ``policy.normalize_state`` the
+        number of rectangles containing each state (at least 1) times ``T_a``, ``[*B]``."""
+        n_s, n_a = policy.n_state_features, policy.n_action_features
+        if not policy.normalize_state:
+            return n_s * n_a
+        return (state_idx < n_s).sum(-1).clamp_min(1) * n_a
 
     def energy_weights(self, policy: GibbsBoltzmannPolicy, state_idx: torch.Tensor
                        ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(v [*B, T_a], c0 [*B])`` with ``Θ(s, a) = c0 + Σ_k g_k(a) v_k`` (Eq. 8)."""
         n_a = policy.n_action_features
-        norm = policy.n_state_features * n_a
+        norm = self.energy_norm(policy, state_idx)
         u = policy.state_action_weights(state_idx)
+        if not isinstance(norm, int):
+            norm = norm.to(u.dtype)
+            return (u[..., :n_a] - u[..., n_a:]) / norm[..., None], u[..., n_a:].sum(-1) / norm
         return (u[..., :n_a] - u[..., n_a:]) / norm, u[..., n_a:].sum(-1) / norm
 
     def spread(self, policy: GibbsBoltzmannPolicy, v: torch.Tensor, c0: torch.Tensor,
@@ -345,8 +357,7 @@ class NumbaBackend(TorchBackend):
                              f"and [0, {theta.shape[1]}) (action)")
         out = torch.empty(state_idx.shape[:-1], dtype=torch.float64)
         _kernels.pair_sum(s_idx.numpy(), a_idx.numpy(), theta, out.reshape(-1).numpy())
-        norm = policy.n_state_features * policy.n_action_features
-        return (out / norm).to(policy.theta.dtype)
+        return (out / self.energy_norm(policy, state_idx)).to(policy.theta.dtype)
 
     def energy_weights(self, policy, state_idx):
         if not self._compiles(policy):
@@ -358,8 +369,8 @@ class NumbaBackend(TorchBackend):
         (theta,) = _kernels.views(policy, "theta")
         v = torch.empty(flat.shape[0], n_a, dtype=policy.theta.dtype)
         c0 = torch.empty(flat.shape[0], dtype=policy.theta.dtype)
-        if not _kernels.energy_weights(flat.numpy(), theta, n_a, float(norm), v.numpy(),
-                                       c0.numpy()):
+        if not _kernels.energy_weights(flat.numpy(), theta, n_a, float(norm),
+                                       policy.normalize_state, v.numpy(), c0.numpy()):
             raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
         return v.reshape(*state_idx.shape[:-1], n_a), c0.reshape(state_idx.shape[:-1])
 
@@ -386,7 +397,8 @@ class NumbaBackend(TorchBackend):
         (theta,) = _kernels.views(policy, "theta")
         lower, upper, inside, sensitive, n_cells = self._tables(gibbs)
         tail = (theta, float(policy.n_state_features * policy.n_action_features),
-                draws["u_width"].numpy(), draws["temperature"], draws["min_width"],
+                policy.normalize_state, draws["u_width"].numpy(), draws["temperature"],
+                draws["min_width"],
                 draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
                 draws["noise"].numpy(), policy.sweeps,
                 *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(),

@@ -42,10 +42,12 @@ class NGACLambdaLoss(LinearTDLoss):
 
     Owns the critic's ``critic_weights`` ``v`` (``[T_s]``, one per state rectangle, all
     ``v_init``) and the ``advantage_weights`` ``w`` (``[T_s, T_a]``, zero); the policy's
-    ``theta`` holds the energy weights, ``β θ_nat / (ρ_s ρ_a)`` on its ``[T_s, T_a]`` block
-    (``ρ`` the codings' activations; zero elsewhere). With ``A(s)`` the rectangles containing
-    ``s`` (``n(s)`` of them) and ``g(a) = G(a) / (T_a ρ_a)`` the action's rectangles, one
-    transition ``(s, a, r, s')`` with a second draw ``a' ~ π(·|s)`` gives
+    ``theta`` holds the energy weights, ``β θ_nat / ρ_a`` on its ``[T_s, T_a]`` block (``ρ_a``
+    the action coding's activation; zero elsewhere), and the policy divides each state's sum by
+    its own number of rectangles (``normalize_state``, which this sets). With ``A(s)`` the
+    rectangles containing ``s`` (``n(s)`` of them) and ``g(a) = G(a) / (T_a ρ_a)`` the
+    action's rectangles, the policy is ``π(a|s) ∝ exp(β mean_{j ∈ A(s)} θ_nat,j · g(a))``, and
+    one transition ``(s, a, r, s')`` gives
 
     * ``r̃ = r / σ_r`` (``σ_r`` the running standard deviation of the rewards so far, 1 before
       the second; with ``normalize_reward``), ``V(s) = mean_{j ∈ A(s)} v_j``,
@@ -58,7 +60,7 @@ class NGACLambdaLoss(LinearTDLoss):
     * ``θ_nat ← θ_nat + α_p w`` (the natural-gradient step);
     * ``c ← c + κ (Σ π² - c)`` (exact; drawn: ``1{a = a'}``),
       ``β ← β exp(κ (-log c / log C - target_entropy))``
-      (``C`` the grid's cells, ``κ = entropy_rate``), then ``theta = β θ_nat / (ρ_s ρ_a)``.
+      (``C`` the grid's cells, ``κ = entropy_rate``), then ``theta = β θ_nat / ρ_a``.
 
     The traces restart at zero after a transition that ends its episode. Updates run one
     transition at a time, in torch ops.
@@ -66,7 +68,7 @@ class NGACLambdaLoss(LinearTDLoss):
     Args:
         actor_network: the policy, a :class:`~rrcc_torch.GibbsBoltzmannPolicy` (its own
             class: the sampler's energy is its ``theta``); its ``theta`` is overwritten with
-            zeros.
+            zeros and its ``normalize_state`` set.
         gamma: the discount ``γ``, in ``[0, 1]``. Defaults to ``0.98``.
         alpha: ``α``, the step of the critic and of ``w`` in value units (a number > 0).
             Defaults to ``0.2``.
@@ -134,7 +136,7 @@ class NGACLambdaLoss(LinearTDLoss):
                                           at_most=1.0))
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self._n_s, self._n_a = n_s, n_a
-        self._rho = actor_network.state_coding.activation * actor_network.action_coding.activation
+        self._rho = actor_network.action_coding.activation
         self._g_scale = 1.0 / (n_a * actor_network.action_coding.activation)
         coding = actor_network.action_coding
         cells = math.prod(coding.cells.tolist())
@@ -153,6 +155,7 @@ class NGACLambdaLoss(LinearTDLoss):
         self.register_buffer("reward_stats", torch.tensor([0.0, 0.0, 0.0], dtype=torch.float64))
         self.register_buffer("collision", torch.tensor(1.0 / cells, dtype=torch.float64))
         self.register_buffer("inverse_temperature", torch.tensor(1.0, dtype=torch.float64))
+        actor_network.normalize_state = True  # Θ(s, ·): a mean over the rectangles of s
         with torch.no_grad():
             actor_network.theta.zero_()
 
@@ -204,8 +207,8 @@ class NGACLambdaLoss(LinearTDLoss):
         if self._grid_g is None:
             cells, _, _, second = policy.choose(None, state_idx)
             return torch.stack([self._g(a) for a in second]), None, cells
-        u = policy.state_action_weights(state_idx)[:, :self._n_a]  # [B, T_a]
-        energy = u @ (self._grid_g / self._g_scale).T / (self._n_s * self._n_a)
+        v, _ = policy.energy_weights(state_idx)  # c0 = 0: the complement columns are zero
+        energy = v @ (self._grid_g / self._g_scale).T
         probs = torch.softmax(energy.double(), -1).float()  # [B, C]
         return probs @ self._grid_g, (probs.double() ** 2).sum(-1), None
 
@@ -325,7 +328,7 @@ class NGACLambdaLoss(LinearTDLoss):
                 beta = min(max(beta_old * math.exp(kappa * (entropy - self.target_entropy)),
                                BETA_RANGE[0]), BETA_RANGE[1])
                 self.inverse_temperature.fill_(beta)
-            # θ = β θ_nat / (ρ_s ρ_a): rescale to the new β, then the step θ_nat += α_p w
+            # θ = β θ_nat / ρ_a: rescale to the new β, then the step θ_nat += α_p w
             if beta != beta_old:
                 theta.mul_(beta / beta_old)
             theta.add_(w, alpha=beta * alpha_p / self._rho)

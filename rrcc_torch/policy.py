@@ -111,6 +111,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             by enumeration. Defaults to ``4096``.
         theta_init: the initial value of every entry of ``theta`` (finite). Defaults to
             ``0.0``.
+        normalize_state: divide Eq. 8's sum by ``n(s) T_a``, ``n(s)`` the number of
+            rectangles containing the state (at least 1), instead of ``T_s T_a``: each state's
+            energy is then a mean over its own rectangles, whatever their number (what
+            :class:`~rrcc_torch.NGACLambdaLoss` learns; its complement rows stay zero).
+            Defaults to ``False`` (Eq. 8).
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -156,6 +161,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         seed: int | None = None,
         action_dtype: torch.dtype | None = None,
         backend: str | TorchBackend | None = None,
+        normalize_state: bool = False,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -184,6 +190,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         self.sweeps = 5 * action_dim if sweeps is None else as_int(sweeps, "sweeps")  # Sec. 5.1
         self.sampler = sampler
         self.warm_start = as_flag(warm_start, "warm_start")
+        self.normalize_state = as_flag(normalize_state, "normalize_state")
         mode_starts = as_int(mode_starts, "mode_starts")
         self.exact_mode_cells = as_int(exact_mode_cells, "exact_mode_cells", minimum=0)
         n_s, n_a = state_coding.n_features, action_coding.n_features
@@ -278,9 +285,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``None``: the spec's.
             **kwargs (Any): further keyword arguments of the constructor (``feature_keys``,
                 ``sampler``, ``warm_start``, ``mode_starts``, ``exact_mode_cells``,
-                ``theta_init``, ``action_dtype``, and a subclass's own, such as
-                :class:`QBoltzmannPolicy`'s ``temperature``); ``action_dtype`` defaults to the
-                action spec's dtype.
+                ``theta_init``, ``normalize_state``, ``action_dtype``, and a subclass's own,
+                such as :class:`QBoltzmannPolicy`'s ``temperature``); ``action_dtype`` defaults
+                to the action spec's dtype.
 
         Returns:
             The policy, an instance of the class this is called on, reading the observation

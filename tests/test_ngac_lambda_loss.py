@@ -42,12 +42,13 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact):
     scaling and the temperature, transition by transition: a twin policy (same seed) draws
     the same actions from the reference's θ."""
     policy, twin = _policy(), _policy()
+    twin.normalize_state = True  # as the loss sets its own policy's
     gamma, alpha, lmbda, kappa, target, alpha_p = 0.9, 0.3, 0.6, 0.05, 0.4, 0.01
     loss = NGACLambdaLoss(policy, gamma=gamma, alpha=alpha, lmbda=lmbda, v_init=0.5,
                           target_entropy=target, entropy_rate=kappa,
                           exact_cells=4096 if exact else 0)
     every_g = policy.action_coding.active_from_cells(torch.arange(7)[:, None]).double().numpy()
-    rho = 0.2 * 0.2
+    rho = 0.2  # the action coding's activation
     cells = 7
     v = np.full(N_S, 0.5)
     w = np.zeros((N_S, N_A))
@@ -68,7 +69,7 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact):
             twin.theta[:N_S, :N_A] = torch.as_tensor(theta, dtype=torch.float32)
         cells_a, _, s_idx, a_idx = twin.choose(obs)
         s_in = s_idx[0][s_idx[0] < N_S].numpy()
-        energy = theta[s_in].sum(0) @ every_g.T / (N_S * N_A)
+        energy = theta[s_in].sum(0) @ every_g.T / (max(len(s_in), 1) * N_A)
         probs = np.exp(energy - energy.max())
         probs /= probs.sum()
         if exact:
@@ -116,8 +117,10 @@ def _collision_entropy(policy: GibbsBoltzmannPolicy, obs: torch.Tensor) -> float
     coding = policy.action_coding
     grid = torch.arange(int(coding.cells[0]))[:, None]
     dense = coding.dense(coding.cell_centres(grid))  # [C, 2 T_a]
-    theta_sa = policy.state_action_weights(policy.state_coding(obs))  # [B, 2 T_a]
-    energy = theta_sa @ dense.T / (policy.n_state_features * policy.n_action_features)
+    state_idx = policy.state_coding(obs)
+    theta_sa = policy.state_action_weights(state_idx)  # [B, 2 T_a]
+    inside = (state_idx < policy.n_state_features).sum(-1, keepdim=True).clamp_min(1)
+    energy = theta_sa @ dense.T / (inside * policy.n_action_features)  # a mean per state
     probs = torch.softmax(energy, -1)
     return float((-torch.log((probs ** 2).sum(-1))).mean() / math.log(grid.shape[0]))
 
@@ -198,3 +201,27 @@ def test_a_policy_that_scales_its_own_energy_and_a_batch_without_sequential_are_
         loss.update(loss.transition(td))
     with pytest.raises(ValueError, match="update must be 'step'"):
         train(env="Pendulum-v1", algo="ngac-lambda", steps=100, window=50, update="sgd")
+
+
+def test_a_state_normalised_policy_is_the_same_on_both_backends():
+    """``normalize_state``: Θ a mean over each state's own rectangles, in the compiled kernels
+    and in torch ops alike (energy, Θ of the taken action, and the fused draw)."""
+    compiled, plain = _policy(seed=4), _policy(seed=4)
+    for p in (compiled, plain):
+        p.normalize_state = True
+        with torch.no_grad():
+            p.theta[:N_S, :N_A] = torch.randn(N_S, N_A, generator=torch.Generator().manual_seed(1))
+    plain.use_backend("torch")
+    obs = torch.rand(16, 2, generator=torch.Generator().manual_seed(2))
+    state_idx = compiled.state_coding(obs)
+    inside = (state_idx < N_S).sum(-1).clamp_min(1)
+    v_c, c0_c = compiled.energy_weights(state_idx)
+    v_p, c0_p = plain.energy_weights(state_idx)
+    torch.testing.assert_close(v_c, v_p)
+    expected = compiled.theta[state_idx][..., :N_A].sum(1) / (inside[:, None] * N_A)
+    torch.testing.assert_close(v_c, expected.detach())
+    cells, _, _, action_idx = compiled.choose(obs)
+    torch.testing.assert_close(compiled.theta_value(state_idx, action_idx),
+                               plain.theta_value(state_idx, action_idx))
+    twin_cells, *_ = plain.choose(obs)
+    assert torch.equal(cells, twin_cells)  # the same draws from the same generator state

@@ -333,7 +333,8 @@ def _parser() -> argparse.ArgumentParser:
                           "(default: every task)")
     pre.add_argument("--run", type=Path, default=None,
                      help="export only this finished run folder (rrcc train --out, any task "
-                          "and algo) as <task>-<algo>, keeping every other shipped policy")
+                          "and algo) as <task>-<algo>, keeping every other shipped policy "
+                          "(default: none: the sweep's best runs)")
     return parser
 
 

@@ -204,6 +204,8 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
               "edges": c.edges, "activation": c.state_activation, "action_activation": 0.1}
     if algo == "qlearning":
         kwargs.update(temperature=c.temperature, q_init=c.v_init)
+    if algo == "ngac-lambda":
+        kwargs["normalize_state"] = True
     if unboxed_keys(env.observation_spec):
         policy = policy_cls.from_env(env, warmup_steps=c.warmup_steps, **kwargs)
     else:
