@@ -53,3 +53,19 @@ def test_eval_states_the_unit_of_the_average_reward(capsys):
     main(["eval", "crawler-2", "--steps", "20"])
     assert "average reward over 20 steps, in cm per decision step: policy" in \
         capsys.readouterr().out
+
+
+def test_eval_takes_a_gymnasium_task_with_a_shipped_policy(capsys):
+    main(["eval", "Pendulum-v1", "--steps", "50"])
+    assert "Pendulum-v1: average reward over 50 steps, in reward per decision step" in \
+        capsys.readouterr().out
+
+
+def test_train_names_settings_that_do_not_go_together_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit):
+        main(["train", "--env", "Pendulum-v1", "--algo", "ngac-lambda", "--update", "sgd",
+              "--steps", "100", "--window", "100", "--out", str(out)])
+    assert "learns by its in-place update only: update must be 'step'" in \
+        capsys.readouterr().err
+    assert not out.exists()

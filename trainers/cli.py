@@ -370,7 +370,7 @@ def _policy_and_task(name: str, render: bool = False):
         return load_policy(name)
     names = pretrained_names()
     task = task_of(name)
-    if task not in TASKS:
+    if task not in TASKS and name not in names and task not in map(task_of, names):
         raise UsageError(f"{name!r} is neither a checkpoint file nor a pretrained name "
                          f"(shipped: {names})")
     if render:
@@ -407,6 +407,12 @@ def _train(args: argparse.Namespace) -> None:
 
         saved = load_checkpoint(out / "checkpoint.pt")["config"]
     config = {**DEFAULTS, **{k: v for k, v in saved.items() if k in DEFAULTS}, **given}
+    from rrcc_torch.trainers.config import TrainConfig
+
+    try:  # settings that do not go together, named before anything is written
+        TrainConfig(**config).check()
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     result = train(out=out, resume=args.resume, force=args.force, logger=args.logger,
                    progress=not args.no_progress, **config)
     label = f"{config['task']} {config['algo']}"

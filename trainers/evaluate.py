@@ -18,7 +18,7 @@ from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
 from rrcc_torch.trainers.config import ALGOS, TrainConfig
 from rrcc_torch.trainers.online import make_agent
-from rrcc_torch.trainers.tasks import TASKS, Task, get_task
+from rrcc_torch.trainers.tasks import Task, get_task
 
 __all__ = ["BASELINE_STREAM", "POLICY_STREAM", "PRETRAINED_DIR", "average_reward", "eval_seed",
            "load_policy", "load_pretrained", "pretrained_manifest", "pretrained_names", "task_of"]
@@ -114,14 +114,12 @@ def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
 
 def task_of(name: str) -> str:
     """The task a pretrained name is for: ``"crawler-4-ngac"`` and ``"crawler-4"`` give
-    ``"crawler-4"``, ``"Pendulum-v1-ngac-lambda"`` gives ``"Pendulum-v1"`` (a name ending in
-    no known algo: the part before its last ``-``)."""
-    if name in TASKS:
-        return name
+    ``"crawler-4"``, ``"Pendulum-v1-ngac-lambda"`` and ``"Pendulum-v1"`` give ``"Pendulum-v1"``
+    (a name ending in no known algo is a task name)."""
     for algo in sorted(ALGOS, key=len, reverse=True):  # "ngac-lambda" before "ngac"
         if name.endswith(f"-{algo}"):
             return name[:-len(algo) - 1]
-    return name.rsplit("-", 1)[0]
+    return name
 
 
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
