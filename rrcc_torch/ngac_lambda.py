@@ -1,7 +1,7 @@
 """NGAC(λ) with compatible features: the recommended learner beyond the paper.
 
 The paper's NGAC (:class:`~rrcc_torch.NGACLoss`) codes states and actions with complements
-(Eq. 6/7), so about 90 % of any two states' active features are shared, and it regresses the
+(Eq. 6/7), so about 82 % of two random states' active features are shared, and it regresses the
 TD error on ``F(s) G(a)ᵀ`` itself, so ``w`` learns the critic's errors as a bias common to
 every action. This learner keeps the paper's codings, policy and Gibbs sampler and changes
 what is learned from them:
