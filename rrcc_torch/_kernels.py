@@ -364,9 +364,8 @@ def cell_centres(cells, low, high, n_cells, out):  # pragma: no cover - compiled
 
 @_jit
 def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, per_state, u_width,
-        temperature,
-        min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps,
-        a_low, a_high, out_cells, out_action, out_action_idx, out_state
+        temperature, min_width, u_start, a_cells, a_lower, a_upper, inside_bits, sensitive_bits,
+        noise, sweeps, a_low, a_high, out_cells, out_action, out_action_idx, out_state
         ):  # pragma: no cover - compiled
     """One Gibbs action per row of observations ``x [B, d_s]`` in one call: the state features
     (``grid_indices``) written to ``out_state [B, T_s]``, then :func:`act_coded`. False on a
@@ -380,9 +379,8 @@ def act(x, s_low, s_scale, s_cells, s_lower, s_upper, theta, norm, per_state, u_
 
 @_jit
 def act_coded(state_idx, theta, norm, per_state, u_width, temperature, min_width, u_start,
-              a_cells,
-              a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low, a_high,
-              out_cells, out_action, out_action_idx):  # pragma: no cover - compiled
+              a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low,
+              a_high, out_cells, out_action, out_action_idx):  # pragma: no cover - compiled
     """One Gibbs action per row of coded states ``state_idx [B, T_s]`` (in ``[0, 2T_s)``), each
     step the very kernel the step-by-step path calls: the folded Eq. 8 weights
     (``energy_weights``), the inverse temperature (1 for NGAC; with ``u_width [B·S, D]``

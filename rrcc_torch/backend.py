@@ -398,9 +398,8 @@ class NumbaBackend(TorchBackend):
         lower, upper, inside, sensitive, n_cells = self._tables(gibbs)
         tail = (theta, float(policy.n_state_features * policy.n_action_features),
                 policy.normalize_state, draws["u_width"].numpy(), draws["temperature"],
-                draws["min_width"],
-                draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
-                draws["noise"].numpy(), policy.sweeps,
+                draws["min_width"], draws["u_start"].numpy(), n_cells, lower, upper, inside,
+                sensitive, draws["noise"].numpy(), policy.sweeps,
                 *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(),
                 action.numpy(), action_idx.numpy())
         if state_idx is not None:

@@ -28,7 +28,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
-from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
+from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update, indicator
 from rrcc_torch.checks import as_flag, as_int, as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
@@ -136,9 +136,9 @@ class NGACLambdaLoss(LinearTDLoss):
                                           at_most=1.0))
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self._n_s, self._n_a = n_s, n_a
-        self._rho = actor_network.action_coding.activation
-        self._g_scale = 1.0 / (n_a * actor_network.action_coding.activation)
         coding = actor_network.action_coding
+        self._rho = coding.activation
+        self._g_scale = 1.0 / (n_a * self._rho)
         cells = math.prod(coding.cells.tolist())
         self._log_cells = math.log(cells) if cells > 1 else 1.0
         self._grid_g: torch.Tensor | None = None  # g of every cell [C, T_a], if exact
@@ -165,10 +165,17 @@ class NGACLambdaLoss(LinearTDLoss):
         return idx[idx < n]
 
     def _g(self, action_idx: torch.Tensor) -> torch.Tensor:
-        """``g(a) = G(a) / (T_a ρ_a)``, dense ``[T_a]``, from one row of action features."""
-        g = torch.zeros(self._n_a)
-        g[self._inside(action_idx, self._n_a)] = self._g_scale
-        return g
+        """``g(a) = G(a) / (T_a ρ_a)``, dense ``[B, T_a]``, from action features ``[B, T_a]``."""
+        return indicator(action_idx, 2 * self._n_a)[:, :self._n_a] * self._g_scale
+
+    def _inside_sum(self, weights: torch.Tensor, state_idx: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The sum of ``weights``' rows (``[T_s]`` or ``[T_s, T_a]``) over the rectangles
+        containing each state ``[B, T_s]``, and their number (at least 1), ``[B]``."""
+        inside = (state_idx < self._n_s).to(weights.dtype)
+        rows = weights[state_idx.clamp_max(self._n_s - 1)]  # complements: masked out below
+        mask = inside.reshape(*inside.shape, *(1,) * (weights.ndim - 1))
+        return (rows * mask).sum(1), inside.sum(-1).clamp_min(1.0)
 
     def state_value(self, state_idx: torch.Tensor) -> torch.Tensor:
         """``V(s)``: the mean critic weight of the rectangles containing ``s`` (0 if none).
@@ -179,11 +186,14 @@ class NGACLambdaLoss(LinearTDLoss):
         Returns:
             ``V(s)``, ``[*B]``, differentiable with respect to ``critic_weights``.
         """
-        flat = state_idx.reshape(-1, state_idx.shape[-1])
-        inside = (flat < self._n_s).to(self.critic_weights.dtype)
-        rows = self.critic_weights[flat.clamp_max(self._n_s - 1)] * inside
-        value = rows.sum(-1) / inside.sum(-1).clamp_min(1.0)
-        return value.reshape(state_idx.shape[:-1])
+        total, count = self._inside_sum(self.critic_weights,
+                                        state_idx.reshape(-1, state_idx.shape[-1]))
+        return (total / count).reshape(state_idx.shape[:-1])
+
+    def _reward_std(self) -> float:
+        """The running standard deviation of the rewards so far (1 before the second)."""
+        count, _, m2 = self.reward_stats.tolist()
+        return math.sqrt(m2 / count) if count > 1 else 1.0
 
     def _scale_reward(self, reward: float) -> float:
         """Update the running statistics with ``reward`` and return it scaled (Welford)."""
@@ -196,8 +206,7 @@ class NGACLambdaLoss(LinearTDLoss):
         mean += delta / count
         m2 += delta * (reward - mean)
         stats.copy_(torch.tensor([count, mean, m2], dtype=torch.float64))
-        std = math.sqrt(m2 / count) if count > 1 else 1.0
-        return reward / max(std, 1e-8)
+        return reward / max(self._reward_std(), 1e-8)
 
     def _expected_g(self, state_idx: torch.Tensor
                     ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
@@ -206,7 +215,7 @@ class NGACLambdaLoss(LinearTDLoss):
         policy = self.actor_network
         if self._grid_g is None:
             cells, _, _, second = policy.choose(None, state_idx)
-            return torch.stack([self._g(a) for a in second]), None, cells
+            return self._g(second), None, cells
         v, _ = policy.energy_weights(state_idx)  # c0 = 0: the complement columns are zero
         energy = v @ (self._grid_g / self._g_scale).T
         probs = torch.softmax(energy.double(), -1).float()  # [B, C]
@@ -236,19 +245,17 @@ class NGACLambdaLoss(LinearTDLoss):
             ValueError: on a bad batch (as :meth:`~rrcc_torch.NGACLoss.forward`).
         """
         tr = self.transition(tensordict)
-        count, _, m2 = self.reward_stats.tolist()
-        std = math.sqrt(m2 / count) if self.normalize_reward and count > 1 else 1.0
+        std = self._reward_std() if self.normalize_reward else 1.0
         value = self.state_value(tr.state_idx)
         next_value = self.state_value(tr.next_state_idx).detach()
         target = tr.reward / max(std, 1e-8) + self.gamma * tr.bootstrap * next_value
         td_error = (target - value).detach()
         with torch.no_grad():
             expected, _, _ = self._expected_g(tr.state_idx)
-        psi = torch.stack([self._g(a) for a in tr.action_idx]) - expected
+        psi = self._g(tr.action_idx) - expected
         w = self.advantage_weights
-        inside = (tr.state_idx < self._n_s).to(w.dtype)
-        rows = w[tr.state_idx.clamp_max(self._n_s - 1)] * inside[..., None]  # [B, T_s, T_a]
-        adv = (rows.sum(1) * psi).sum(-1) / inside.sum(-1).clamp_min(1.0)
+        total, count = self._inside_sum(w, tr.state_idx)
+        adv = (total * psi).sum(-1) / count
         theta = self.actor_network.theta[:self._n_s, :self._n_a]
         return TensorDict({
             "loss_critic": (0.5 * (target - value).pow(2)).mean(),
@@ -289,6 +296,7 @@ class NGACLambdaLoss(LinearTDLoss):
                              f"of {batch} needs sequential=True")
         policy = self.actor_network
         expected, collisions, second_cells = self._expected_g(tr.state_idx)
+        taken = self._g(tr.action_idx)
         v, w = self.critic_weights, self.advantage_weights
         z, big_z = self.critic_trace, self.advantage_trace
         theta = policy.theta[:self._n_s, :self._n_a]
@@ -302,7 +310,7 @@ class NGACLambdaLoss(LinearTDLoss):
             reward = self._scale_reward(float(tr.reward[b]))
             delta = reward + self.gamma * float(tr.bootstrap[b]) * next_value - value
             check_finite_update(delta)
-            psi = self._g(tr.action_idx[b]) - expected[b]
+            psi = taken[b] - expected[b]
             adv = float(w[s_in].sum(0) @ psi) / s_in.numel() if s_in.numel() else 0.0
             if self.lmbda > 0:
                 z.mul_(decay)

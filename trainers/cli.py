@@ -370,7 +370,7 @@ def _policy_and_task(name: str, render: bool = False):
         return load_policy(name)
     names = pretrained_names()
     task = task_of(name)
-    if task not in TASKS and name not in names and task not in map(task_of, names):
+    if task not in TASKS and task not in map(task_of, names):
         raise UsageError(f"{name!r} is neither a checkpoint file nor a pretrained name "
                          f"(shipped: {names})")
     if render:

@@ -3,7 +3,7 @@ checkpoints and the ``rrcc train`` command (torch-free, so ``rrcc --help`` stays
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 
 __all__ = ["ALGOS", "ALGO_DEFAULTS", "CHECKPOINT_EVERY", "DEFAULTS", "HELP", "LOGGERS",
            "RUN_FIELDS", "UPDATES", "TrainConfig", "resolve_settings"]
@@ -152,9 +152,9 @@ class TrainConfig:
         get_task(self.task)
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {ALGOS}")
-        for name, value in ALGO_DEFAULTS[self.algo].items():
-            if getattr(self, name) is None:
-                setattr(self, name, value)
+        filled = resolve_settings(asdict(self))
+        for name in ALGO_DEFAULTS[self.algo]:
+            setattr(self, name, filled[name])
         if self.update not in UPDATES:
             raise ValueError(f"unknown update {self.update!r}; choose one of {UPDATES}")
         for name in ("steps", "window", "checkpoint_every", "n_state_features",

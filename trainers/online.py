@@ -44,7 +44,6 @@ from rrcc_torch.checks import as_flag, as_int
 from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rrcc_torch.trainers.config import (
-    ALGO_DEFAULTS,
     ALGOS,
     CHECKPOINT_EVERY,
     DEFAULTS,
@@ -194,18 +193,14 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
 
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose one of {ALGOS}")
-    c = TrainConfig(**{**asdict(config or TrainConfig()), "algo": algo})
-    for name, value in ALGO_DEFAULTS[algo].items():  # what check() fills, without its checks
-        if getattr(c, name) is None:
-            setattr(c, name, value)
+    # the algo's defaults where the config leaves them at None, as check() fills them
+    c = TrainConfig(**resolve_settings({**asdict(config or TrainConfig()), "algo": algo}))
     policy_cls = QBoltzmannPolicy if algo == "qlearning" else GibbsBoltzmannPolicy
     kwargs = {"cells": c.cells or task.cells, "n_state_features": c.n_state_features,
               "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed,
               "edges": c.edges, "activation": c.state_activation, "action_activation": 0.1}
     if algo == "qlearning":
         kwargs.update(temperature=c.temperature, q_init=c.v_init)
-    if algo == "ngac-lambda":
-        kwargs["normalize_state"] = True
     if unboxed_keys(env.observation_spec):
         policy = policy_cls.from_env(env, warmup_steps=c.warmup_steps, **kwargs)
     else:

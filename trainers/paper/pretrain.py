@@ -58,7 +58,8 @@ RANDOM_REWARD = {"arm-4": 0.009, "arm-8": 0.005}
 
 def beats_random(task: str, trained: float, random: float) -> bool:
     """The shipping margin: crawler +0.1 cm per step over random (a random policy's 1000-step
-    average stays within about 0.03 cm of 0); arm: twice random's reward and at least 0.01."""
+    average stays within about 0.03 cm of 0); arm: twice random's reward and at least 0.01;
+    any other task: a tenth of random's reward per step (its size) above it."""
     if task.startswith("crawler"):
         return trained > random + 0.1
     if task.startswith("arm"):
