@@ -10,7 +10,8 @@ for this task). Reported per run: wall seconds per 1000 decision steps (acting +
 one thread) and the average reward per step over the last 5000 steps and over the whole run.
 
 Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
-[--learners ngac ngac-lambda ppo] [--json results/bench_ppo.json]``. One torch thread; no
+[--first-seed 0] [--learners ngac ngac-lambda ppo] [--json results/bench_ppo.json]``
+(rerun with the same ``--json`` to continue where it stopped). One torch thread; no
 assertion on the numbers.
 """
 
@@ -20,6 +21,7 @@ import argparse
 import json
 import statistics
 import time
+from pathlib import Path
 
 import torch
 from _timing import machine  # benchmarks/_timing.py
@@ -92,33 +94,43 @@ def main() -> None:
     ap.add_argument("--task", default="crawler-2")
     ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, first-seed+1, ...")
     ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"],
                     choices=["ngac", "ngac-lambda", "ppo"])
-    ap.add_argument("--json", default=None, help="also write the numbers to this file")
+    ap.add_argument("--json", default=None,
+                    help="also write the numbers to this file, after each run; runs it holds "
+                         "already (same task and steps) are kept and not run again")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = []
-    for seed in range(args.seeds):
+    if args.json and Path(args.json).exists():
+        held = json.loads(Path(args.json).read_text())
+        if (held.get("task"), held.get("steps")) != (args.task, args.steps):
+            raise SystemExit(f"{args.json} holds {held.get('task')} at {held.get('steps')} "
+                             f"steps, not {args.task} at {args.steps}: choose another --json")
+        rows = held["runs"]
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         for key, name, run in (("ngac", "NGAC (rrcc-torch)", ours("ngac")),
                                ("ngac-lambda", "ngac-lambda (rrcc-torch)", ours("ngac-lambda")),
                                ("ppo", "PPO (TorchRL)", ppo_run)):
-            if key not in args.learners:
+            if key not in args.learners or any(
+                    r["learner"] == name and r["seed"] == seed for r in rows):
                 continue
             curve, seconds = run(args.task, args.steps, seed)
-            rows.append({"learner": name, "seed": seed, "seconds": seconds,
+            rows.append({"learner": name, "seed": seed, "machine": machine(), "seconds": seconds,
                          "tail": statistics.fmean(curve[-TAIL:]), "mean": statistics.fmean(curve),
                          "curve": curve})
             print(f"done {name} seed {seed}", flush=True)
+            if args.json:
+                Path(args.json).write_text(json.dumps(
+                    {"task": args.task, "steps": args.steps, "machine": machine(),
+                     "runs": rows}, indent=1))
     print(f"\n{machine()}\n{args.task}, {args.steps:,} decision steps per run\n")
     print("| learner | seed | s per 1000 steps | reward/step, last 5000 steps | whole run |")
     print("| --- | ---: | ---: | ---: | ---: |")
     for r in rows:
         print(f"| {r['learner']} | {r['seed']} | {1000 * r['seconds'] / args.steps:.2f} | "
               f"{r['tail']:.3f} | {r['mean']:.3f} |")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"task": args.task, "steps": args.steps, "machine": machine(),
-                       "runs": rows}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -578,3 +578,163 @@ def ngac_steps(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, th
         ngac_step(state_idx[b:b + 1], action_idx[b:b + 1], next_idx[b:b + 1], reward[b:b + 1],
                   bootstrap[b:b + 1], critic, w, theta, gamma, critic_rate, advantage_rate,
                   alpha_p, diag[b:b + 1])
+
+
+@_jit
+def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended, expected,
+                      same, v, w, theta, z, big_z, age, reward_stats, collision, beta,
+                      average_reward, previous_value, settings, horizon, normalize_reward,
+                      true_online, diag):  # pragma: no cover - compiled
+    """``NGACLambdaLoss.update`` on each of ``B`` transitions in turn, in place.
+
+    ``expected [B, T_a]`` holds ``E_π g`` (or ``g(a')``) and ``same [B]`` the collision sample
+    of each row, both from the weights before the call. ``settings`` is ``[γ, γλ, α, α_p, κ,
+    target (negative: none), log C, ρ_a, 1 / (T_a ρ_a), the true-online step, η]``. The traces
+    are kept on the rows of ``age >= 0`` only (``age``: steps since the row's rectangle last
+    held the state; -1 off the trace), and a row leaves them once its age passes ``horizon``.
+    The scalars (``collision``, ``beta``, ...) are 0-d float64 arrays. ``diag [B, 3]``
+    gets ``δ``, ``Â`` and ``V(s)``. Returns the first row whose TD error is NaN or inf (not
+    applied), else ``B``."""
+    batch, n_feat = state_idx.shape
+    n_s, n_a = w.shape
+    gamma, decay, alpha, alpha_p = settings[0], settings[1], settings[2], settings[3]
+    kappa, target, log_cells, rho = settings[4], settings[5], settings[6], settings[7]
+    g_scale, online_step, eta = settings[8], settings[9], settings[10]
+    real = w.dtype.type
+    psi = np.empty(n_a, dtype=w.dtype)
+    acc = np.empty(n_a, dtype=np.float64)
+    rows = np.empty(n_feat, dtype=np.int64)
+    live = np.empty(n_s, dtype=np.int64)
+    for b in range(batch):
+        n_in = 0
+        value = 0.0
+        for j in range(n_feat):  # A(s): the rectangles containing s
+            if state_idx[b, j] < n_s:
+                rows[n_in] = state_idx[b, j]
+                value += v[state_idx[b, j]]
+                n_in += 1
+        value = value / n_in if n_in else 0.0
+        next_value = 0.0
+        n_next = 0
+        for j in range(n_feat):
+            if next_idx[b, j] < n_s:
+                next_value += v[next_idx[b, j]]
+                n_next += 1
+        next_value = next_value / n_next if n_next else 0.0
+        r = float(reward[b])
+        if normalize_reward:  # Welford's running mean and squared deviations
+            count = reward_stats[0] + 1.0
+            dev = r - reward_stats[1]
+            reward_stats[1] += dev / count
+            reward_stats[2] += dev * (r - reward_stats[1])
+            reward_stats[0] = count
+            std = np.sqrt(reward_stats[2] / count) if count > 1.0 else 1.0
+            r = r / max(std, 1e-8)
+        delta = r - average_reward[()] + gamma * bootstrap[b] * next_value - value
+        diag[b, 0] = delta
+        diag[b, 2] = value
+        if not np.isfinite(delta):
+            diag[b, 1] = 0.0
+            return b
+        average_reward[()] += eta * delta  # differential: R̄ follows the TD error
+        for k in range(n_a):
+            psi[k] = -expected[b, k]
+        for k in range(action_idx.shape[1]):
+            if action_idx[b, k] < n_a:
+                psi[action_idx[b, k]] += real(g_scale)
+        acc[:] = 0.0
+        for j in range(n_in):
+            row = w[rows[j]]
+            for k in range(n_a):
+                acc[k] += row[k]
+        adv = 0.0
+        for k in range(n_a):
+            adv += acc[k] * psi[k]
+        adv = adv / n_in if n_in else 0.0
+        diag[b, 1] = adv
+        if decay > 0.0:
+            dutch = 0.0  # zᵀx before the decay (true online)
+            if true_online:
+                for j in range(n_in):
+                    dutch += z[rows[j]]
+                dutch = dutch / n_in if n_in else 0.0
+            n_live = 0
+            for i in range(n_s):  # age the trace's rows; drop those past the horizon
+                if age[i] < 0:
+                    continue
+                age[i] += 1
+                if age[i] > horizon:
+                    age[i] = -1
+                    z[i] = 0.0
+                    big_z[i, :] = 0.0
+                    continue
+                z[i] *= real(decay)
+                for k in range(n_a):
+                    big_z[i, k] *= real(decay)
+            for j in range(n_in):
+                age[rows[j]] = 0
+                if true_online:  # dutch: z += (1 - a γλ zᵀx) x, x = 1_A(s) / n(s)
+                    z[rows[j]] += real((1.0 - online_step * decay * dutch) / n_in)
+                else:
+                    z[rows[j]] = 1.0  # replacing: binary features
+                for k in range(n_a):
+                    big_z[rows[j], k] += psi[k]  # accumulating: ψ is signed
+            for i in range(n_s):
+                if age[i] >= 0:
+                    live[n_live] = i
+                    n_live += 1
+            if true_online:
+                step = online_step * (delta + value - previous_value[()])
+                for i in range(n_live):
+                    v[live[i]] += real(step * z[live[i]])
+                fix = real(online_step * (value - previous_value[()]) / n_in) if n_in else 0.0
+                for j in range(n_in):
+                    v[rows[j]] -= fix
+                previous_value[()] = next_value * bootstrap[b]
+            else:
+                step = alpha * delta
+                for i in range(n_live):
+                    v[live[i]] += real(step * z[live[i]])
+            pair = real(alpha * delta)
+            for i in range(n_live):
+                row = w[live[i]]
+                trace = big_z[live[i]]
+                for k in range(n_a):
+                    row[k] += pair * trace[k]
+            minus = real(alpha * adv)
+            for j in range(n_in):
+                row = w[rows[j]]
+                for k in range(n_a):
+                    row[k] -= minus * psi[k]
+            if bootstrap[b] == 0.0 or ended[b]:
+                for i in range(n_live):
+                    z[live[i]] = 0.0
+                    big_z[live[i], :] = 0.0
+                    age[live[i]] = -1
+                previous_value[()] = 0.0
+        else:
+            step = real(alpha * delta)
+            pair = real(alpha * (delta - adv))
+            for j in range(n_in):
+                v[rows[j]] += step
+                row = w[rows[j]]
+                for k in range(n_a):
+                    row[k] += pair * psi[k]
+        beta_old = beta[()]
+        if target >= 0.0:  # the collision average and β's multiplicative step
+            collision[()] += kappa * (same[b] - collision[()])
+            entropy = -np.log(max(collision[()], 1e-12)) / log_cells
+            beta[()] = min(max(beta_old * np.exp(kappa * (entropy - target)), 1e-6), 1e6)
+        # θ = β θ_nat / ρ_a: rescaled to the new β, then the step θ_nat += α_p w
+        ratio = real(beta[()] / beta_old)
+        coef = real(beta[()] * alpha_p / rho)
+        for i in range(n_s):
+            row = theta[i]
+            wi = w[i]
+            if ratio != 1.0:
+                for k in range(n_a):
+                    row[k] = row[k] * ratio + coef * wi[k]
+            else:
+                for k in range(n_a):
+                    row[k] += coef * wi[k]
+    return batch

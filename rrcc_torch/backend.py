@@ -218,6 +218,15 @@ class TorchBackend:
         TD error is not finite (``B`` when none), or None: the loss then steps in torch ops."""
         return None
 
+    def ngac_lambda_steps(self, loss: Any, tr: Transition, ended: torch.Tensor,
+                          expected: torch.Tensor, collisions: torch.Tensor,
+                          alpha_p: float) -> tuple[torch.Tensor, int] | None:
+        """``NGACLambdaLoss``'s update on each transition in turn in one call, given each
+        row's ``E_π g`` (or ``g(a')``) ``expected [B, T_a]`` and collision sample ``[B]``,
+        returning ``(δ, Â, V(s))`` per transition ``[B, 3]`` float64 and the first row whose TD
+        error is not finite (``B`` when none), or None: the loss then steps in torch ops."""
+        return None
+
     def ngac_step(self, loss: Any, tr: Transition, critic_step: float, advantage_step: float,
                   alpha_p: float, sequential: bool = False) -> torch.Tensor | None:
         """Fig. 3 steps 2-5 in one call (each active critic weight moves by ``critic_step · δ``,
@@ -479,6 +488,31 @@ class NumbaBackend(TorchBackend):
             critic_rate, pair_rate, alpha_p, loss.trace == "replacing", diag.numpy())
         return diag, int(done)
 
+    def ngac_lambda_steps(self, loss, tr, ended, expected, collisions, alpha_p):
+        policy = loss.actor_network
+        tensors = (policy.theta, loss.critic_weights, loss.advantage_weights,
+                   loss.critic_trace, loss.advantage_trace)  # the buffers move with them
+        if not (self._compiles(policy) and all(
+                t.is_contiguous() and self._serves(t) for t in tensors)):
+            return None
+        policy.check_theta()
+        target = -1.0 if loss.target_entropy is None else loss.target_entropy
+        settings = np.array([
+            loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
+            loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
+            loss.average_reward_step])
+        diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
+        v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
+        done = _kernels.ngac_lambda_steps(
+            tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
+            tr.next_state_idx.contiguous().numpy(), tr.reward.numpy(), tr.bootstrap.numpy(),
+            ended.to(torch.bool).contiguous().numpy(),
+            expected.to(torch.float32).contiguous().numpy(),
+            collisions.to(torch.float64).contiguous().numpy(), v, w,
+            *_kernels.views(policy, "theta"), z, big_z, age, stats, *scalars, settings,
+            loss.trace_horizon, loss.normalize_reward, loss.true_online, diag.numpy())
+        return diag, int(done)
+
     def in_range(self, idx, size):
         return bool(_kernels.in_range(idx.contiguous().numpy(), size))
 
@@ -558,6 +592,10 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarr
     return obs if obs.shape[1] == actor.state_coding.in_dim else None
 
 
+# NGACLambdaLoss's weights, traces and statistics, in the compiled update's order
+_NGAC_LAMBDA_STATE = ("critic_weights", "advantage_weights", "critic_trace", "advantage_trace",
+                      "trace_age", "reward_stats", "collision", "inverse_temperature",
+                      "average_reward", "previous_value")
 _INSTANCES: dict[str, TorchBackend] = {"torch": TorchBackend(), "numba": NumbaBackend()}
 
 

@@ -122,6 +122,9 @@ class NGACLambdaLoss(LinearTDLoss):
         normalize_reward: bool = True,
         entropy_rate: float = 0.01,
         exact_cells: int = 4096,
+        trace_cutoff: float = 0.01,
+        true_online: bool = False,
+        average_reward_step: float = 0.0,
     ):
         if isinstance(actor_network, GibbsBoltzmannPolicy) and \
                 type(actor_network) is not GibbsBoltzmannPolicy:
@@ -134,6 +137,11 @@ class NGACLambdaLoss(LinearTDLoss):
         self.normalize_reward = as_flag(normalize_reward, "normalize_reward")
         self.entropy_rate = float(as_real(entropy_rate, "entropy_rate", above=0.0,
                                           at_most=1.0))
+        self.trace_cutoff = float(as_real(trace_cutoff, "trace_cutoff", at_least=0.0,
+                                          below=1.0))
+        self.true_online = as_flag(true_online, "true_online")
+        self.average_reward_step = float(as_real(average_reward_step, "average_reward_step",
+                                                 at_least=0.0, at_most=1.0))
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self._n_s, self._n_a = n_s, n_a
         coding = actor_network.action_coding
@@ -150,11 +158,18 @@ class NGACLambdaLoss(LinearTDLoss):
         self.advantage_weights = nn.Parameter(torch.zeros(n_s, n_a))
         self.register_buffer("critic_trace", torch.zeros(n_s))
         self.register_buffer("advantage_trace", torch.zeros(n_s, n_a))
+        # steps since each row's rectangle last held the state, -1 off the traces
+        self.register_buffer("trace_age", torch.full((n_s,), -1, dtype=torch.long))
+        # the true-online critic's a = α T_s ρ_s: V moves by about α δ, as with TD(λ)
+        self._online_step = self.alpha * n_s * actor_network.state_coding.activation
         # running reward statistics (count, mean, sum of squared deviations), collision
         # average and inverse temperature: float64 scalars, saved with the weights
         self.register_buffer("reward_stats", torch.tensor([0.0, 0.0, 0.0], dtype=torch.float64))
         self.register_buffer("collision", torch.tensor(1.0 / cells, dtype=torch.float64))
         self.register_buffer("inverse_temperature", torch.tensor(1.0, dtype=torch.float64))
+        # R̄, the average scaled reward (differential TD error), and the true-online V_old
+        self.register_buffer("average_reward", torch.tensor(0.0, dtype=torch.float64))
+        self.register_buffer("previous_value", torch.tensor(0.0, dtype=torch.float64))
         actor_network.normalize_state = True  # Θ(s, ·): a mean over the rectangles of s
         with torch.no_grad():
             actor_network.theta.zero_()
@@ -189,6 +204,18 @@ class NGACLambdaLoss(LinearTDLoss):
         total, count = self._inside_sum(self.critic_weights,
                                         state_idx.reshape(-1, state_idx.shape[-1]))
         return (total / count).reshape(state_idx.shape[:-1])
+
+    @property
+    def trace_horizon(self) -> int:
+        """How many steps a rectangle stays on the traces after it last held the state: the
+        largest ``k`` with ``(γλ)^k >= trace_cutoff`` (``2**62``, never dropped, when the
+        cutoff is 0 or ``γλ = 1``; 0 when ``γλ = 0``)."""
+        decay = self.gamma * self.lmbda
+        if decay == 0.0:
+            return 0
+        if self.trace_cutoff == 0.0 or decay >= 1.0:
+            return 2**62
+        return int(math.floor(math.log(self.trace_cutoff) / math.log(decay) + 1e-9))
 
     def _reward_std(self) -> float:
         """The running standard deviation of the rewards so far (1 before the second)."""
@@ -295,43 +322,71 @@ class NGACLambdaLoss(LinearTDLoss):
             raise ValueError(f"NGACLambdaLoss learns from one transition at a time: a batch "
                              f"of {batch} needs sequential=True")
         policy = self.actor_network
+        ended = torch.zeros(batch, dtype=torch.bool) if ended is None else ended.reshape(batch)
         expected, collisions, second_cells = self._expected_g(tr.state_idx)
+        if collisions is None:  # drawn: did a' land on a's cell?
+            collisions = (tr.action_cells == second_cells).all(-1).double()
+        fused = policy.backend.ngac_lambda_steps(self, tr, ended, expected, collisions,
+                                                 alpha_p)
+        if fused is not None:
+            diag, done = fused
+            if done < batch:
+                check_finite_update(float(diag[done, 0]))
+            return diag.float()
         taken = self._g(tr.action_idx)
         v, w = self.critic_weights, self.advantage_weights
-        z, big_z = self.critic_trace, self.advantage_trace
+        z, big_z, age = self.critic_trace, self.advantage_trace, self.trace_age
         theta = policy.theta[:self._n_s, :self._n_a]
         decay, alpha, kappa = self.gamma * self.lmbda, self.alpha, self.entropy_rate
+        horizon, step = self.trace_horizon, self._online_step
         out = torch.empty(batch, 3)
         for b in range(batch):
             s_in = self._inside(tr.state_idx[b], self._n_s)
             s2_in = self._inside(tr.next_state_idx[b], self._n_s)
-            value = float(v[s_in].mean()) if s_in.numel() else 0.0
-            next_value = float(v[s2_in].mean()) if s2_in.numel() else 0.0
+            n_in = s_in.numel()
+            value = float(v[s_in].double().sum()) / n_in if n_in else 0.0
+            next_value = float(v[s2_in].double().sum()) / s2_in.numel() if s2_in.numel() else 0.0
             reward = self._scale_reward(float(tr.reward[b]))
-            delta = reward + self.gamma * float(tr.bootstrap[b]) * next_value - value
+            delta = (reward - float(self.average_reward) + self.gamma * float(tr.bootstrap[b])
+                     * next_value - value)
             check_finite_update(delta)
+            self.average_reward.add_(self.average_reward_step * delta)
             psi = taken[b] - expected[b]
-            adv = float(w[s_in].sum(0) @ psi) / s_in.numel() if s_in.numel() else 0.0
-            if self.lmbda > 0:
+            adv = float(w[s_in].double().sum(0) @ psi.double()) / n_in if n_in else 0.0
+            if decay > 0:
+                dutch = float(z[s_in].double().sum()) / n_in if n_in else 0.0
+                on = age >= 0
+                age[on] += 1
+                off = age > horizon
+                age[off], z[off], big_z[off] = -1, 0.0, 0.0
                 z.mul_(decay)
-                z[s_in] = 1.0  # replacing: binary features
-                v.add_(z, alpha=alpha * delta)
                 big_z.mul_(decay)
+                age[s_in] = 0
+                if self.true_online:  # dutch trace: z += (1 - a γλ zᵀx) x, x = 1_A(s) / n(s)
+                    z[s_in] += (1.0 - step * decay * dutch) / n_in
+                    old = float(self.previous_value)
+                    v.add_(z, alpha=step * (delta + value - old))
+                    if n_in:
+                        v[s_in] -= step * (value - old) / n_in
+                    self.previous_value.fill_(next_value * float(tr.bootstrap[b]))
+                else:
+                    z[s_in] = 1.0  # replacing: binary features
+                    v.add_(z, alpha=alpha * delta)
                 big_z[s_in] += psi  # accumulating: ψ is signed
                 w.add_(big_z, alpha=alpha * delta)
                 w[s_in] -= (alpha * adv) * psi
-                if float(tr.bootstrap[b]) == 0.0 or (ended is not None and bool(ended[b])):
+                if float(tr.bootstrap[b]) == 0.0 or bool(ended[b]):
                     z.zero_()
                     big_z.zero_()
+                    age.fill_(-1)
+                    self.previous_value.zero_()
             else:
                 v[s_in] += alpha * delta
                 w[s_in] += (alpha * (delta - adv)) * psi
             beta_old = float(self.inverse_temperature)
             beta = beta_old
             if self.target_entropy is not None:
-                same = (float(collisions[b]) if second_cells is None else
-                        float(bool((tr.action_cells[b] == second_cells[b]).all())))
-                self.collision.add_(kappa * (same - float(self.collision)))
+                self.collision.add_(kappa * (float(collisions[b]) - float(self.collision)))
                 entropy = -math.log(max(float(self.collision), 1e-12)) / self._log_cells
                 beta = min(max(beta_old * math.exp(kappa * (entropy - self.target_entropy)),
                                BETA_RANGE[0]), BETA_RANGE[1])

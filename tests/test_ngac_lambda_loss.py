@@ -36,17 +36,39 @@ def _batch(policy, obs, next_obs, reward, terminated):
     return td
 
 
-@pytest.mark.parametrize("exact", [True, False])
-def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact):
-    """Traces, compatible features (``E_π g`` exact, or from a second draw ``a'``), reward
-    scaling and the temperature, transition by transition: a twin policy (same seed) draws
+VARIANTS = {  # trace_cutoff, true_online, average_reward_step
+    "truncated": (0.01, False, 0.0),
+    "dense": (0.0, False, 0.0),
+    "true-online-differential": (0.01, True, 0.05),
+}
+
+
+@pytest.mark.parametrize(("exact", "backend", "variant"), [
+    (True, "auto", "truncated"), (False, "auto", "truncated"), (True, "torch", "truncated"),
+    (False, "auto", "dense"), (True, "auto", "true-online-differential"),
+    (False, "torch", "true-online-differential"),
+])
+def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, variant):
+    """Truncated (or dense) traces, the true-online critic and the average reward, compatible
+    features (``E_π g`` exact, or from a second draw ``a'``), reward scaling and the
+    temperature, transition by transition, on both backends: a twin policy (same seed) draws
     the same actions from the reference's θ."""
     policy, twin = _policy(), _policy()
+    policy.use_backend(backend)
     twin.normalize_state = True  # as the loss sets its own policy's
     gamma, alpha, lmbda, kappa, target, alpha_p = 0.9, 0.3, 0.6, 0.05, 0.4, 0.01
+    cutoff, online, eta = VARIANTS[variant]
     loss = NGACLambdaLoss(policy, gamma=gamma, alpha=alpha, lmbda=lmbda, v_init=0.5,
                           target_entropy=target, entropy_rate=kappa,
-                          exact_cells=4096 if exact else 0)
+                          exact_cells=4096 if exact else 0, trace_cutoff=cutoff,
+                          true_online=online, average_reward_step=eta)
+    # rows leave the traces (γλ)^k < cutoff steps after they last held the state
+    horizon = math.inf if cutoff == 0 else math.floor(math.log(cutoff) / math.log(gamma * lmbda))
+    assert loss.trace_horizon == (2**62 if cutoff == 0 else horizon) == (2**62 if cutoff == 0
+                                                                          else 7)
+    step = alpha * N_S * 0.2  # the true-online a: α T_s ρ_s
+    age = np.full(N_S, -1)
+    average, previous = 0.0, 0.0
     every_g = policy.action_coding.active_from_cells(torch.arange(7)[:, None]).double().numpy()
     rho = 0.2  # the action coding's activation
     cells = 7
@@ -86,18 +108,32 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact):
         r = float(reward) / std
         value = v[s_in].mean() if len(s_in) else 0.0
         next_value = v[s2_in].mean() if len(s2_in) else 0.0
-        delta = r + gamma * (0.0 if bool(terminated) else 1.0) * next_value - value
+        bootstrap = 0.0 if bool(terminated) else 1.0
+        delta = r - average + gamma * bootstrap * next_value - value
+        average += eta * delta
         psi = g(a_idx[0]) - expected
         adv = (w[s_in].sum(0) @ psi) / len(s_in) if len(s_in) else 0.0
+        dutch = z[s_in].sum() / len(s_in)
+        age[age >= 0] += 1
+        z[age > horizon], big_z[age > horizon] = 0.0, 0.0
+        age[age > horizon] = -1
         z *= gamma * lmbda
-        z[s_in] = 1.0
-        v += alpha * delta * z
+        age[s_in] = 0
+        if online:  # van Seijen & Sutton's true-online TD(λ), x = 1_A(s) / n(s)
+            x = np.zeros(N_S)
+            x[s_in] = 1.0 / len(s_in)
+            z += (1.0 - step * gamma * lmbda * dutch) * x
+            v += step * (delta + value - previous) * z - step * (value - previous) * x
+            previous = next_value * bootstrap
+        else:
+            z[s_in] = 1.0
+            v += alpha * delta * z
         big_z *= gamma * lmbda
         big_z[s_in] += psi
         w += alpha * delta * big_z
         w[s_in] -= alpha * adv * psi
         if bool(terminated):
-            z[:], big_z[:] = 0.0, 0.0
+            z[:], big_z[:], age[:], previous = 0.0, 0.0, -1, 0.0
         collision += kappa * (same - collision)
         beta *= math.exp(kappa * (-math.log(collision) / math.log(cells) - target))
         theta_nat += alpha_p * w
