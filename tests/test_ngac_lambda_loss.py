@@ -184,21 +184,26 @@ def test_the_temperature_controller_reaches_its_target_entropy_on_a_toy_task():
     assert float(loss.inverse_temperature) != 1.0
 
 
-def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path):
+@pytest.mark.parametrize("options", [{}, {"true_online": True, "average_reward_step": 0.01}])
+def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     run = {"env": "Pendulum-v1", "algo": "ngac-lambda", "steps": 300, "window": 100,
-           "checkpoint_every": 100, "seed": 1, "n_state_features": 100}
+           "checkpoint_every": 100, "seed": 1, "n_state_features": 100, **options}
     straight = train(**run)
     out = tmp_path / "run"
     train(**run, out=out, stop_after=150)
     resumed = train(**run, out=out, resume=True)
     assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
-    for name in ("critic_weights", "advantage_weights", "advantage_trace", "reward_stats",
-                 "collision", "inverse_temperature"):
+    for name in ("critic_weights", "advantage_weights", "critic_trace", "advantage_trace",
+                 "trace_age", "reward_stats", "collision", "inverse_temperature",
+                 "average_reward", "previous_value"):
         assert torch.equal(getattr(straight.loss, name), getattr(resumed.loss, name)), name
     assert torch.equal(straight.policy.theta, resumed.policy.theta)
+    assert straight.loss.true_online == bool(options)
+    assert (float(straight.loss.average_reward) != 0.0) == bool(options)
     saved = load_checkpoint(out / "checkpoint.pt")["config"]
     assert (saved["gamma"], saved["lmbda"], saved["target_entropy"],
-            saved["normalize_reward"], saved["state_activation"]) == (0.98, 0.7, 0.2, True, 0.05)
+            saved["normalize_reward"], saved["state_activation"], saved["trace_cutoff"],
+            saved["true_online"]) == (0.98, 0.7, 0.2, True, 0.05, 0.01, bool(options))
 
 
 def test_the_algo_defaults_fill_only_what_is_left_out():
@@ -217,10 +222,37 @@ def test_the_algo_defaults_fill_only_what_is_left_out():
     ({"target_entropy": 1.2}, "target_entropy must be a finite number > 0 and <= 1"),
     ({"entropy_rate": 0.0}, "entropy_rate must be a finite number > 0 and <= 1"),
     ({"normalize_reward": "yes"}, "normalize_reward"),
+    ({"trace_cutoff": 1.0}, "trace_cutoff must be a finite number >= 0 and < 1"),
+    ({"trace_cutoff": -0.01}, "trace_cutoff must be a finite number >= 0 and < 1"),
+    ({"true_online": 2}, "true_online"),
+    ({"average_reward_step": 1.5}, "average_reward_step must be a finite number >= 0 and <= 1"),
 ])
 def test_bad_settings_are_refused_naming_them(kwargs, message):
     with pytest.raises(ValueError, match=message):
         NGACLambdaLoss(_policy(), **kwargs)
+    if set(kwargs) <= {"lmbda", "trace_cutoff", "true_online", "average_reward_step"}:
+        with pytest.raises(ValueError, match=message):  # the same through train()'s config
+            TrainConfig(task="Pendulum-v1", algo="ngac-lambda", **kwargs).check()
+
+
+def test_truncated_traces_hold_only_the_rows_met_within_their_horizon():
+    """With ``γλ = 0.5`` and a cutoff of 0.1 a row stays on the traces for 3 steps after its
+    rectangle last held the state; no other row carries a trace."""
+    policy = _policy()
+    loss = NGACLambdaLoss(policy, gamma=1.0, lmbda=0.5, trace_cutoff=0.1)
+    assert loss.trace_horizon == 3
+    gen = torch.Generator().manual_seed(3)
+    met: list[set[int]] = []
+    for _ in range(12):
+        obs, next_obs = torch.rand(1, 2, generator=gen), torch.rand(1, 2, generator=gen)
+        td = _batch(policy, obs, next_obs, torch.ones(1), torch.tensor([False]))
+        tr = loss.transition(td)
+        loss.update(tr)
+        met.append({int(j) for j in tr.state_idx[0] if j < N_S})
+        recent = set().union(*met[-4:])
+        carried = {int(j) for j in torch.nonzero(loss.critic_trace).flatten()}
+        assert carried == recent == {int(j) for j in torch.nonzero(loss.trace_age >= 0)}
+        assert set(torch.nonzero(loss.advantage_trace.abs().sum(1)).flatten().tolist()) <= recent
 
 
 def test_a_policy_that_scales_its_own_energy_and_a_batch_without_sequential_are_refused():

@@ -156,7 +156,8 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "gamma": _unit_interval, "alpha": _positive_real, "v_init": _finite,
                  "temperature": _positive_real, "lmbda": _unit_interval,
                  "state_activation": _positive_real, "target_entropy": _unit_interval,
-                 "normalize_reward": _flag}
+                 "normalize_reward": _flag, "trace_cutoff": _unit_interval,
+                 "true_online": _flag, "average_reward_step": _unit_interval}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
                    "trace": ["replacing", "accumulating"], "edges": ["inside", "even"]}
 

@@ -34,7 +34,8 @@ CHECKPOINT_EVERY = 10_000  # steps between a run's checkpoints unless told other
 RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features",
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
               "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
-              "target_entropy", "normalize_reward")
+              "target_entropy", "normalize_reward", "trace_cutoff", "true_online",
+              "average_reward_step")
 
 
 @dataclass
@@ -98,6 +99,14 @@ class TrainConfig:
             temperature fixed.
         normalize_reward: ``"ngac-lambda"``: divide rewards by their running standard
             deviation; ``None``: the algo's (on; the others ignore it).
+        trace_cutoff: ``"ngac-lambda"``: a rectangle leaves the traces once ``(γλ)^k`` of its
+            last visit ``k`` steps ago falls below this, in ``[0, 1)``; 0 keeps every trace.
+            Defaults to ``0.01``.
+        true_online: ``"ngac-lambda"``: a true-online TD(λ) critic (dutch traces) instead of
+            TD(λ) with replacing traces. Defaults to ``False``.
+        average_reward_step: ``"ngac-lambda"``: the step ``η`` of the average reward ``R̄``
+            subtracted from every reward (differential TD error; with ``gamma=1`` the
+            average-reward formulation), in ``[0, 1]``; 0 keeps ``R̄ = 0``. Defaults to ``0``.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -131,6 +140,9 @@ class TrainConfig:
     state_activation: float | None = None  # the state coding's expected activation
     target_entropy: float | None = None  # ngac-lambda's, a fraction of log(cells); 0: off
     normalize_reward: bool | None = None  # ngac-lambda: rewards over their running std
+    trace_cutoff: float = 0.01  # ngac-lambda: (γλ)^k below which a rectangle leaves the traces
+    true_online: bool = False  # ngac-lambda: a true-online TD(λ) critic
+    average_reward_step: float = 0.0  # ngac-lambda: η of the average reward R̄; 0: off
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -182,6 +194,11 @@ class TrainConfig:
                                           at_least=0.0, at_most=1.0)
         if self.normalize_reward is not None:
             self.normalize_reward = as_flag(self.normalize_reward, "normalize_reward")
+        self.trace_cutoff = as_real(self.trace_cutoff, "trace_cutoff", at_least=0.0,
+                                    below=1.0)
+        self.true_online = as_flag(self.true_online, "true_online")
+        self.average_reward_step = as_real(self.average_reward_step, "average_reward_step",
+                                           at_least=0.0, at_most=1.0)
         if self.algo == "ngac-lambda" and self.update != "step":
             raise ValueError("algo 'ngac-lambda' learns by its in-place update only: "
                              "update must be 'step'")
@@ -250,4 +267,10 @@ HELP = {
     "target_entropy": "ngac-lambda's target collision entropy, a fraction of log(cells) in "
                       "[0, 1]; 0 keeps its temperature fixed; default 0.2",
     "normalize_reward": "ngac-lambda: divide rewards by their running std (1 or 0); default 1",
+    "trace_cutoff": "ngac-lambda: a rectangle leaves the traces once (γλ)^k of its last visit "
+                    "k steps ago falls below this, in [0, 1); 0 keeps every trace",
+    "true_online": "ngac-lambda: a true-online TD(λ) critic, dutch traces (1 or 0)",
+    "average_reward_step": "ngac-lambda: the step η of the average reward subtracted from "
+                           "every reward, in [0, 1]; with --gamma 1 the average-reward "
+                           "formulation; 0: off",
 }

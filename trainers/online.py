@@ -211,7 +211,9 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
     if algo == "ngac-lambda":
         return policy, NGACLambdaLoss(policy, gamma=c.gamma, alpha=c.alpha, lmbda=c.lmbda,
                                       v_init=c.v_init, target_entropy=c.target_entropy or None,
-                                      normalize_reward=c.normalize_reward)
+                                      normalize_reward=c.normalize_reward,
+                                      trace_cutoff=c.trace_cutoff, true_online=c.true_online,
+                                      average_reward_step=c.average_reward_step)
     return policy, QLearningLoss(policy, gamma=c.gamma, alpha=c.alpha)
 
 
