@@ -14,7 +14,11 @@ Learners (no tuning here; the same settings on every env):
   MountainCarContinuous-v0, by training reward; never on these evaluation episodes' seeds).
 * ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
   α_p 0.001, γ 0.9; 20 cells per action axis).
-* ``ngac-l0.9``: the same with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not searched.
+* ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
+  true-online critic (``true_online=True``), or in the average-reward setting (``gamma=1``,
+  ``average_reward_step=0.01``); options, not searched.
+* ``ngac-l0.9``: the paper's NGAC with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not
+  searched.
 * ``qlearning``: the paper's Q-learning with the same coding.
 * ``sb3-ppo`` / ``sb3-sac``: RL Zoo's hyperparameters where the Zoo has the env (Pendulum-v1,
   MountainCarContinuous-v0; ``normalize`` as a ``VecNormalize`` whose running statistics the
@@ -43,8 +47,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-LEARNERS = ["random", "zero", "ngac-lambda", "ngac", "ngac-l0.9", "qlearning", "sb3-ppo",
-            "sb3-sac"]
+LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-online", "ngac-lambda-differential",
+            "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
 EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
 ZOO = {  # RL Zoo's hyperparameters (hyperparams/ppo.yml, sac.yml) for the envs it tunes
     ("sb3-ppo", "Pendulum-v1"): {"n_envs": 4, "n_steps": 1024, "gae_lambda": 0.95,
@@ -106,7 +110,10 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
 
     settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
                 "qlearning": {"algo": "qlearning"},
-                "ngac-lambda": {"algo": "ngac-lambda"}}[learner]
+                "ngac-lambda": {"algo": "ngac-lambda"},
+                "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True},
+                "ngac-lambda-differential": {"algo": "ngac-lambda", "gamma": 1.0,
+                                             "average_reward_step": 0.01}}[learner]
     task = get_task(env_id)
     config = TrainConfig(task=env_id, seed=seed, **settings)
     config.check()

@@ -12,7 +12,12 @@ what is learned from them:
   ``ψ(s, a) = F(s) (G(a) - E_π G)ᵀ``, with ``E_π G`` exact on grids of at most
   ``exact_cells`` cells (the policy's energy of every cell), else estimated by a second,
   independent draw ``a'`` of the policy in the same state (``G(a) - G(a')``);
-* TD(λ) traces for the critic (replacing) and for ``w`` (accumulating, ``ψ`` being signed);
+* TD(λ) traces for the critic (replacing; or a true-online TD(λ) critic, van Seijen &
+  Sutton 2014) and for ``w`` (accumulating, ``ψ`` being signed), kept only on the rectangles
+  that held the state within the last few steps (a row leaves them once ``(γλ)^k`` falls
+  below ``trace_cutoff``), so a step costs O(those rows × ``T_a``), not O(``T_s T_a``);
+* optionally an average reward ``R̄`` subtracted from every reward (the differential TD error
+  of the average-reward setting with ``γ = 1``);
 * rewards divided by their running standard deviation;
 * the policy's inverse temperature ``β`` adjusted so that its collision entropy
   ``-log P(a = a')`` (a running mean of ``Σ π²`` over the states met, exact on small grids,
@@ -51,19 +56,27 @@ class NGACLambdaLoss(LinearTDLoss):
 
     * ``r̃ = r / σ_r`` (``σ_r`` the running standard deviation of the rewards so far, 1 before
       the second; with ``normalize_reward``), ``V(s) = mean_{j ∈ A(s)} v_j``,
-      ``δ = r̃ + γ V(s') - V(s)`` (``V(s') = 0`` if terminated);
+      ``δ = r̃ - R̄ + γ V(s') - V(s)`` (``V(s') = 0`` if terminated), then
+      ``R̄ ← R̄ + η δ`` (``η = average_reward_step``; 0 keeps ``R̄ = 0``);
     * ``ψ = g(a) - E_π g`` (exact), or ``g(a) - g(a')`` (drawn), and
       ``Â = mean_{j ∈ A(s)} w_j · ψ``;
-    * traces ``z ← γλ z``, ``z_j = 1`` on ``A(s)``; ``Z ← γλ Z``, ``Z_j += ψ`` on ``A(s)``;
+    * rows last in ``A(s)`` more than ``K`` steps ago leave the traces (``K`` the largest
+      ``k`` with ``(γλ)^k >= trace_cutoff``, :attr:`trace_horizon`); then ``z ← γλ z``,
+      ``z_j = 1`` on ``A(s)``; ``Z ← γλ Z``, ``Z_j += ψ`` on ``A(s)``;
     * ``v ← v + α δ z`` and ``w ← w + α (δ Z - Â 1_{A(s)} ψ)`` (with ``λ = 0``: each active
       ``v_j`` moves by ``α δ``, each active row of ``w`` by ``α (δ - Â) ψ``);
+    * true online instead (``true_online``), with ``x = 1_{A(s)} / n(s)`` (so ``V = v · x``)
+      and ``a = α T_s ρ_s`` (``ρ_s`` the state coding's activation: ``V`` moves by about
+      ``α δ``): ``z ← γλ z + (1 - a γλ zᵀx) x``,
+      ``v ← v + a (δ + V(s) - V_old) z - a (V(s) - V_old) x``, ``V_old ← V(s')``;
     * ``θ_nat ← θ_nat + α_p w`` (the natural-gradient step);
     * ``c ← c + κ (Σ π² - c)`` (exact; drawn: ``1{a = a'}``),
       ``β ← β exp(κ (-log c / log C - target_entropy))``
       (``C`` the grid's cells, ``κ = entropy_rate``), then ``theta = β θ_nat / ρ_a``.
 
-    The traces restart at zero after a transition that ends its episode. Updates run one
-    transition at a time, in torch ops.
+    The traces (and ``V_old``) restart at zero after a transition that ends its episode.
+    Updates run one transition at a time, in one compiled call per batch where the backend
+    compiles, else in torch ops (the same update).
 
     Args:
         actor_network: the policy, a :class:`~rrcc_torch.GibbsBoltzmannPolicy` (its own
@@ -83,6 +96,13 @@ class NGACLambdaLoss(LinearTDLoss):
             ``(0, 1]``. Defaults to ``0.01``.
         exact_cells: the largest action grid (cells, an int >= 0) on which ``E_π g`` and
             ``Σ π²`` are computed exactly; larger grids draw ``a'``. Defaults to ``4096``.
+        trace_cutoff: the trace weight ``(γλ)^k`` below which a rectangle met ``k`` steps
+            ago leaves the traces, in ``[0, 1)``; 0 keeps every trace (dense). Defaults to
+            ``0.01`` (12 steps at ``γλ = 0.98 · 0.7``).
+        true_online: a true-online TD(λ) critic (dutch traces) instead of replacing traces.
+            Defaults to ``False``.
+        average_reward_step: ``η``, the step of the average reward ``R̄``, in ``[0, 1]``; 0
+            keeps ``R̄ = 0`` (the discounted setting). Defaults to ``0.0``.
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`
