@@ -1,5 +1,6 @@
-"""The search behind ``ngac-lambda``'s frozen defaults: a grid of its target entropy and trace
-decay on two envs, judged by training reward only.
+"""The search behind ``ngac-lambda``'s frozen defaults: a grid of its target entropy, its
+annealing and the trace decay on two envs, a one-axis and an eight-axis one (Pendulum-v1 and
+arm-8: a grid of 20 cells, and one of 10⁸), judged by training reward only.
 
 Each grid point trains ``--seeds`` runs from seed ``--first-seed`` (100: apart from the seeds
 0, 1, 2 that ``bench_learners.py`` reports) for ``--steps`` decision steps through
@@ -21,8 +22,9 @@ import csv
 import statistics
 from pathlib import Path
 
-ENVS = ["Pendulum-v1", "MountainCarContinuous-v0"]
-GRID = {"target_entropy": [0.1, 0.2, 0.3], "lmbda": [0.4, 0.7, 0.9]}
+ENVS = ["Pendulum-v1", "arm-8"]
+GRID = {"target_entropy": [0.2, 0.3, 0.5], "lmbda": [0.7, 0.9],
+        "entropy_anneal": [0, 10_000, 25_000]}
 
 
 def main() -> None:

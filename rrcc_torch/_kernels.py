@@ -583,15 +583,18 @@ def ngac_steps(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, th
 @_jit
 def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended, expected,
                       same, v, w, theta, z, big_z, age, reward_stats, collision, beta,
-                      average_reward, previous_value, settings, horizon, normalize_reward,
+                      average_reward, previous_value, updates, settings, horizon,
+                      normalize_reward,
                       true_online, diag):  # pragma: no cover - compiled
     """``NGACLambdaLoss.update`` on each of ``B`` transitions in turn, in place.
 
     ``expected [B, T_a]`` holds ``E_π g`` (or ``g(a')``) and ``same [B]`` the collision sample
     of each row, both from the weights before the call. ``settings`` is ``[γ, γλ, α, α_p, κ,
-    target (negative: none), log C, ρ_a, 1 / (T_a ρ_a), the true-online step, η]``. The traces
-    are kept on the rows of ``age >= 0`` only (``age``: steps since the row's rectangle last
-    held the state; -1 off the trace), and a row leaves them once its age passes ``horizon``.
+    target (negative: none), log C, ρ_a, 1 / (T_a ρ_a), the true-online step, η, the
+    target's annealing time constant (0: none)]``; ``updates`` counts the transitions learned.
+    The traces are kept on the rows of ``age >= 0`` only (``age``: steps since the row's
+    rectangle last held the state; -1 off the trace), and a row leaves them once its age passes
+    ``horizon``.
     The scalars (``collision``, ``beta``, ...) are 0-d float64 arrays. ``diag [B, 3]``
     gets ``δ``, ``Â`` and ``V(s)``. Returns the first row whose TD error is NaN or inf (not
     applied), else ``B``."""
@@ -599,7 +602,7 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
     n_s, n_a = w.shape
     gamma, decay, alpha, alpha_p = settings[0], settings[1], settings[2], settings[3]
     kappa, target, log_cells, rho = settings[4], settings[5], settings[6], settings[7]
-    g_scale, online_step, eta = settings[8], settings[9], settings[10]
+    g_scale, online_step, eta, anneal = settings[8], settings[9], settings[10], settings[11]
     real = w.dtype.type
     psi = np.empty(n_a, dtype=w.dtype)
     acc = np.empty(n_a, dtype=np.float64)
@@ -720,11 +723,15 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
                 row = w[rows[j]]
                 for k in range(n_a):
                     row[k] += pair * psi[k]
+        updates[()] += 1
         beta_old = beta[()]
         if target >= 0.0:  # the collision average and β's multiplicative step
             collision[()] += kappa * (same[b] - collision[()])
             entropy = -np.log(max(collision[()], 1e-12)) / log_cells
-            beta[()] = min(max(beta_old * np.exp(kappa * (entropy - target)), 1e-6), 1e6)
+            goal = target
+            if anneal > 0.0:  # from 1 (uniform) down to the target
+                goal = target + (1.0 - target) * np.exp(-updates[()] / anneal)
+            beta[()] = min(max(beta_old * np.exp(kappa * (entropy - goal)), 1e-6), 1e6)
         # θ = β θ_nat / ρ_a: rescaled to the new β, then the step θ_nat += α_p w
         ratio = real(beta[()] / beta_old)
         coef = real(beta[()] * alpha_p / rho)

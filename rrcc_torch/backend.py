@@ -500,7 +500,7 @@ class NumbaBackend(TorchBackend):
         settings = np.array([
             loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
             loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
-            loss.average_reward_step])
+            loss.average_reward_step, loss.entropy_anneal])
         diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
         v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
         done = _kernels.ngac_lambda_steps(
@@ -595,7 +595,7 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarr
 # NGACLambdaLoss's weights, traces and statistics, in the compiled update's order
 _NGAC_LAMBDA_STATE = ("critic_weights", "advantage_weights", "critic_trace", "advantage_trace",
                       "trace_age", "reward_stats", "collision", "inverse_temperature",
-                      "average_reward", "previous_value")
+                      "average_reward", "previous_value", "updates")
 _INSTANCES: dict[str, TorchBackend] = {"torch": TorchBackend(), "numba": NumbaBackend()}
 
 

@@ -71,7 +71,7 @@ class NGACLambdaLoss(LinearTDLoss):
       ``v ← v + a (δ + V(s) - V_old) z - a (V(s) - V_old) x``, ``V_old ← V(s')``;
     * ``θ_nat ← θ_nat + α_p w`` (the natural-gradient step);
     * ``c ← c + κ (Σ π² - c)`` (exact; drawn: ``1{a = a'}``),
-      ``β ← β exp(κ (-log c / log C - target_entropy))``
+      ``β ← β exp(κ (-log c / log C - H_t))`` (``H_t`` = :meth:`entropy_target`)
       (``C`` the grid's cells, ``κ = entropy_rate``), then ``theta = β θ_nat / ρ_a``.
 
     The traces (and ``V_old``) restart at zero after a transition that ends its episode.
@@ -103,6 +103,9 @@ class NGACLambdaLoss(LinearTDLoss):
             Defaults to ``False``.
         average_reward_step: ``η``, the step of the average reward ``R̄``, in ``[0, 1]``; 0
             keeps ``R̄ = 0`` (the discounted setting). Defaults to ``0.0``.
+        entropy_anneal: ``τ``, the time constant in transitions over which the target falls
+            from 1 (the uniform policy) to ``target_entropy`` (:meth:`entropy_target`), a
+            number >= 0; 0 holds the target from the start. Defaults to ``0.0``.
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`
@@ -145,6 +148,7 @@ class NGACLambdaLoss(LinearTDLoss):
         trace_cutoff: float = 0.01,
         true_online: bool = False,
         average_reward_step: float = 0.0,
+        entropy_anneal: float = 0.0,
     ):
         if isinstance(actor_network, GibbsBoltzmannPolicy) and \
                 type(actor_network) is not GibbsBoltzmannPolicy:
@@ -162,6 +166,7 @@ class NGACLambdaLoss(LinearTDLoss):
         self.true_online = as_flag(true_online, "true_online")
         self.average_reward_step = float(as_real(average_reward_step, "average_reward_step",
                                                  at_least=0.0, at_most=1.0))
+        self.entropy_anneal = float(as_real(entropy_anneal, "entropy_anneal", at_least=0.0))
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self._n_s, self._n_a = n_s, n_a
         coding = actor_network.action_coding
@@ -190,6 +195,7 @@ class NGACLambdaLoss(LinearTDLoss):
         # R̄, the average scaled reward (differential TD error), and the true-online V_old
         self.register_buffer("average_reward", torch.tensor(0.0, dtype=torch.float64))
         self.register_buffer("previous_value", torch.tensor(0.0, dtype=torch.float64))
+        self.register_buffer("updates", torch.tensor(0, dtype=torch.long))  # transitions learned
         actor_network.normalize_state = True  # Θ(s, ·): a mean over the rectangles of s
         with torch.no_grad():
             actor_network.theta.zero_()
@@ -236,6 +242,21 @@ class NGACLambdaLoss(LinearTDLoss):
         if self.trace_cutoff == 0.0 or decay >= 1.0:
             return 2**62
         return int(math.floor(math.log(self.trace_cutoff) / math.log(decay) + 1e-9))
+
+    def entropy_target(self) -> float:
+        """The collision entropy held now, as a fraction of ``log C``: ``target_entropy``, or
+        with ``entropy_anneal = τ > 0``, ``target + (1 - target) exp(-t / τ)`` after ``t``
+        transitions (from the uniform policy's 1 down to the target).
+
+        Returns:
+            The fraction (``nan`` when ``target_entropy`` is None: no target).
+        """
+        if self.target_entropy is None:
+            return math.nan
+        if self.entropy_anneal == 0.0:
+            return self.target_entropy
+        fade = math.exp(-float(self.updates) / self.entropy_anneal)
+        return self.target_entropy + (1.0 - self.target_entropy) * fade
 
     def _reward_std(self) -> float:
         """The running standard deviation of the rewards so far (1 before the second)."""
@@ -403,12 +424,13 @@ class NGACLambdaLoss(LinearTDLoss):
             else:
                 v[s_in] += alpha * delta
                 w[s_in] += (alpha * (delta - adv)) * psi
+            self.updates.add_(1)
             beta_old = float(self.inverse_temperature)
             beta = beta_old
             if self.target_entropy is not None:
                 self.collision.add_(kappa * (float(collisions[b]) - float(self.collision)))
                 entropy = -math.log(max(float(self.collision), 1e-12)) / self._log_cells
-                beta = min(max(beta_old * math.exp(kappa * (entropy - self.target_entropy)),
+                beta = min(max(beta_old * math.exp(kappa * (entropy - self.entropy_target())),
                                BETA_RANGE[0]), BETA_RANGE[1])
                 self.inverse_temperature.fill_(beta)
             # θ = β θ_nat / ρ_a: rescale to the new β, then the step θ_nat += α_p w

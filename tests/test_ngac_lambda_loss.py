@@ -36,17 +36,19 @@ def _batch(policy, obs, next_obs, reward, terminated):
     return td
 
 
-VARIANTS = {  # trace_cutoff, true_online, average_reward_step
-    "truncated": (0.01, False, 0.0),
-    "dense": (0.0, False, 0.0),
-    "true-online-differential": (0.01, True, 0.05),
+VARIANTS = {  # trace_cutoff, true_online, average_reward_step, entropy_anneal
+    "truncated": (0.01, False, 0.0, 0.0),
+    "dense": (0.0, False, 0.0, 0.0),
+    "true-online-differential": (0.01, True, 0.05, 0.0),
+    "annealed": (0.01, False, 0.0, 30.0),
 }
 
 
 @pytest.mark.parametrize(("exact", "backend", "variant"), [
     (True, "auto", "truncated"), (False, "auto", "truncated"), (True, "torch", "truncated"),
     (False, "auto", "dense"), (True, "auto", "true-online-differential"),
-    (False, "torch", "true-online-differential"),
+    (False, "torch", "true-online-differential"), (True, "auto", "annealed"),
+    (False, "torch", "annealed"),
 ])
 def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, variant):
     """Truncated (or dense) traces, the true-online critic and the average reward, compatible
@@ -57,11 +59,12 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, var
     policy.use_backend(backend)
     twin.normalize_state = True  # as the loss sets its own policy's
     gamma, alpha, lmbda, kappa, target, alpha_p = 0.9, 0.3, 0.6, 0.05, 0.4, 0.01
-    cutoff, online, eta = VARIANTS[variant]
+    cutoff, online, eta, anneal = VARIANTS[variant]
     loss = NGACLambdaLoss(policy, gamma=gamma, alpha=alpha, lmbda=lmbda, v_init=0.5,
                           target_entropy=target, entropy_rate=kappa,
                           exact_cells=4096 if exact else 0, trace_cutoff=cutoff,
-                          true_online=online, average_reward_step=eta)
+                          true_online=online, average_reward_step=eta,
+                          entropy_anneal=anneal)
     # rows leave the traces (γλ)^k < cutoff steps after they last held the state
     horizon = math.inf if cutoff == 0 else math.floor(math.log(cutoff) / math.log(gamma * lmbda))
     assert loss.trace_horizon == (2**62 if cutoff == 0 else horizon) == (2**62 if cutoff == 0
@@ -135,7 +138,8 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, var
         if bool(terminated):
             z[:], big_z[:], age[:], previous = 0.0, 0.0, -1, 0.0
         collision += kappa * (same - collision)
-        beta *= math.exp(kappa * (-math.log(collision) / math.log(cells) - target))
+        goal = target + (1 - target) * math.exp(-(t + 1) / anneal) if anneal else target
+        beta *= math.exp(kappa * (-math.log(collision) / math.log(cells) - goal))
         theta_nat += alpha_p * w
         theta = beta * theta_nat / rho
         np.testing.assert_allclose(diag[0].numpy(), [delta, adv, value], rtol=1e-4, atol=1e-5)
@@ -195,7 +199,7 @@ def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
     for name in ("critic_weights", "advantage_weights", "critic_trace", "advantage_trace",
                  "trace_age", "reward_stats", "collision", "inverse_temperature",
-                 "average_reward", "previous_value"):
+                 "average_reward", "previous_value", "updates"):
         assert torch.equal(getattr(straight.loss, name), getattr(resumed.loss, name)), name
     assert torch.equal(straight.policy.theta, resumed.policy.theta)
     assert straight.loss.true_online == bool(options)
@@ -226,11 +230,13 @@ def test_the_algo_defaults_fill_only_what_is_left_out():
     ({"trace_cutoff": -0.01}, "trace_cutoff must be a finite number >= 0 and < 1"),
     ({"true_online": 2}, "true_online"),
     ({"average_reward_step": 1.5}, "average_reward_step must be a finite number >= 0 and <= 1"),
+    ({"entropy_anneal": -1.0}, "entropy_anneal must be a finite number >= 0"),
 ])
 def test_bad_settings_are_refused_naming_them(kwargs, message):
     with pytest.raises(ValueError, match=message):
         NGACLambdaLoss(_policy(), **kwargs)
-    if set(kwargs) <= {"lmbda", "trace_cutoff", "true_online", "average_reward_step"}:
+    if set(kwargs) <= {"lmbda", "trace_cutoff", "true_online", "average_reward_step",
+                       "entropy_anneal"}:
         with pytest.raises(ValueError, match=message):  # the same through train()'s config
             TrainConfig(task="Pendulum-v1", algo="ngac-lambda", **kwargs).check()
 

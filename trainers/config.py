@@ -16,14 +16,14 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 (``NGACLambdaLoss`` with a ``GibbsBoltzmannPolicy``: compatible features, traces, reward
 scaling and a target entropy)."""
 _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_init": 20.0,
-          "lmbda": 0.0, "target_entropy": None, "normalize_reward": False}
+          "lmbda": 0.0, "target_entropy": None, "normalize_reward": False, "entropy_anneal": 0.0}
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
     # chosen on Pendulum-v1 and MountainCarContinuous-v0 (docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
-                    "normalize_reward": True},
+                    "normalize_reward": True, "entropy_anneal": 0.0},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -35,7 +35,7 @@ RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features"
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
               "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
               "target_entropy", "normalize_reward", "trace_cutoff", "true_online",
-              "average_reward_step")
+              "average_reward_step", "entropy_anneal")
 
 
 @dataclass
@@ -107,6 +107,9 @@ class TrainConfig:
         average_reward_step: ``"ngac-lambda"``: the step ``η`` of the average reward ``R̄``
             subtracted from every reward (differential TD error; with ``gamma=1`` the
             average-reward formulation), in ``[0, 1]``; 0 keeps ``R̄ = 0``. Defaults to ``0``.
+        entropy_anneal: ``"ngac-lambda"``: the time constant ``τ`` (transitions) over which
+            its target entropy falls from 1 (uniform) to ``target_entropy``, a number >= 0; 0
+            holds the target from the start; ``None``: the algo's (:data:`ALGO_DEFAULTS`).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -143,6 +146,7 @@ class TrainConfig:
     trace_cutoff: float = 0.01  # ngac-lambda: (γλ)^k below which a rectangle leaves the traces
     true_online: bool = False  # ngac-lambda: a true-online TD(λ) critic
     average_reward_step: float = 0.0  # ngac-lambda: η of the average reward R̄; 0: off
+    entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -197,6 +201,7 @@ class TrainConfig:
         self.trace_cutoff = as_real(self.trace_cutoff, "trace_cutoff", at_least=0.0,
                                     below=1.0)
         self.true_online = as_flag(self.true_online, "true_online")
+        self.entropy_anneal = as_real(self.entropy_anneal, "entropy_anneal", at_least=0.0)
         self.average_reward_step = as_real(self.average_reward_step, "average_reward_step",
                                            at_least=0.0, at_most=1.0)
         if self.algo == "ngac-lambda" and self.update != "step":
@@ -273,4 +278,7 @@ HELP = {
     "average_reward_step": "ngac-lambda: the step η of the average reward subtracted from "
                            "every reward, in [0, 1]; with --gamma 1 the average-reward "
                            "formulation; 0: off",
+    "entropy_anneal": "ngac-lambda: the time constant (transitions) over which its target "
+                      "entropy falls from 1 (uniform) to --target-entropy; 0: held from the "
+                      "start",
 }

@@ -213,7 +213,8 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
                                       v_init=c.v_init, target_entropy=c.target_entropy or None,
                                       normalize_reward=c.normalize_reward,
                                       trace_cutoff=c.trace_cutoff, true_online=c.true_online,
-                                      average_reward_step=c.average_reward_step)
+                                      average_reward_step=c.average_reward_step,
+                                      entropy_anneal=c.entropy_anneal)
     return policy, QLearningLoss(policy, gamma=c.gamma, alpha=c.alpha)
 
 
