@@ -404,7 +404,8 @@ class NGACLambdaLoss(LinearTDLoss):
                 big_z.mul_(decay)
                 age[s_in] = 0
                 if self.true_online:  # dutch trace: z += (1 - a γλ zᵀx) x, x = 1_A(s) / n(s)
-                    z[s_in] += (1.0 - step * decay * dutch) / n_in
+                    if n_in:  # a state in no rectangle has x = 0
+                        z[s_in] += (1.0 - step * decay * dutch) / n_in
                     old = float(self.previous_value)
                     v.add_(z, alpha=step * (delta + value - old))
                     if n_in:

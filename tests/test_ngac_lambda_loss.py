@@ -299,3 +299,30 @@ def test_a_state_normalised_policy_is_the_same_on_both_backends():
                                plain.theta_value(state_idx, action_idx))
     twin_cells, *_ = plain.choose(obs)
     assert torch.equal(cells, twin_cells)  # the same draws from the same generator state
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_a_batch_updates_in_turn_alike_on_both_backends(exact):
+    """Sequential batches of 4 (episode ends inside, truncated traces, the true-online critic
+    and the average reward on): the compiled update and the torch one agree."""
+    learners = []
+    for backend in ("auto", "torch"):
+        policy = _policy(seed=7)
+        policy.use_backend(backend)
+        loss = NGACLambdaLoss(policy, exact_cells=4096 if exact else 0, true_online=True,
+                              average_reward_step=0.02, entropy_anneal=20.0)
+        gen = torch.Generator().manual_seed(11)
+        for t in range(25):
+            obs, next_obs = torch.rand(4, 2, generator=gen), torch.rand(4, 2, generator=gen)
+            td = policy(TensorDict({"observation": obs}, [4]))
+            td["next"] = TensorDict({
+                "observation": next_obs, "reward": torch.randn(4, 1, generator=gen),
+                "terminated": torch.tensor([[t % 5 == 4], [False], [t % 7 == 6], [False]])},
+                [4])
+            loss.update(loss.transition(td), alpha_p=0.01, sequential=True)
+        learners.append((policy, loss))
+    (p1, l1), (p2, l2) = learners
+    for name, value in l1.state_dict().items():
+        torch.testing.assert_close(value, l2.state_dict()[name], rtol=1e-4, atol=1e-5,
+                                   msg=name)
+    torch.testing.assert_close(p1.theta, p2.theta, rtol=1e-3, atol=1e-4)
