@@ -6,11 +6,15 @@ recommended ``ngac-lambda`` (its frozen defaults, the same grid) and
 a standard TorchRL PPO (``ClipPPOLoss`` + ``GAE``, a 64-64 MLP ``TanhNormal`` actor and a 64-64
 critic on the concatenated observation, 1000-frame batches, 10 epochs of 64-transition
 minibatches, Adam 3e-4, γ 0.99, λ 0.95, clip 0.2, entropy 1e-3: common defaults, **not tuned**
-for this task). Reported per run: wall seconds per 1000 decision steps (acting + learning on
-one thread) and the average reward per step over the last 5000 steps and over the whole run.
+for this task), and SB3's PPO and SAC with their defaults (RL Zoo has no entry for these
+tasks) on the same PyBullet cores through their gymnasium ids (``rrcc/Crawler-v0``,
+``rrcc/Arm-v0``, observations flattened); SAC runs ``--sac-steps`` (20,000) steps, its cost per
+step being ~10x the others'. Reported per run: wall seconds per 1000 decision steps (acting +
+learning on one thread) and the average reward per step over the last 5000 steps and over the
+whole run.
 
 Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
-[--first-seed 0] [--learners ngac ngac-lambda ppo] [--json results/bench_ppo.json]``
+[--first-seed 0] [--learners ngac ngac-lambda ppo sb3-ppo sb3-sac] [--json results/bench_ppo.json]``
 (rerun with the same ``--json`` to continue where it stopped). One torch thread; no
 assertion on the numbers.
 """
@@ -80,6 +84,49 @@ def ppo_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
     return curve, seconds
 
 
+def sb3_gym(task_name: str):
+    """The task as the gymnasium env SB3 trains on: ``rrcc/Crawler-v0`` or ``rrcc/Arm-v0``
+    (the same PyBullet cores and defaults as the TorchRL envs), observations flattened."""
+    import gymnasium as gym
+
+    import rrcc_torch.envs  # noqa: F401 - registers the ids
+
+    kind, size = task_name.split("-")
+    env = (gym.make("rrcc/Crawler-v0", legs=int(size)) if kind == "crawler"
+           else gym.make("rrcc/Arm-v0", links=int(size)))
+    return gym.wrappers.FlattenObservation(env)
+
+
+def sb3_run(algo: str, budget: int | None = None):
+    """A run of SB3's PPO or SAC with its defaults (RL Zoo has no entry for these tasks):
+    window averages of the training rewards and wall seconds of ``learn``. ``budget`` caps
+    the decision steps (SAC's cost per step is ~10x PPO's)."""
+    def run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
+        import gymnasium as gym
+        from stable_baselines3 import PPO, SAC
+
+        rewards: list[float] = []
+
+        class Record(gym.Wrapper):
+            def step(self, action):
+                out = self.env.step(action)
+                rewards.append(float(out[1]))
+                return out
+
+        env = Record(sb3_gym(task_name))
+        torch.manual_seed(seed)
+        model = {"sb3-ppo": PPO, "sb3-sac": SAC}[algo]("MlpPolicy", env, seed=seed, device="cpu")
+        total = min(steps, budget) if budget else steps
+        start = time.perf_counter()
+        model.learn(total_timesteps=total)
+        seconds = time.perf_counter() - start
+        env.close()
+        kept = rewards[:total]  # PPO ends at the first whole rollout at or past ``total``
+        curve = [statistics.fmean(kept[i:i + BATCH]) for i in range(0, len(kept), BATCH)]
+        return curve, seconds * total / len(rewards)
+    return run
+
+
 def ours(algo: str):
     """A run of one of this library's learners: window averages and wall seconds."""
     def run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
@@ -96,7 +143,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, first-seed+1, ...")
     ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"],
-                    choices=["ngac", "ngac-lambda", "ppo"])
+                    choices=["ngac", "ngac-lambda", "ppo", "sb3-ppo", "sb3-sac"])
+    ap.add_argument("--sac-steps", type=int, default=20_000,
+                    help="decision steps of an SB3 SAC run (at most --steps)")
     ap.add_argument("--json", default=None,
                     help="also write the numbers to this file, after each run; runs it holds "
                          "already (same task and steps) are kept and not run again")
@@ -112,12 +161,15 @@ def main() -> None:
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         for key, name, run in (("ngac", "NGAC (rrcc-torch)", ours("ngac")),
                                ("ngac-lambda", "ngac-lambda (rrcc-torch)", ours("ngac-lambda")),
-                               ("ppo", "PPO (TorchRL)", ppo_run)):
+                               ("ppo", "PPO (TorchRL)", ppo_run),
+                               ("sb3-ppo", "PPO (SB3)", sb3_run("sb3-ppo")),
+                               ("sb3-sac", "SAC (SB3)", sb3_run("sb3-sac", args.sac_steps))):
             if key not in args.learners or any(
                     r["learner"] == name and r["seed"] == seed for r in rows):
                 continue
             curve, seconds = run(args.task, args.steps, seed)
-            rows.append({"learner": name, "seed": seed, "machine": machine(), "seconds": seconds,
+            rows.append({"learner": name, "seed": seed, "machine": machine(),
+                         "steps": BATCH * len(curve), "seconds": seconds,
                          "tail": statistics.fmean(curve[-TAIL:]), "mean": statistics.fmean(curve),
                          "curve": curve})
             print(f"done {name} seed {seed}", flush=True)
@@ -129,7 +181,8 @@ def main() -> None:
     print("| learner | seed | s per 1000 steps | reward/step, last 5000 steps | whole run |")
     print("| --- | ---: | ---: | ---: | ---: |")
     for r in rows:
-        print(f"| {r['learner']} | {r['seed']} | {1000 * r['seconds'] / args.steps:.2f} | "
+        print(f"| {r['learner']} | {r['seed']} | "
+              f"{1000 * r['seconds'] / r.get('steps', args.steps):.2f} | "
               f"{r['tail']:.3f} | {r['mean']:.3f} |")
 
 
