@@ -29,7 +29,8 @@ Learners (no tuning here; the same settings on every env):
 Each finished run is saved as ``<out>/runs/<env>/<learner>_seed<k>.json`` and skipped by a
 rerun, so the benchmark can be stopped and continued; ``<out>/<env>.csv`` (mean and std over
 seeds per evaluation) and ``<out>/<env>.png`` (greedy return against decision steps and against
-CPU seconds) are rewritten from the finished runs each time.
+CPU seconds) are rewritten from the finished runs each time, and the page's table (return at
+25k/50k/100k steps, steps to the env's threshold, CPU seconds per 1000 transitions) printed.
 
 Usage: ``python benchmarks/bench_learners.py --env Pendulum-v1 --seeds 3 --steps 100000
 [--learners ngac sb3-sac ...] [--out results/learners]``. Needs the ``bench`` extra (SB3).
@@ -50,6 +51,7 @@ import torch
 LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-online", "ngac-lambda-differential",
             "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
 EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
+THRESHOLDS = {"Pendulum-v1": -400.0, "MountainCarContinuous-v0": 50.0, "Swimmer-v5": 40.0}
 ZOO = {  # RL Zoo's hyperparameters (hyperparams/ppo.yml, sac.yml) for the envs it tunes
     ("sb3-ppo", "Pendulum-v1"): {"n_envs": 4, "n_steps": 1024, "gae_lambda": 0.95,
                                  "gamma": 0.9, "n_epochs": 10, "ent_coef": 0.0,
@@ -189,6 +191,39 @@ def run_sb3(env_id: str, learner: str, seed: int, steps: int, every: int,
     return out
 
 
+def table(out: Path, env_id: str) -> str:
+    """The page's table for ``env_id`` from the finished runs: greedy return (mean ± std over
+    seeds) at 25k, 50k and 100k steps (a floor: its one evaluation; a shorter run: at its end),
+    the steps at which each seed's greedy return first reached the env's threshold
+    (:data:`THRESHOLDS`), and the training CPU seconds per 1000 transitions."""
+    threshold = THRESHOLDS.get(env_id)
+    lines = [f"| learner | seeds | 25k steps | 50k | 100k | steps to {threshold} (per seed) | "
+             "CPU s per 1000 transitions |", "|---|---|---|---|---|---|---|"]
+    for learner in LEARNERS:
+        runs = [json.loads(p.read_text()) for p in
+                sorted((out / "runs" / env_id).glob(f"{learner}_seed*.json"))]
+        if not runs:
+            continue
+        cells = []
+        for point in (25_000, 50_000, 100_000):
+            values = []
+            for r in runs:  # the last evaluation at or before the point
+                at = [v for s, v in zip(r["steps"], r["returns"], strict=True) if s <= point]
+                values.append(at[-1] if at else r["returns"][-1])
+            spread = statistics.pstdev(values) if len(values) > 1 else 0.0
+            cells.append(f"{statistics.fmean(values):.1f} ± {spread:.1f}")
+        reached = []
+        for r in runs:
+            hit = [s for s, v in zip(r["steps"], r["returns"], strict=True)
+                   if threshold is not None and v >= threshold and s > 0]
+            reached.append(f"{hit[0]:,}" if hit else "never")
+        cpu = [r["cpu"][-1] / r["steps"][-1] * 1000 for r in runs if r["steps"][-1]]
+        cost = f"{statistics.fmean(cpu):.2f}" if cpu else "—"
+        lines.append(f"| {learner} | {len(runs)} | {' | '.join(cells)} | {', '.join(reached)} "
+                     f"| {cost} |")
+    return "\n".join(lines)
+
+
 def aggregate(out: Path, env_id: str) -> None:
     """``<env>.csv`` and ``<env>.png`` from the finished runs."""
     import matplotlib
@@ -281,7 +316,7 @@ def main() -> None:
                   f"({result['wall_s']:.0f} s)", flush=True)
             aggregate(args.out, args.env)
     aggregate(args.out, args.env)  # also when every run was already done
-    print(f"wrote {args.out / (args.env + '.csv')} and .png")
+    print(f"wrote {args.out / (args.env + '.csv')} and .png\n\n{table(args.out, args.env)}")
 
 
 if __name__ == "__main__":
