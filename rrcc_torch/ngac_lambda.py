@@ -105,7 +105,7 @@ class NGACLambdaLoss(LinearTDLoss):
             keeps ``R̄ = 0`` (the discounted setting). Defaults to ``0.0``.
         entropy_anneal: ``τ``, the time constant in transitions over which the target falls
             from 1 (the uniform policy) to ``target_entropy`` (:meth:`entropy_target`), a
-            number >= 0; 0 holds the target from the start. Defaults to ``0.0``.
+            number >= 0; 0 holds the target from the start. Defaults to ``25000``.
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`
@@ -148,7 +148,7 @@ class NGACLambdaLoss(LinearTDLoss):
         trace_cutoff: float = 0.01,
         true_online: bool = False,
         average_reward_step: float = 0.0,
-        entropy_anneal: float = 0.0,
+        entropy_anneal: float = 25_000.0,
     ):
         if isinstance(actor_network, GibbsBoltzmannPolicy) and \
                 type(actor_network) is not GibbsBoltzmannPolicy:

@@ -171,7 +171,7 @@ def test_the_temperature_controller_reaches_its_target_entropy_on_a_toy_task():
     policy = _policy(seed=3)
     target = 0.3
     loss = NGACLambdaLoss(policy, gamma=0.0, lmbda=0.0, target_entropy=target,
-                          entropy_rate=0.02)
+                          entropy_rate=0.02, entropy_anneal=500.0)  # 1 → ~0.3017 by 3000
     gen = torch.Generator().manual_seed(0)
     for _ in range(3000):
         obs = torch.rand(1, 2, generator=gen)

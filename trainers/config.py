@@ -20,10 +20,11 @@ _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_ini
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
-    # chosen on Pendulum-v1 and MountainCarContinuous-v0 (docs/learners.md), frozen
+    # target_entropy, lmbda and entropy_anneal chosen on Pendulum-v1 and arm-8
+    # (benchmarks/search_ngac_lambda.py, docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
-                    "normalize_reward": True, "entropy_anneal": 0.0},
+                    "normalize_reward": True, "entropy_anneal": 25_000.0},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -280,5 +281,5 @@ HELP = {
                            "formulation; 0: off",
     "entropy_anneal": "ngac-lambda: the time constant (transitions) over which its target "
                       "entropy falls from 1 (uniform) to --target-entropy; 0: held from the "
-                      "start",
+                      "start; default 25000",
 }
