@@ -136,6 +136,21 @@ def ours(algo: str):
     return run
 
 
+def save(path: Path, task: str, steps: int, row: dict) -> None:
+    """Add one finished run to the result file ``path``, under a lock, re-reading it first (so
+    runs another process added meanwhile are kept), written whole then renamed into place."""
+    import fcntl
+
+    with open(path.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        held = (json.loads(path.read_text()) if path.exists()
+                else {"task": task, "steps": steps, "machine": machine(), "runs": []})
+        held["runs"].append(row)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(held, indent=1))
+        tmp.replace(path)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="crawler-2")
@@ -174,9 +189,7 @@ def main() -> None:
                          "curve": curve})
             print(f"done {name} seed {seed}", flush=True)
             if args.json:
-                Path(args.json).write_text(json.dumps(
-                    {"task": args.task, "steps": args.steps, "machine": machine(),
-                     "runs": rows}, indent=1))
+                save(Path(args.json), args.task, args.steps, rows[-1])
     print(f"\n{machine()}\n{args.task}, {args.steps:,} decision steps per run\n")
     print("| learner | seed | s per 1000 steps | reward/step, last 5000 steps | whole run |")
     print("| --- | ---: | ---: | ---: | ---: |")
