@@ -15,7 +15,8 @@ what is learned from them:
 * TD(λ) traces for the critic (replacing; or a true-online TD(λ) critic, van Seijen &
   Sutton 2014) and for ``w`` (accumulating, ``ψ`` being signed), kept only on the rectangles
   that held the state within the last few steps (a row leaves them once ``(γλ)^k`` falls
-  below ``trace_cutoff``), so a step costs O(those rows × ``T_a``), not O(``T_s T_a``);
+  below ``trace_cutoff``), so the traces cost O(those rows × ``T_a``) a step, not
+  O(``T_s T_a``) (``θ``'s step and its rescale to a new ``β`` stay one dense pass);
 * optionally an average reward ``R̄`` subtracted from every reward (the differential TD error
   of the average-reward setting with ``γ = 1``);
 * rewards divided by their running standard deviation;
@@ -76,7 +77,9 @@ class NGACLambdaLoss(LinearTDLoss):
 
     The traces (and ``V_old``) restart at zero after a transition that ends its episode.
     Updates run one transition at a time, in one compiled call per batch where the backend
-    compiles, else in torch ops (the same update).
+    compiles, else in torch ops (the same update); in a batch of several, ``E_π g``, ``Σ π²``
+    and ``a'`` of every row come from ``θ`` and ``β`` as they were before the batch, and the
+    rows share one set of traces (so ``true_online`` needs batches of one env).
 
     Args:
         actor_network: the policy, a :class:`~rrcc_torch.GibbsBoltzmannPolicy` (its own
@@ -99,8 +102,8 @@ class NGACLambdaLoss(LinearTDLoss):
         trace_cutoff: the trace weight ``(γλ)^k`` below which a rectangle met ``k`` steps
             ago leaves the traces, in ``[0, 1)``; 0 keeps every trace (dense). Defaults to
             ``0.01`` (12 steps at ``γλ = 0.98 · 0.7``).
-        true_online: a true-online TD(λ) critic (dutch traces) instead of replacing traces.
-            Defaults to ``False``.
+        true_online: a true-online TD(λ) critic (dutch traces) instead of replacing traces
+            (with ``γλ = 0`` both are TD(0) with the step ``α``). Defaults to ``False``.
         average_reward_step: ``η``, the step of the average reward ``R̄``, in ``[0, 1]``; 0
             keeps ``R̄ = 0`` (the discounted setting). Defaults to ``0.0``.
         entropy_anneal: ``τ``, the time constant in transitions over which the target falls
@@ -185,8 +188,7 @@ class NGACLambdaLoss(LinearTDLoss):
         self.register_buffer("advantage_trace", torch.zeros(n_s, n_a))
         # steps since each row's rectangle last held the state, -1 off the traces
         self.register_buffer("trace_age", torch.full((n_s,), -1, dtype=torch.long))
-        # the true-online critic's a = α T_s ρ_s: V moves by about α δ, as with TD(λ)
-        self._online_step = self.alpha * n_s * actor_network.state_coding.activation
+
         # running reward statistics (count, mean, sum of squared deviations), collision
         # average and inverse temperature: float64 scalars, saved with the weights
         self.register_buffer("reward_stats", torch.tensor([0.0, 0.0, 0.0], dtype=torch.float64))
@@ -230,6 +232,12 @@ class NGACLambdaLoss(LinearTDLoss):
         total, count = self._inside_sum(self.critic_weights,
                                         state_idx.reshape(-1, state_idx.shape[-1]))
         return (total / count).reshape(state_idx.shape[:-1])
+
+    @property
+    def _online_step(self) -> float:
+        """The true-online critic's step ``a = α T_s ρ_s``: V moves by about ``α δ``, as with
+        the replacing trace."""
+        return self.alpha * self._n_s * self.actor_network.state_coding.activation
 
     @property
     def trace_horizon(self) -> int:
@@ -316,7 +324,8 @@ class NGACLambdaLoss(LinearTDLoss):
         std = self._reward_std() if self.normalize_reward else 1.0
         value = self.state_value(tr.state_idx)
         next_value = self.state_value(tr.next_state_idx).detach()
-        target = tr.reward / max(std, 1e-8) + self.gamma * tr.bootstrap * next_value
+        target = (tr.reward / max(std, 1e-8) - float(self.average_reward)
+                  + self.gamma * tr.bootstrap * next_value)
         td_error = (target - value).detach()
         with torch.no_grad():
             expected, _, _ = self._expected_g(tr.state_idx)

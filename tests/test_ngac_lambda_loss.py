@@ -326,3 +326,26 @@ def test_a_batch_updates_in_turn_alike_on_both_backends(exact):
         torch.testing.assert_close(value, l2.state_dict()[name], rtol=1e-4, atol=1e-5,
                                    msg=name)
     torch.testing.assert_close(p1.theta, p2.theta, rtol=1e-3, atol=1e-4)
+
+
+def test_true_online_with_several_envs_is_refused_naming_it():
+    with pytest.raises(ValueError, match="true_online needs num_envs=1"):
+        TrainConfig(task="Pendulum-v1", algo="ngac-lambda", true_online=True, num_envs=2,
+                    steps=100, window=50).check()
+
+
+def test_the_losses_td_error_subtracts_the_average_reward():
+    """``forward``'s δ is the update's: with ``R̄ ≠ 0`` both subtract it."""
+    policy = _policy()
+    loss = NGACLambdaLoss(policy, average_reward_step=0.5, normalize_reward=False)
+    gen = torch.Generator().manual_seed(2)
+    for _ in range(3):
+        td = _batch(policy, torch.rand(1, 2, generator=gen), torch.rand(1, 2, generator=gen),
+                    torch.ones(1), torch.tensor([False]))
+        loss.update(loss.transition(td))
+    assert float(loss.average_reward) != 0.0
+    td = _batch(policy, torch.rand(1, 2, generator=gen), torch.rand(1, 2, generator=gen),
+                torch.ones(1), torch.tensor([False]))
+    seen = float(loss(td)["td_error"])
+    delta = float(loss.update(loss.transition(td))[0, 0])
+    assert seen == pytest.approx(delta, abs=1e-5)

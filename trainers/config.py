@@ -205,6 +205,9 @@ class TrainConfig:
         self.entropy_anneal = as_real(self.entropy_anneal, "entropy_anneal", at_least=0.0)
         self.average_reward_step = as_real(self.average_reward_step, "average_reward_step",
                                            at_least=0.0, at_most=1.0)
+        if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
+            raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
+                             "critic trace and its V_old")
         if self.algo == "ngac-lambda" and self.update != "step":
             raise ValueError("algo 'ngac-lambda' learns by its in-place update only: "
                              "update must be 'step'")
