@@ -9,7 +9,8 @@ minibatches, Adam 3e-4, γ 0.99, λ 0.95, clip 0.2, entropy 1e-3: common default
 for this task), and SB3's PPO and SAC with their defaults (RL Zoo has no entry for these
 tasks) on the same PyBullet cores through their gymnasium ids (``rrcc/Crawler-v0``,
 ``rrcc/Arm-v0``, observations flattened); SAC runs ``--sac-steps`` (20,000) steps, its cost per
-step being ~10x the others'. Reported per run: wall seconds per 1000 decision steps (acting +
+step being ~10x the others'; ``random`` steps the env alone under uniformly random actions (its
+seconds are the env's own cost). Reported per run: wall seconds per 1000 decision steps (acting +
 learning on one thread) and the average reward per step over the last 5000 steps and over the
 whole run.
 
@@ -81,6 +82,24 @@ def ppo_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
         curve.append(float(batch["next", "reward"].mean()))
     seconds = time.perf_counter() - start
     collector.shutdown()
+    return curve, seconds
+
+
+def random_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
+    """The env alone: uniformly random actions stepped as the trainer steps it
+    (``action_spec.rand()`` + ``step_and_maybe_reset``); window averages and wall seconds."""
+    torch.manual_seed(seed)
+    env = get_task(task_name).env(seed)
+    td = env.reset()
+    rewards = []
+    start = time.perf_counter()
+    for _ in range(steps):
+        td.set("action", env.action_spec.rand())
+        full, td = env.step_and_maybe_reset(td)
+        rewards.append(float(full["next", "reward"]))
+    seconds = time.perf_counter() - start
+    env.close()
+    curve = [statistics.fmean(rewards[i:i + BATCH]) for i in range(0, steps, BATCH)]
     return curve, seconds
 
 
@@ -158,7 +177,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, first-seed+1, ...")
     ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"],
-                    choices=["ngac", "ngac-lambda", "ppo", "sb3-ppo", "sb3-sac"])
+                    choices=["random", "ngac", "ngac-lambda", "ppo", "sb3-ppo", "sb3-sac"])
     ap.add_argument("--sac-steps", type=int, default=20_000,
                     help="decision steps of an SB3 SAC run (at most --steps)")
     ap.add_argument("--json", default=None,
@@ -174,7 +193,8 @@ def main() -> None:
                              f"steps, not {args.task} at {args.steps}: choose another --json")
         rows = held["runs"]
     for seed in range(args.first_seed, args.first_seed + args.seeds):
-        for key, name, run in (("ngac", "NGAC (rrcc-torch)", ours("ngac")),
+        for key, name, run in (("random", "uniform random (the env alone)", random_run),
+                               ("ngac", "NGAC (rrcc-torch)", ours("ngac")),
                                ("ngac-lambda", "ngac-lambda (rrcc-torch)", ours("ngac-lambda")),
                                ("ppo", "PPO (TorchRL)", ppo_run),
                                ("sb3-ppo", "PPO (SB3)", sb3_run("sb3-ppo")),
