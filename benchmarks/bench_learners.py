@@ -10,8 +10,8 @@ thread) are recorded at each evaluation. The floors are evaluated the same way, 
 Learners (no tuning here; the same settings on every env):
 
 * ``ngac-lambda``: ``algo="ngac-lambda"`` with its frozen defaults (``ALGO_DEFAULTS``, chosen
-  by ``benchmarks/search_ngac_lambda.py`` on training seeds 100+ of Pendulum-v1 and
-  MountainCarContinuous-v0, by training reward; never on these evaluation episodes' seeds).
+  by ``benchmarks/search_ngac_lambda.py`` on training seed 100 of Pendulum-v1 and arm-8, by
+  training reward; never on these evaluation episodes' seeds).
 * ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
   α_p 0.001, γ 0.9; 20 cells per action axis).
 * ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
