@@ -489,6 +489,8 @@ class NumbaBackend(TorchBackend):
         return diag, int(done)
 
     def ngac_lambda_steps(self, loss, tr, ended, expected, collisions, alpha_p):
+        from rrcc_torch.ngac_lambda import BETA_RANGE
+
         policy = loss.actor_network
         tensors = (policy.theta, loss.critic_weights, loss.advantage_weights,
                    loss.critic_trace, loss.advantage_trace)  # the buffers move with them
@@ -500,7 +502,7 @@ class NumbaBackend(TorchBackend):
         settings = np.array([
             loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
             loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
-            loss.average_reward_step, loss.entropy_anneal])
+            loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE])
         diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
         v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
         done = _kernels.ngac_lambda_steps(
