@@ -61,14 +61,16 @@ def views(module, *names: str) -> tuple[np.ndarray, ...]:
 
 @_jit
 def grid_indices(x, low, scale, cells, lower, upper, out):  # pragma: no cover - compiled
-    """Active feature indices (Eq. 6/7) of ``x [B, d]`` into ``out [B, T]``; False on NaN/inf."""
+    """Active feature indices (Eq. 6/7) of ``x [B, d]`` into ``out [B, T]``; False on NaN/inf.
+    Each value is rounded to float32 first (a finite float64 beyond float32's range becomes
+    ±inf: the boundary cell), as the coding's torch path rounds it."""
     batch, dim = x.shape
     cell = np.empty((batch, dim), dtype=np.int64)
     for b in range(batch):
         for i in range(dim):
-            value = x[b, i]
-            if not np.isfinite(value):
+            if not np.isfinite(x[b, i]):
                 return False
+            value = np.float32(x[b, i])
             f = (value - low[i]) * scale[i]  # clamped before the int: no overflow
             if f < 0:
                 cell[b, i] = 0
@@ -578,6 +580,76 @@ def ngac_steps(state_idx, action_idx, next_idx, reward, bootstrap, critic, w, th
         ngac_step(state_idx[b:b + 1], action_idx[b:b + 1], next_idx[b:b + 1], reward[b:b + 1],
                   bootstrap[b:b + 1], critic, w, theta, gamma, critic_rate, advantage_rate,
                   alpha_p, diag[b:b + 1])
+
+
+@_jit
+def online_step(next_obs, act_obs, s_low, s_scale, s_cells, s_lower, s_upper, state_idx,
+                action_idx, reward, terminated, critic, w, theta, starts, gamma, critic_rate,
+                pair_rate, alpha_p, max_sweeps, next_idx, diag, act_state, norm, per_state,
+                u_width, temperature, min_width, u_start, a_cells, a_lower, a_upper,
+                inside_bits, sensitive_bits, noise, sweeps, a_low, a_high, out_cells,
+                out_action, out_action_idx):  # pragma: no cover - compiled
+    """One online step of ``B`` envs in one call.
+
+    1. The next observations ``next_obs [B, d_s]`` coded (``grid_indices`` into ``next_idx``).
+    2. The update on the ``B`` transitions in batch order (rewards rounded to float32,
+       bootstrap ``1 - terminated``): Q-learning (:func:`q_steps`, ascent ``starts [B, S, D]``)
+       where ``starts`` has rows, else NGAC (:func:`ngac_steps` on ``critic`` and ``w``, steps
+       ``critic_rate``, ``pair_rate``, ``alpha_p``).
+    3. Unless ``u_start`` has no rows, the next actions (:func:`act_coded`, from the given
+       draws) on the coded next states, or, where an episode restarted (``act_obs`` has
+       rows), on ``act_obs`` coded into ``act_state``.
+
+    Returns 0; 1 on a NaN or infinite next observation (nothing done); 2 on one in
+    ``act_obs`` (the update applied, no action); 3 when a TD error is not finite (the update
+    applied as far as the learner's own call applies it, no action); 4 when a start lies off
+    the grid (nothing done)."""
+    if not grid_indices(next_obs, s_low, s_scale, s_cells, s_lower, s_upper, next_idx):
+        return 1
+    batch = state_idx.shape[0]
+    if starts.shape[0] > 0:
+        rewards, bootstrap = _rewards(reward, terminated, theta.dtype.type)
+        done = q_steps(state_idx, action_idx, next_idx, rewards, bootstrap, starts, theta,
+                       a_lower.shape[0], norm, gamma, pair_rate, a_lower, a_upper, inside_bits,
+                       sensitive_bits, a_cells, max_sweeps, diag)
+        if done < 0:
+            return 4
+        if done < batch:
+            return 3
+    else:
+        rewards, bootstrap = _rewards(reward, terminated, np.float32)
+        ngac_steps(state_idx, action_idx, next_idx, rewards, bootstrap, critic, w, theta,
+                   gamma, critic_rate, pair_rate, alpha_p, diag)
+        total = 0.0
+        for b in range(batch):
+            total += diag[b, 0]
+        if not np.isfinite(total):
+            return 3
+    if u_start.shape[0] == 0:
+        return 0
+    if act_obs.shape[0] > 0:
+        if not grid_indices(act_obs, s_low, s_scale, s_cells, s_lower, s_upper, act_state):
+            return 2
+    else:
+        act_state[:] = next_idx
+    act_coded(act_state, theta, norm, per_state, u_width, temperature, min_width, u_start,
+              a_cells, a_lower, a_upper, inside_bits, sensitive_bits, noise, sweeps, a_low,
+              a_high, out_cells, out_action, out_action_idx)  # the coding's indices: in theta
+    return 0
+
+
+@_jit
+def _rewards(reward, terminated, real):  # pragma: no cover - compiled
+    """The losses' reward and bootstrap of ``B`` transitions: each reward rounded to float32
+    and ``1 - terminated`` in float32 (as ``LinearTDLoss.transition`` reads them), both then
+    in ``real``."""
+    batch = terminated.shape[0]
+    rewards = np.empty(batch, dtype=real)
+    bootstrap = np.empty(batch, dtype=real)
+    for b in range(batch):
+        rewards[b] = real(np.float32(reward[b]))
+        bootstrap[b] = real(0.0) if terminated[b] else real(1.0)
+    return rewards, bootstrap
 
 
 @_jit

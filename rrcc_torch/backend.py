@@ -227,6 +227,13 @@ class TorchBackend:
         error is not finite (``B`` when none), or None: the loss then steps in torch ops."""
         return None
 
+    def online_step(self, policy: GibbsBoltzmannPolicy, loss: Any) -> OnlineStep | None:
+        """One compiled call per online step for ``loss`` (the paper's NGAC, λ = 0, or
+        Q-learning) on ``policy``: code the next states, update on the transitions, choose
+        the next actions (:class:`OnlineStep`); or None, and the loop steps through
+        ``policy.choose`` and ``loss.update``."""
+        return None
+
     def ngac_step(self, loss: Any, tr: Transition, critic_step: float, advantage_step: float,
                   alpha_p: float, sequential: bool = False) -> torch.Tensor | None:
         """Fig. 3 steps 2-5 in one call (each active critic weight moves by ``critic_step · δ``,
@@ -447,6 +454,15 @@ class NumbaBackend(TorchBackend):
         )
         return diag
 
+    def online_step(self, policy, loss):
+        kind = getattr(loss, "online_kind", None)
+        with torch.no_grad():  # the step runs without autograd, as a collector's rollout
+            fused = policy._fused(False)
+        if kind is None or not (fused and all(
+                t.is_contiguous() and self._serves(t) for t in OnlineStep.weights(loss))):
+            return None
+        return OnlineStep(policy, loss, kind)
+
     def q_steps(self, loss, tr, starts, pair_rate):
         policy = loss.actor_network
         if not (self._compiles(policy) and policy.theta.is_contiguous()):
@@ -575,6 +591,148 @@ class NumbaBackend(TorchBackend):
             action_cells=torch.from_numpy(c), next_state_idx=coded[-batch:],
             reward=torch.from_numpy(r), bootstrap=torch.from_numpy(bootstrap),
         )
+
+
+class OnlineStep:
+    """One online step of ``B`` envs in one compiled call (``_kernels.online_step``): the
+    next observations coded, the update on the ``B`` transitions in batch order
+    (``NGACLoss.update`` / ``QLearningLoss.update`` with ``sequential=True``), then the next
+    actions from the coded next states, or from the reset observations where an episode
+    restarted. The draws are those of the step-by-step path, in its order: the update's
+    (Q-learning's ascent starts), then the actions' (``policy.choose``), so a run is the same
+    run to the bit. Built by :meth:`NumbaBackend.online_step`; the kernel's tables are read
+    once, and again when a weight tensor is replaced.
+
+    Args:
+        policy: the actor (its compiled action path serves: ``policy._fused(False)``).
+        loss: an ``NGACLoss`` with ``lmbda = 0`` (``kind = "ngac"``) or a ``QLearningLoss``
+            (``"qlearning"``) on ``policy``.
+        kind: which update.
+    """
+
+    def __init__(self, policy: GibbsBoltzmannPolicy, loss: Any, kind: str):
+        self.policy, self.loss, self.kind = policy, loss, kind
+        self._bound: tuple = ()
+
+    @staticmethod
+    def weights(loss: Any) -> tuple[torch.Tensor, ...]:
+        """The tensors the update writes: ``theta`` (and NGAC's critic and ``w``)."""
+        theta = loss.actor_network._parameters["theta"]
+        if getattr(loss, "online_kind", None) == "ngac":
+            own = loss._parameters
+            return theta, own["critic_weights"], own["advantage_weights"]
+        return (theta,)
+
+    def _tables(self) -> dict[str, Any]:
+        """The kernels' fixed arguments, read again when a weight tensor was replaced."""
+        weights = self.weights(self.loss)
+        if self._bound and all(a is b and a.data_ptr() == p for a, b, p in
+                               zip(weights, self._bound[0], self._bound[1], strict=True)):
+            return self._bound[2]
+        policy = self.policy
+        policy.check_theta()
+        lower, upper, inside, sensitive, n_cells = NumbaBackend._tables(policy.gibbs)
+        tables = {
+            "coding": _kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
+                                     "upper"),
+            "numpy": tuple(t.detach().numpy() for t in weights),
+            "norm": float(policy.n_state_features * policy.n_action_features),
+            "grid": (n_cells, lower, upper, inside, sensitive),
+            "box": _kernels.views(policy.action_coding, "low", "high"),
+            "action": torch.promote_types(policy.action_coding.low.dtype, torch.float32),
+        }
+        self._bound = (weights, [t.data_ptr() for t in weights], tables)
+        return tables
+
+    def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
+                 next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+                 act_obs: np.ndarray | None, act_next: bool, alpha_p: float) -> tuple:
+        """One step: ``B`` transitions from the coded states ``state_idx [B, T_s]``, their
+        actions (``action_idx [B, T_a]``, ``cells [B, D]``), the next observations
+        ``next_obs [B, d_s]`` (float32 or float64), rewards ``[B]`` (floating) and terminated
+        flags ``[B]`` (bool); the next actions act on the next states, or on ``act_obs [B,
+        d_s]`` (the reset observations, where an episode restarted), unless ``act_next`` is
+        False.
+
+        Returns:
+            ``(next_idx, diag, chosen)``: the coded next states ``[B, T_s]``, the update's
+                per-transition terms (as ``loss.update`` returns them) and the next actions'
+                ``(cells, action, state_idx, action_idx)`` (None without ``act_next``).
+
+        Raises:
+            ValueError: a next or reset observation holds NaN or inf (named by the coding),
+                or the update diverged (as ``loss.update`` says it).
+        """
+        policy, loss = self.policy, self.loss
+        tables = self._tables()
+        batch, n_s = state_idx.shape
+        n_a = action_idx.shape[1]
+        alpha_p = float(alpha_p)
+        if self.kind == "qlearning":  # the update's draws come first, as in loss.update
+            starts = loss.row_starts(cells).numpy()
+        draws = policy._draws(batch) if act_next else _NO_DRAWS
+        next_idx = torch.empty(batch, n_s, dtype=torch.long)
+        if act_next:
+            dim = cells.shape[1]
+            act_state = next_idx if act_obs is None else torch.empty(batch, n_s,
+                                                                     dtype=torch.long)
+            out_cells = torch.empty(batch, dim, dtype=torch.long)
+            action = torch.empty(batch, dim, dtype=tables["action"])
+            out_idx = torch.empty(batch, n_a, dtype=torch.long)
+        else:
+            act_state, out_cells, action, out_idx = next_idx, _NO_CELLS, _NO_ACTION, _NO_CELLS
+        if act_obs is None:
+            act_obs = next_obs[:0]
+        n_cells, lower, upper, inside, sensitive = tables["grid"]
+        act = (act_state.numpy(), tables["norm"], policy.normalize_state,
+               draws["u_width"].numpy(), draws["temperature"], draws["min_width"],
+               draws["u_start"].numpy(), n_cells, lower, upper, inside, sensitive,
+               draws["noise"].numpy(), policy.sweeps, *tables["box"], out_cells.numpy(),
+               action.numpy(), out_idx.numpy())
+        if self.kind == "ngac":
+            diag = torch.empty(batch, 3, dtype=torch.float64)
+            theta, critic, w = tables["numpy"]
+            critic_rate, pair_rate = loss.step_rates(n_s, n_a)
+            starts, max_sweeps = _NO_STARTS, 0
+        else:
+            diag = torch.empty(batch, 2, dtype=policy.theta.dtype)
+            (theta,) = tables["numpy"]
+            critic, w = theta[:0, 0], theta[:0]
+            critic_rate, pair_rate, max_sweeps = 0.0, loss.pair_rate(n_s, n_a), loss.max_sweeps
+        code = _kernels.online_step(
+            next_obs, act_obs, *tables["coding"], state_idx, action_idx, reward, terminated,
+            critic, w, theta, starts, loss.gamma, critic_rate, pair_rate, alpha_p, max_sweeps,
+            next_idx.numpy(), diag.numpy(), *act)
+        if code:
+            self._refuse(code, next_obs, act_obs, diag)
+        chosen = None
+        if act_next:
+            if policy.action_dtype is not None and action.dtype != policy.action_dtype:
+                action = action.to(policy.action_dtype)
+            policy._last_cells = out_cells
+            chosen = (out_cells, action, act_state, out_idx)
+        return next_idx, diag, chosen
+
+    def _refuse(self, code: int, next_obs: np.ndarray, act_obs: np.ndarray,
+                diag: torch.Tensor) -> None:
+        """Raise what the step-by-step path raises for a kernel's error ``code``."""
+        if code in (1, 2):  # the coding's own reading names the problem
+            self.policy.state_coding(torch.from_numpy(next_obs if code == 1 else act_obs))
+        if code == 3:
+            from rrcc_torch._td_loss import check_finite_update  # it imports this module
+
+            bad = diag[:, 0][~torch.isfinite(diag[:, 0])]
+            check_finite_update(float(bad[0]) if len(bad) else math.inf)
+        if code == 4:  # not reached: the starts are the cells taken and uniform cells
+            self.policy.gibbs.refuse_off_grid("starts")
+        raise ValueError(f"the online step failed (code {code})")
+
+
+_NO_DRAWS = {"u_width": torch.empty(0, 1), "temperature": 1.0, "min_width": 0.0,
+             "u_start": torch.empty(0, 1), "noise": torch.empty(0, 1, 1, 1)}
+_NO_CELLS = torch.empty(0, 1, dtype=torch.long)
+_NO_STARTS = np.empty((0, 1, 1), dtype=np.int64)
+_NO_ACTION = torch.empty(0, 1)
 
 
 def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarray | None:

@@ -169,7 +169,7 @@ class NGACLoss(LinearTDLoss):
                         inplace: bool = False) -> torch.Tensor:
         """``w_new``: ``w`` after the SGD step of lr ``alpha`` on ``loss_advantage`` (step 4)."""
         n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
-        per_pair = self.alpha * self._advantage_scale / (n_s * n_a) * (td_error - adv.detach())
+        per_pair = self.step_rates(n_s, n_a)[1] * (td_error - adv.detach())
         return tr.outer_update(self.advantage_weights.detach(), per_pair / td_error.shape[0],
                                backend=self.actor_network.backend if inplace else None)
 
@@ -232,6 +232,12 @@ class NGACLoss(LinearTDLoss):
             },
             batch_size=[],
         )
+
+    @property
+    def online_kind(self) -> str | None:
+        """``"ngac"``: the backend may fuse an online step of this loss (the paper's NGAC,
+        ``lmbda = 0``, this class itself); else None."""
+        return "ngac" if self.lmbda == 0 and type(self) is NGACLoss else None
 
     def make_optimizer(self, alpha_p: float = 0.001) -> torch.optim.SGD:
         """Plain SGD that, stepped on the summed ``loss_*``, performs Fig. 3 exactly.
@@ -327,8 +333,7 @@ class NGACLoss(LinearTDLoss):
             return self._trace_update(tr, alpha_p, sequential, ended)
         n_s, n_a = tr.state_idx.shape[-1], tr.action_idx.shape[-1]
         diag = self.actor_network.backend.ngac_step(  # δ, Â, V(s) per transition, or None
-            self, tr, self.alpha * self._critic_scale / n_s,
-            self.alpha * self._advantage_scale / (n_s * n_a), alpha_p, sequential)
+            self, tr, *self.step_rates(n_s, n_a), alpha_p, sequential)
         if diag is not None:
             check_finite_update(float(diag[:, 0].sum()))
             return diag
@@ -337,13 +342,20 @@ class NGACLoss(LinearTDLoss):
                               for b in range(tr.state_idx.shape[0])])
         return self._torch_update(tr, alpha_p)
 
+    def step_rates(self, n_s: int, n_a: int) -> tuple[float, float]:
+        """The steps of one active critic weight per unit ``δ`` and of one active pair of
+        ``w`` per unit ``δ - Â`` (Fig. 3 steps 3 and 4): ``α c_V / T_s`` and
+        ``α c_w / (T_s T_a)``."""
+        return (self.alpha * self._critic_scale / n_s,
+                self.alpha * self._advantage_scale / (n_s * n_a))
+
     def _torch_update(self, tr: Transition, alpha_p: float) -> torch.Tensor:
         """:meth:`update` on the batch mean in torch ops; ``(δ, Â, V(s))`` per transition."""
         batch, n_s = tr.state_idx.shape
         value, target, adv = self._terms(tr)
         td_error = target - value
         check_finite_update(float(td_error.sum()))
-        critic_step = self.alpha * self._critic_scale / n_s * td_error / batch
+        critic_step = self.step_rates(n_s, 1)[0] * td_error / batch
         self.critic_weights.index_put_(
             (tr.state_idx.flatten(),), critic_step.repeat_interleave(n_s), accumulate=True
         )
@@ -359,8 +371,7 @@ class NGACLoss(LinearTDLoss):
             raise ValueError("NGAC(λ) learns from one transition at a time: a batch of "
                              f"{batch} needs sequential=True")
         n_a = tr.action_idx.shape[-1]
-        critic_rate = self.alpha * self._critic_scale / n_s
-        pair_rate = self.alpha * self._advantage_scale / (n_s * n_a)
+        critic_rate, pair_rate = self.step_rates(n_s, n_a)
         flags = torch.zeros(batch, dtype=torch.bool) if ended is None else ended.reshape(batch)
         fused = self.actor_network.backend.ngac_trace_steps(self, tr, flags, critic_rate,
                                                             pair_rate, alpha_p)

@@ -648,15 +648,18 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             batch = obs.shape[0]
         else:
             batch = state_idx.shape[0]
-        dim = self.action_dim
-        u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
-        u_start = torch.rand(batch, dim, generator=self.generator)  # as uniform_cells draws
-        noise = self.gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
-        out = self.backend.act(self, obs, {
-            "u_width": u_width, "temperature": temperature, "min_width": min_width,
-            "u_start": u_start, "noise": noise}, state_idx)
+        out = self.backend.act(self, obs, self._draws(batch), state_idx)
         self._last_cells = out[0]
         return out
+
+    def _draws(self, batch: int) -> dict[str, Any]:
+        """The random draws of ``batch`` fused actions (``backend.act``), in the order and
+        shapes the step-by-step path draws them."""
+        u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
+        u_start = torch.rand(batch, self.action_dim, generator=self.generator)  # uniform_cells
+        noise = self.gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
+        return {"u_width": u_width, "temperature": temperature, "min_width": min_width,
+                "u_start": u_start, "noise": noise}
 
     def choose(self, obs: torch.Tensor | None = None, state_idx: torch.Tensor | None = None,
                greedy: bool = False

@@ -109,17 +109,27 @@ class QLearningLoss(LinearTDLoss):
         to one larger draw)."""
         actor = self.actor_network
         batch, n_s = tr.state_idx.shape
-        uniform = torch.stack([actor.gibbs.uniform_cells(self.n_max_starts, actor.generator)
-                               for _ in range(batch)])
-        starts = torch.cat([tr.action_cells[:, None], uniform], dim=1)
-        pair_rate = self.alpha * self._scale / (n_s * tr.action_idx.shape[-1])
-        out = actor.backend.q_steps(self, tr, starts, pair_rate)
+        out = actor.backend.q_steps(self, tr, self.row_starts(tr.action_cells),
+                                    self.pair_rate(n_s, tr.action_idx.shape[-1]))
         if out is None:
             return None
         diag, done = out
         if done < batch:  # rows before it are applied, as the row-by-row updates would be
             check_finite_update(float(diag[done, 0]))
         return diag
+
+    def row_starts(self, action_cells: torch.Tensor) -> torch.Tensor:
+        """The ascent starts of a row-by-row update, ``[B, 1 + n_max_starts, D]`` long: each
+        row's cells taken, then ``n_max_starts`` uniform cells drawn row after row (one draw
+        per row: torch's generator gives other numbers to one larger draw)."""
+        actor = self.actor_network
+        uniform = torch.stack([actor.gibbs.uniform_cells(self.n_max_starts, actor.generator)
+                               for _ in range(action_cells.shape[0])])
+        return torch.cat([action_cells[:, None].to(torch.long), uniform], dim=1)
+
+    def pair_rate(self, n_s: int, n_a: int) -> float:
+        """The step of an active pair of Θ per unit TD error: ``α c / (T_s T_a)`` (Eq. 9)."""
+        return self.alpha * self._scale / (n_s * n_a)
 
     def _terms(self, tr: Transition) -> tuple[torch.Tensor, torch.Tensor]:
         q = self.actor_network.theta_value(tr.state_idx, tr.action_idx)
@@ -172,6 +182,12 @@ class QLearningLoss(LinearTDLoss):
             },
             batch_size=[],
         )
+
+    @property
+    def online_kind(self) -> str | None:
+        """``"qlearning"``: the backend may fuse an online step of this loss (this class
+        itself, not a subclass); else None."""
+        return "qlearning" if type(self) is QLearningLoss else None
 
     def make_optimizer(self) -> torch.optim.SGD:
         """Plain SGD with lr ``alpha`` on the Q weights.
@@ -248,6 +264,6 @@ class QLearningLoss(LinearTDLoss):
         batch, n_s = tr.state_idx.shape
         n_a = tr.action_idx.shape[-1]
         check_finite_update(float((target - q).sum()))
-        per_pair = self.alpha * self._scale / (n_s * n_a) * (target - q) / batch
+        per_pair = self.pair_rate(n_s, n_a) * (target - q) / batch
         tr.outer_update(self.actor_network.theta, per_pair, backend=self.actor_network.backend)
         return torch.stack([target - q, q], dim=-1)

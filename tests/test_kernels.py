@@ -276,6 +276,23 @@ def test_float64_inputs_beyond_float32_are_clamped_like_inputs_outside_the_box()
         coding(torch.tensor([[float("inf"), 0.5]], dtype=torch.float64))
 
 
+def test_the_compiled_coding_reads_float64_as_the_coding_rounds_it_to_float32():
+    coding = RectangularCoarseCoding([0.0, -1.0], [1.0, 1.0], 50, cells=10, seed=0)
+    gen = torch.Generator().manual_seed(0)
+    x = torch.cat([torch.rand(200, 2, generator=gen, dtype=torch.float64) * 3 - 1,
+                   torch.tensor([[1e39, -1e39], [0.1 + 1e-12, 0.3 - 1e-12]],
+                                dtype=torch.float64)])
+    out = torch.empty(x.shape[0], 50, dtype=torch.long)
+    assert _kernels.grid_indices(x.numpy(), *_kernels.views(
+        coding, "low", "scale", "cells", "lower", "upper"), out.numpy())
+    coding.backend = get_backend("torch")
+    assert torch.equal(out, coding(x))
+    bad = x[:3].clone()
+    bad[1, 0] = float("nan")
+    assert not _kernels.grid_indices(bad.numpy(), *_kernels.views(
+        coding, "low", "scale", "cells", "lower", "upper"), out[:3].numpy())
+
+
 def test_policies_and_losses_pickle():
     import pickle
 

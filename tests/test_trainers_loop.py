@@ -158,3 +158,85 @@ def test_an_env_object_trains_on_its_own_batch_only(tmp_path):
     assert not one.is_closed and not two.is_closed  # the caller's envs are left open
     one.close()
     two.close()
+
+
+def _loop(task_name, algo, n, seed, fused):
+    torch.manual_seed(seed)
+    task = get_task(task_name)
+    env = task.envs(seed, n)
+    policy, loss = make_agent(task, algo, env, seed)
+    loop = OnlineLoop(env, policy, loss, ALPHA_P)
+    if not fused:
+        loop._fused = None  # the step-by-step path: policy.choose, then loss.update
+    assert (loop._fused is not None) == fused
+    loop.start()
+    return loop
+
+
+@pytest.mark.parametrize("algo", ["ngac", "qlearning"])
+@pytest.mark.parametrize("n", [1, 3])
+def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, n):
+    # Pendulum-v1's episodes end at 200 steps: the next actions then act on reset states
+    fused, plain = (_loop("Pendulum-v1", algo, n, 4, flag) for flag in (True, False))
+    for i in range(215):
+        # some steps leave the next draws to the next step, as the last one does: the
+        # generators then stand where the step-by-step loop leaves them
+        act_next = i % 7 != 3 and i < 214
+        a, b = fused.step(act_next), plain.step(act_next)
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+        assert torch.equal(fused.diagnostics, plain.diagnostics), i
+        assert torch.equal(fused.ended, plain.ended)
+        for field in ("state_idx", "action_idx", "action_cells", "next_state_idx", "reward",
+                      "bootstrap"):
+            x, y = getattr(fused.transition, field), getattr(plain.transition, field)
+            assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+    _assert_same(_weights(fused.loss), _weights(plain.loss))
+    assert torch.equal(fused.policy.generator.get_state(), plain.policy.generator.get_state())
+    for loop in (fused, plain):
+        loop.env.close()
+
+
+class _NaNAfter:
+    """A Pendulum-v1 whose observation turns NaN at its ``k``-th step (a broken user env)."""
+
+    def __init__(self, k):
+        self.k = k
+
+    def __call__(self, seed):
+        from torchrl.envs import GymEnv, Transform, TransformedEnv
+
+        k = self.k
+
+        class Breaks(Transform):
+            count = 0
+
+            def _step(self, tensordict, next_tensordict):
+                Breaks.count += 1
+                if Breaks.count >= k:
+                    next_tensordict["observation"] = torch.full_like(
+                        next_tensordict["observation"], float("nan"))
+                return next_tensordict
+
+        return TransformedEnv(GymEnv("Pendulum-v1"), Breaks())
+
+
+@pytest.mark.parametrize("algo", ["ngac", "qlearning"])
+def test_a_nan_next_state_is_named_and_a_diverged_update_refused(algo):
+    from rrcc_torch.trainers.tasks import Task, register_task
+
+    register_task(Task("env:nan-at-2", _NaNAfter(2), (5,), renders=False))
+    for fused in (True, False):
+        loop = _loop("env:nan-at-2", algo, 1, 0, fused)
+        loop.step()
+        with pytest.raises(ValueError, match="input contains NaN"):
+            loop.step()
+        loop.env.close()
+        loop = _loop("Pendulum-v1", algo, 1, 0, fused)
+        loop.step()
+        weights = loop.loss.critic_weights if algo == "ngac" else loop.policy.theta
+        weights.data.fill_(float("inf"))  # in place: the compiled step reads it too
+        # the fused step updates before it acts; step by step, Q-learning acts on θ first
+        message = "the update diverged" if fused or algo == "ngac" else "v contains NaN"
+        with pytest.raises(ValueError, match=message):
+            loop.step()
+        loop.env.close()

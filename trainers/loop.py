@@ -7,6 +7,14 @@ learners sharing the weights; with ``N = 1``, the paper's one update per decisio
 next step acts from the coded next states where no episode restarted, and the update reads the
 features the policy coded when it acted, so a state is coded once.
 
+For the paper's NGAC and Q-learning on the compiled backend (no ``optimizer``), everything
+after the env step is one compiled call (``backend.online_step``): code the next states,
+update on the ``N`` transitions, choose the next step's actions from the states just coded
+(or from the reset states where an episode restarted). Its draws are the step-by-step path's,
+in the same order, so both give the same run to the bit; the next actions are drawn at the
+end of a step rather than at the start of the next, which :meth:`OnlineLoop.step`'s
+``act_next`` controls (the trainer passes False before each checkpoint).
+
 With ``N = 1`` a run is the run TorchRL's one-frame ``Collector`` gives, to the bit: that
 collector runs the policy once on the first state while it sets up, and a fresh loop draws that
 action too (and drops it).
@@ -14,6 +22,7 @@ action too (and drops it).
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
@@ -70,12 +79,31 @@ class OnlineLoop:
         self._ended_key = keys.terminated if keys.terminated in env.full_done_spec.keys(
             True, True) else keys.done
         self._ngac = isinstance(loss, NGACLoss | NGACLambdaLoss)  # they take alpha_p
+        # one compiled call per step where the backend has one for this learner
+        self._fused = None if optimizer is not None else policy.backend.online_step(policy,
+                                                                                     loss)
         self._td: TensorDictBase | None = None  # the root: the states the next step acts from
         self._next_idx: torch.Tensor | None = None  # those states coded, if they are
         self._chosen: tuple[torch.Tensor, ...] = ()  # cells, state and action features
-        self.transition: Transition | None = None  # the last step's N transitions (coded)
+        self._pending = False  # the root holds the actions _chosen (drawn by the last step)
+        self._transition: Transition | None = None  # the last step's N transitions (coded)
+        self._raw: tuple | None = None  # or its parts, read into one on first access
         self.diagnostics: torch.Tensor | None = None  # its update's per-transition terms
         self.ended: torch.Tensor | None = None  # whose episode ended there (done flags)
+
+    @property
+    def transition(self) -> Transition | None:
+        """The last step's ``N`` transitions as the update read them (None before the first
+        step and with an ``optimizer``)."""
+        if self._raw is not None:
+            state_idx, action_idx, cells, next_idx, reward, terminated = self._raw
+            self._transition = Transition(
+                state_idx=state_idx, action_idx=action_idx, action_cells=cells,
+                next_state_idx=next_idx,
+                reward=torch.from_numpy(reward.astype(np.float32)),
+                bootstrap=torch.from_numpy(np.float32(1.0) - terminated.astype(np.float32)))
+            self._raw = None
+        return self._transition
 
     def _obs(self, td: TensorDictBase) -> torch.Tensor:
         """The policy's flat observations ``[N, d_s]`` in ``td``."""
@@ -88,13 +116,18 @@ class OnlineLoop:
             cells, action, state_idx, action_idx = policy.choose(
                 None if state_idx is not None else self._obs(td), state_idx)
         shape = td.batch_size
-        td.set(policy.out_keys[0], action.reshape(*shape, -1))
-        td.set(policy.out_keys[1], cells.reshape(*shape, -1))
+        self._write(td, cells, action)
         if self.optimizer is not None:  # the loss's forward reads the features from the batch
             for key, idx in zip(policy.feature_keys, (state_idx, action_idx), strict=True):
                 td.set(key, idx.reshape(*shape, -1))
         self._chosen = (cells, state_idx, action_idx)
         self._td = td
+
+    def _write(self, td: TensorDictBase, cells: torch.Tensor, action: torch.Tensor) -> None:
+        """Write the actions and their cells into ``td`` (the root the env steps next)."""
+        shape = td.batch_size
+        td.set(self.policy.out_keys[0], action.reshape(*shape, -1))
+        td.set(self.policy.out_keys[1], cells.reshape(*shape, -1))
 
     def start(self, replay: torch.Tensor | None = None) -> None:
         """Reset the env (a fresh run) or drive it back to where a run stopped (a resume).
@@ -106,7 +139,7 @@ class OnlineLoop:
                 the RNG states before the first :meth:`step`).
         """
         td = self.env.reset()
-        self._next_idx = None
+        self._next_idx, self._pending = None, False
         if replay is None:
             self._act(td)  # as the collector's set-up did: that action is dropped
             return
@@ -119,8 +152,19 @@ class OnlineLoop:
             _, td = self.env.step_and_maybe_reset(td)
         self._td = td
 
-    def step(self) -> tuple[float, float, torch.Tensor]:
+    def step(self, act_next: bool = True) -> tuple[float, float, torch.Tensor]:
         """The actions, one step of every sub-env, the update on its ``N`` transitions.
+
+        Where the backend fuses the learner's step (the paper's NGAC and Q-learning on the
+        compiled backend, no ``optimizer``), coding the next states, the update and the next
+        actions are one compiled call, so the next step's actions are drawn at the end of
+        this one (``act_next``), after the update, as the step-by-step order draws them.
+
+        Args:
+            act_next: draw the next step's actions now, where the step is fused. Pass False
+                before reading or saving the policy's generator state (a checkpoint): the
+                next step then draws them first, and the generator is where the step-by-step
+                loop leaves it. Defaults to ``True``.
 
         Returns:
             ``(reward, td_error, cells)``: the sum of the ``N`` rewards, the sum of the ``N``
@@ -131,9 +175,11 @@ class OnlineLoop:
             ValueError: if an update diverged (a TD error is NaN or inf), or a next state holds
                 NaN or inf.
         """
-        self._act(self._td, self._next_idx)
+        if not self._pending:
+            self._act(self._td, self._next_idx)
         cells, state_idx, action_idx = self._chosen
         full, root = self.env.step_and_maybe_reset(self._td)
+        self._pending = False
         nxt = full.get("next")
         n = self.num_envs
         reward = nxt.get(self._reward_key).reshape(n)
@@ -145,19 +191,58 @@ class OnlineLoop:
             td_sum = float(out["td_error"]) * n
             self._td, self._next_idx = root, None
             return float(reward.sum()), td_sum, cells
+        ended = nxt.get("done").reshape(n)
+        terminated = nxt.get(self._ended_key).reshape(n)
+        if self._fused is not None:
+            return self._fused_step(root, nxt, reward, terminated, ended, act_next)
         next_obs = self._obs(nxt)
         next_idx = self.policy.state_coding(next_obs)
         tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
                         next_state_idx=next_idx, reward=reward.to(torch.float32),
-                        bootstrap=1.0 - nxt.get(self._ended_key).reshape(n).to(torch.float32))
-        ended = nxt.get("done").reshape(n)
+                        bootstrap=1.0 - terminated.to(torch.float32))
         if self._ngac:
             diag = self.loss.update(tr, self.alpha_p, sequential=True, ended=ended)
         else:
             diag = self.loss.update(tr, sequential=True)
-        self.transition, self.diagnostics = tr, diag
+        self._transition, self._raw, self.diagnostics = tr, None, diag
         self.ended = ended
         td_sum = float(diag[:, 0].to(torch.float32).double().sum())
         # where no episode restarted, the root holds the next states just coded
         self._td, self._next_idx = root, None if ended.any() else next_idx
         return float(reward.sum()), td_sum, cells
+
+    def _fused_step(self, root: TensorDictBase, nxt: TensorDictBase, reward: torch.Tensor,
+                    terminated: torch.Tensor, ended: torch.Tensor, act_next: bool
+                    ) -> tuple[float, float, torch.Tensor]:
+        """:meth:`step` past the env step, in one compiled call (``backend.online_step``)."""
+        cells, state_idx, action_idx = self._chosen
+        n = self.num_envs
+        done = ended.numpy()
+        restarted = bool(done[0]) if n == 1 else bool(done.any())
+        act_obs = None
+        if restarted and act_next:  # the next actions act on the reset observations
+            act_obs = _numpy_obs(self._obs(root))
+        rewards, flags = reward.numpy(), terminated.numpy()
+        next_idx, diag, chosen = self._fused(
+            state_idx.numpy(), action_idx.numpy(), cells, _numpy_obs(self._obs(nxt)), rewards,
+            flags, act_obs, act_next, self.alpha_p)
+        self._raw = (state_idx, action_idx, cells, next_idx, rewards, flags)
+        self._transition, self.diagnostics, self.ended = None, diag, ended
+        self._td = root
+        if chosen is None:
+            self._next_idx = None if restarted else next_idx
+        else:
+            self._write(root, chosen[0], chosen[1])
+            self._chosen = (chosen[0], chosen[2], chosen[3])
+            self._pending = True
+        if n == 1:  # one value: the sums below without their tensor ops
+            return float(rewards[0]), float(np.float32(diag.numpy()[0, 0])), cells
+        return (float(reward.sum()), float(diag[:, 0].to(torch.float32).double().sum()),
+                cells)
+
+
+def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
+    """Observations ``[N, d_s]`` as a contiguous float32 or float64 NumPy array."""
+    if obs.dtype not in (torch.float32, torch.float64):
+        obs = obs.to(torch.float32)
+    return np.ascontiguousarray(obs.detach().numpy())

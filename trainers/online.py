@@ -703,9 +703,12 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
         first, n = True, config.num_envs
+        iterations = remaining // n
         try:
-            for _ in range(remaining // n):
-                reward, td_error, cells = loop.step()
+            for i in range(iterations):
+                after = step + n  # a checkpoint there saves the generators before any draw
+                saved = after % config.checkpoint_every == 0 or after == config.steps
+                reward, td_error, cells = loop.step(act_next=not (saved or i == iterations - 1))
                 actions[step:step + n] = cells
                 step += n
                 sums["reward"] += reward
