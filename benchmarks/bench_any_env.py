@@ -6,6 +6,8 @@ after a warm-up:
 
 * **raw env**: gymnasium itself under uniformly random actions (``gymnasium.make`` for one env,
   ``gymnasium.make_vec(..., vectorization_mode="sync")`` for more): the env's own speed;
+* **TorchRL env, random**: the trainer's env (``Task.envs``) under random actions, stepped as
+  the loop steps it: its cost excluding the env is TorchRL's wrapper;
 * **NGAC / Q-learning**: the trainer's loop (``rrcc_torch.trainers.loop.OnlineLoop`` on
   ``Task.envs``: TorchRL's ``GymEnv`` or ``GymWrapper`` of the same vector env), paper
   settings on the gymnasium grid (20 cells per axis), one update per transition;
@@ -14,7 +16,7 @@ after a warm-up:
   transitions per rollout (its cost per transition includes its 10 epochs over each rollout).
 
 The cost per transition *excluding the env* is a learner's time per transition minus the raw
-env's. Rounds are interleaved (raw, NGAC, Q-learning, PPO, raw, ...) and the median round is
+env's. Rounds are interleaved (raw, TorchRL env, NGAC, Q-learning, PPO, raw, ...) and the median round is
 reported. Needs the ``bench`` extra (``stable-baselines3``) and ``gymnasium[mujoco]``.
 
 Usage: ``python benchmarks/bench_any_env.py [--quick] [--envs Pendulum-v1 Swimmer-v5]
@@ -54,6 +56,23 @@ def raw_env(env_id: str, n: int, seed: int) -> Runner:
             _, _, terminated, truncated, _ = env.step(env.action_space.sample())
             if n == 1 and (terminated or truncated):
                 env.reset()  # the vector env resets its sub-envs itself
+        return transitions // n * n
+
+    return run, env.close
+
+
+def torchrl_env(env_id: str, n: int, seed: int) -> Runner:
+    """``run(transitions)`` of the trainer's env (``Task.envs``) under random actions, stepped
+    as the loop steps it (``step_and_maybe_reset``), and ``close``: what TorchRL's wrapper
+    adds to the raw env."""
+    env = get_task(env_id).envs(seed, n)
+    state = {"td": env.reset()}
+
+    def run(transitions: int) -> int:
+        for _ in range(transitions // n):
+            td = state["td"]
+            td.set("action", env.action_spec.rand())
+            _, state["td"] = env.step_and_maybe_reset(td)
         return transitions // n * n
 
     return run, env.close
@@ -118,6 +137,7 @@ def main() -> None:
     for env_id in args.envs:
         for n in args.nums:
             learners = {"raw env": raw_env(env_id, n, args.seed),
+                        "TorchRL env, random": torchrl_env(env_id, n, args.seed),
                         "NGAC": ours(env_id, "ngac", n, args.seed),
                         "Q-learning": ours(env_id, "qlearning", n, args.seed),
                         "SB3 PPO": sb3_ppo(env_id, n, args.seed)}
@@ -137,7 +157,7 @@ def main() -> None:
                 us = per[name] * 1e6
                 rate = 1.0 / per[name]
                 excl = "" if name == "raw env" else f"{us - env_us:,.0f}"
-                vs_ppo = ("" if name in ("raw env", "SB3 PPO") else
+                vs_ppo = ("" if name in ("raw env", "TorchRL env, random", "SB3 PPO") else
                           f"{(us - env_us) / ppo_us:.2f}")
                 print(f"| {env_id} | {n} | {name} | {rate:,.0f} | {per['raw env'] / per[name]:.2f}"
                       f" | {excl} | {vs_ppo} |")
