@@ -16,8 +16,9 @@ after a warm-up:
   transitions per rollout (its cost per transition includes its 10 epochs over each rollout).
 
 The cost per transition *excluding the env* is a learner's time per transition minus the raw
-env's. Rounds are interleaved (raw, TorchRL env, NGAC, Q-learning, PPO, raw, ...) and the median round is
-reported. Needs the ``bench`` extra (``stable-baselines3``) and ``gymnasium[mujoco]``.
+env's. Rounds are interleaved (raw, TorchRL env, NGAC, Q-learning, PPO, raw, ...) and the
+median round is reported. Needs the ``bench`` extra (``stable-baselines3``) and
+``gymnasium[mujoco]``.
 
 Usage: ``python benchmarks/bench_any_env.py [--quick] [--envs Pendulum-v1 Swimmer-v5]
 [--nums 1 4 16] [--transitions 4096] [--rounds 3]``. No timing is asserted.

@@ -160,39 +160,51 @@ def test_an_env_object_trains_on_its_own_batch_only(tmp_path):
     two.close()
 
 
-def _loop(task_name, algo, n, seed, fused):
+def _loop(task_name, algo, n, seed, mode="direct"):
+    """A started loop: ``"direct"`` as built (a plain gymnasium env stepped directly where the
+    env is one), ``"fused"`` stepping through TorchRL's ``step_and_maybe_reset``, ``"plain"``
+    step by step (``policy.choose``, then ``loss.update``)."""
     torch.manual_seed(seed)
     task = get_task(task_name)
     env = task.envs(seed, n)
     policy, loss = make_agent(task, algo, env, seed)
     loop = OnlineLoop(env, policy, loss, ALPHA_P)
-    if not fused:
-        loop._fused = None  # the step-by-step path: policy.choose, then loss.update
-    assert (loop._fused is not None) == fused
+    if mode != "direct":
+        loop._gym = None
+    if mode == "plain":
+        loop._fused = None
+    assert (loop._fused is None) == (mode == "plain")
     loop.start()
     return loop
 
 
 @pytest.mark.parametrize("algo", ["ngac", "qlearning"])
-@pytest.mark.parametrize("n", [1, 3])
-def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, n):
-    # Pendulum-v1's episodes end at 200 steps: the next actions then act on reset states
-    fused, plain = (_loop("Pendulum-v1", algo, n, 4, flag) for flag in (True, False))
+@pytest.mark.parametrize("task_name, n", [("Pendulum-v1", 1), ("Pendulum-v1", 3),
+                                          ("Swimmer-v5", 1)])
+def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
+    # Pendulum-v1's episodes end at 200 steps: the next actions then act on reset states;
+    # Swimmer-v5's observations are float64
+    loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "fused", "plain")]
+    assert (loops[0]._gym is not None) == (n == 1)  # one plain GymEnv: stepped directly
     for i in range(215):
         # some steps leave the next draws to the next step, as the last one does: the
         # generators then stand where the step-by-step loop leaves them
         act_next = i % 7 != 3 and i < 214
-        a, b = fused.step(act_next), plain.step(act_next)
-        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
-        assert torch.equal(fused.diagnostics, plain.diagnostics), i
-        assert torch.equal(fused.ended, plain.ended)
-        for field in ("state_idx", "action_idx", "action_cells", "next_state_idx", "reward",
-                      "bootstrap"):
-            x, y = getattr(fused.transition, field), getattr(plain.transition, field)
-            assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
-    _assert_same(_weights(fused.loss), _weights(plain.loss))
-    assert torch.equal(fused.policy.generator.get_state(), plain.policy.generator.get_state())
-    for loop in (fused, plain):
+        plain = loops[-1]
+        b = plain.step(act_next)
+        for loop in loops[:-1]:
+            a = loop.step(act_next)
+            assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+            assert torch.equal(loop.diagnostics, plain.diagnostics), i
+            assert torch.equal(loop.ended, plain.ended)
+            for field in ("state_idx", "action_idx", "action_cells", "next_state_idx",
+                          "reward", "bootstrap"):
+                x, y = getattr(loop.transition, field), getattr(plain.transition, field)
+                assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+    for loop in loops[:-1]:
+        _assert_same(_weights(loop.loss), _weights(plain.loss))
+        assert torch.equal(loop.policy.generator.get_state(), plain.policy.generator.get_state())
+    for loop in loops:
         loop.env.close()
 
 
@@ -225,13 +237,14 @@ def test_a_nan_next_state_is_named_and_a_diverged_update_refused(algo):
     from rrcc_torch.trainers.tasks import Task, register_task
 
     register_task(Task("env:nan-at-2", _NaNAfter(2), (5,), renders=False))
-    for fused in (True, False):
-        loop = _loop("env:nan-at-2", algo, 1, 0, fused)
+    for mode in ("direct", "fused", "plain"):
+        fused = mode != "plain"
+        loop = _loop("env:nan-at-2", algo, 1, 0, mode)
         loop.step()
         with pytest.raises(ValueError, match="input contains NaN"):
             loop.step()
         loop.env.close()
-        loop = _loop("Pendulum-v1", algo, 1, 0, fused)
+        loop = _loop("Pendulum-v1", algo, 1, 0, mode)
         loop.step()
         weights = loop.loss.critic_weights if algo == "ngac" else loop.policy.theta
         weights.data.fill_(float("inf"))  # in place: the compiled step reads it too

@@ -13,7 +13,11 @@ update on the ``N`` transitions, choose the next step's actions from the states 
 (or from the reset states where an episode restarted). Its draws are the step-by-step path's,
 in the same order, so both give the same run to the bit; the next actions are drawn at the
 end of a step rather than at the start of the next, which :meth:`OnlineLoop.step`'s
-``act_next`` controls (the trainer passes False before each checkpoint).
+``act_next`` controls (the trainer passes False before each checkpoint). One plain gymnasium
+env under TorchRL's ``GymEnv`` (batch size ``[]``, no transforms, frame skip or info readers)
+is then stepped directly, without the tensordicts of ``step_and_maybe_reset``: the same
+observations (in the spec's dtype), rewards (rounded to float32), done flags and resets, so
+again the same run to the bit, without the wrapper's cost per step.
 
 With ``N = 1`` a run is the run TorchRL's one-frame ``Collector`` gives, to the bit: that
 collector runs the policy once on the first state while it sets up, and a fresh loop draws that
@@ -21,6 +25,8 @@ action too (and drops it).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import torch
@@ -86,6 +92,10 @@ class OnlineLoop:
         self._next_idx: torch.Tensor | None = None  # those states coded, if they are
         self._chosen: tuple[torch.Tensor, ...] = ()  # cells, state and action features
         self._pending = False  # the root holds the actions _chosen (drawn by the last step)
+        self._action: torch.Tensor | None = None  # the actions _chosen, as written
+        # a plain gymnasium env under TorchRL's GymEnv: stepped directly (the same numbers)
+        self._gym = _DirectGym.of(env, policy) if self._fused is not None else None
+        self._gym_obs: np.ndarray | None = None  # its observation the root does not hold yet
         self._transition: Transition | None = None  # the last step's N transitions (coded)
         self._raw: tuple | None = None  # or its parts, read into one on first access
         self.diagnostics: torch.Tensor | None = None  # its update's per-transition terms
@@ -128,6 +138,7 @@ class OnlineLoop:
         shape = td.batch_size
         td.set(self.policy.out_keys[0], action.reshape(*shape, -1))
         td.set(self.policy.out_keys[1], cells.reshape(*shape, -1))
+        self._action = action
 
     def start(self, replay: torch.Tensor | None = None) -> None:
         """Reset the env (a fresh run) or drive it back to where a run stopped (a resume).
@@ -139,7 +150,7 @@ class OnlineLoop:
                 the RNG states before the first :meth:`step`).
         """
         td = self.env.reset()
-        self._next_idx, self._pending = None, False
+        self._next_idx, self._pending, self._gym_obs = None, False, None
         if replay is None:
             self._act(td)  # as the collector's set-up did: that action is dropped
             return
@@ -175,6 +186,8 @@ class OnlineLoop:
             ValueError: if an update diverged (a TD error is NaN or inf), or a next state holds
                 NaN or inf.
         """
+        if self._gym is not None:
+            return self._direct_step(act_next)
         if not self._pending:
             self._act(self._td, self._next_idx)
         cells, state_idx, action_idx = self._chosen
@@ -239,6 +252,79 @@ class OnlineLoop:
             return float(rewards[0]), float(np.float32(diag.numpy()[0, 0])), cells
         return (float(reward.sum()), float(diag[:, 0].to(torch.float32).double().sum()),
                 cells)
+
+
+    def _direct_step(self, act_next: bool) -> tuple[float, float, torch.Tensor]:
+        """:meth:`step` on a plain gymnasium env, stepped without TorchRL's tensordicts."""
+        gym = self._gym
+        if not self._pending:
+            if self._gym_obs is not None:  # the root learns the observation it acts on
+                self._td.set(gym.obs_key, torch.from_numpy(self._gym_obs[0]))
+                self._gym_obs = None
+            self._act(self._td, self._next_idx)
+        self._pending = False
+        cells, state_idx, action_idx = self._chosen
+        next_obs, reward, terminated, restarted = gym.step(self._action.reshape(-1).numpy())
+        act_obs = gym.reset() if restarted else None
+        next_idx, diag, chosen = self._fused(
+            state_idx.numpy(), action_idx.numpy(), cells, next_obs, reward, terminated,
+            act_obs if act_next else None, act_next, self.alpha_p)
+        self._raw = (state_idx, action_idx, cells, next_idx, reward, terminated)
+        self._transition, self.diagnostics = None, diag
+        self.ended = torch.tensor([restarted])
+        self._gym_obs = act_obs if restarted else next_obs
+        if chosen is None:
+            self._next_idx = None if restarted else next_idx
+        else:
+            self._chosen, self._action = (chosen[0], chosen[2], chosen[3]), chosen[1]
+            self._pending = True
+        return float(reward[0]), float(np.float32(diag.numpy()[0, 0])), cells
+
+
+class _DirectGym:
+    """The gymnasium env inside a plain TorchRL ``GymEnv`` (one env, no frame skip, no info
+    readers, one observation entry), stepped directly: the numbers ``step_and_maybe_reset``
+    gives (the observation in its spec's dtype, the reward rounded to float32, done =
+    terminated or truncated, a reset when an episode ends), without its tensordicts."""
+
+    def __init__(self, env: Any, obs_key: str, obs_dtype: np.dtype):
+        self.env, self.obs_key, self.obs_dtype = env, obs_key, obs_dtype
+
+    @classmethod
+    def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectGym | None:
+        """The direct stepper of ``env``, or None where it is not such a plain ``GymEnv``."""
+        try:
+            from torchrl.envs import GymEnv
+        except ImportError:  # pragma: no cover - torchrl always has it
+            return None
+        keys = list(env.observation_spec.keys(True, True)) if type(env) is GymEnv else []
+        if not (keys == ["observation"] and policy.in_keys == keys
+                and env.batch_size == torch.Size([]) and env.wrapper_frame_skip == 1
+                and not env.info_dict_reader and not env.from_pixels
+                and env.action_keys == ["action"] and policy.out_keys[0] == "action"
+                and env.reward_keys == ["reward"] and env.reward_spec.dtype == torch.float32
+                and env.reward_spec.shape == torch.Size([1])
+                and env.device in (None, torch.device("cpu"))):
+            return None
+        dtype = env.observation_spec["observation"].dtype
+        if dtype not in (torch.float32, torch.float64):
+            return None
+        return cls(env._env, "observation", torch.empty(0, dtype=dtype).numpy().dtype)
+
+    def _obs(self, obs: Any) -> np.ndarray:
+        return np.asarray(obs, dtype=self.obs_dtype).reshape(1, -1)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)``."""
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        done = bool(terminated) or bool(truncated)
+        return (self._obs(obs), np.array([reward], dtype=np.float32),
+                np.array([bool(terminated)]), done)
+
+    def reset(self) -> np.ndarray:
+        """The first observation of a new episode, ``[1, d_s]``."""
+        obs, _ = self.env.reset()
+        return self._obs(obs)
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
