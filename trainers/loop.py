@@ -318,7 +318,7 @@ class _DirectGym:
         """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)``."""
         obs, reward, terminated, truncated, _ = self.env.step(action)
         done = bool(terminated) or bool(truncated)
-        return (self._obs(obs), np.array([reward], dtype=np.float32),
+        return (self._obs(obs), np.asarray(reward, dtype=np.float32).reshape(1),
                 np.array([bool(terminated)]), done)
 
     def reset(self) -> np.ndarray:
