@@ -173,7 +173,6 @@ def _loop(task_name, algo, n, seed, mode="direct"):
         loop._gym = None
     if mode == "plain":
         loop._fused = None
-    assert (loop._fused is None) == (mode == "plain")
     loop.start()
     return loop
 
@@ -205,6 +204,22 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
         _assert_same(_weights(loop.loss), _weights(plain.loss))
         assert torch.equal(loop.policy.generator.get_state(), plain.policy.generator.get_state())
     for loop in loops:
+        loop.env.close()
+
+
+def test_a_plain_gym_env_is_stepped_directly_for_the_unfused_learner_too():
+    # ngac-lambda acts and updates in its own calls; the direct env step gives it the numbers
+    # TorchRL's step_and_maybe_reset gives (an episode ends at 200 steps)
+    direct, torchrl = (_loop("Pendulum-v1", "ngac-lambda", 1, 2, mode)
+                       for mode in ("direct", "fused"))
+    assert direct._gym is not None and direct._fused is None and torchrl._gym is None
+    for i in range(205):
+        a, b = direct.step(), torchrl.step()
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+        assert torch.equal(direct.diagnostics, torchrl.diagnostics)
+        assert torch.equal(direct.transition.bootstrap, torchrl.transition.bootstrap)
+    _assert_same(_weights(direct.loss), _weights(torchrl.loss))
+    for loop in (direct, torchrl):
         loop.env.close()
 
 

@@ -17,7 +17,8 @@ end of a step rather than at the start of the next, which :meth:`OnlineLoop.step
 env under TorchRL's ``GymEnv`` (batch size ``[]``, no transforms, frame skip or info readers)
 is then stepped directly, without the tensordicts of ``step_and_maybe_reset``: the same
 observations (in the spec's dtype), rewards (rounded to float32), done flags and resets, so
-again the same run to the bit, without the wrapper's cost per step.
+again the same run to the bit, without the wrapper's cost per step (for every learner without
+an ``optimizer``).
 
 With ``N = 1`` a run is the run TorchRL's one-frame ``Collector`` gives, to the bit: that
 collector runs the policy once on the first state while it sets up, and a fresh loop draws that
@@ -94,7 +95,7 @@ class OnlineLoop:
         self._pending = False  # the root holds the actions _chosen (drawn by the last step)
         self._action: torch.Tensor | None = None  # the actions _chosen, as written
         # a plain gymnasium env under TorchRL's GymEnv: stepped directly (the same numbers)
-        self._gym = _DirectGym.of(env, policy) if self._fused is not None else None
+        self._gym = _DirectGym.of(env, policy) if optimizer is None else None
         self._gym_obs: np.ndarray | None = None  # its observation the root does not hold yet
         self._transition: Transition | None = None  # the last step's N transitions (coded)
         self._raw: tuple | None = None  # or its parts, read into one on first access
@@ -266,13 +267,24 @@ class OnlineLoop:
         cells, state_idx, action_idx = self._chosen
         next_obs, reward, terminated, restarted = gym.step(self._action.reshape(-1).numpy())
         act_obs = gym.reset() if restarted else None
+        self.ended = torch.tensor([restarted])
+        self._gym_obs = act_obs if restarted else next_obs
+        if self._fused is None:  # the learner's own update, then the next step acts
+            next_idx = self.policy.state_coding(torch.from_numpy(next_obs))
+            tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
+                            next_state_idx=next_idx, reward=torch.from_numpy(reward),
+                            bootstrap=torch.from_numpy(np.float32(1.0) - terminated.astype(
+                                np.float32)))
+            diag = (self.loss.update(tr, self.alpha_p, sequential=True, ended=self.ended)
+                    if self._ngac else self.loss.update(tr, sequential=True))
+            self._transition, self._raw, self.diagnostics = tr, None, diag
+            self._next_idx = None if restarted else next_idx
+            return float(reward[0]), float(diag[:, 0].to(torch.float32).double().sum()), cells
         next_idx, diag, chosen = self._fused(
             state_idx.numpy(), action_idx.numpy(), cells, next_obs, reward, terminated,
             act_obs if act_next else None, act_next, self.alpha_p)
         self._raw = (state_idx, action_idx, cells, next_idx, reward, terminated)
         self._transition, self.diagnostics = None, diag
-        self.ended = torch.tensor([restarted])
-        self._gym_obs = act_obs if restarted else next_obs
         if chosen is None:
             self._next_idx = None if restarted else next_idx
         else:
