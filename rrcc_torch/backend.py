@@ -623,25 +623,47 @@ class OnlineStep:
             return theta, own["critic_weights"], own["advantage_weights"]
         return (theta,)
 
+    def _sources(self) -> tuple[torch.Tensor, ...]:
+        """Every tensor the kernel reads: the weights, then the codings' and the sampler's
+        tables (a reload or a dtype change replaces some of them)."""
+        policy = self.policy
+        state, action = policy.state_coding._buffers, policy.action_coding._buffers
+        bits = policy.gibbs._buffers
+        return (*self.weights(self.loss),
+                *(state[k] for k in ("low", "scale", "cells", "lower", "upper")),
+                *(action[k] for k in ("low", "high", "cells", "lower", "upper")),
+                bits["inside_bits"], bits["sensitive_bits"])
+
+    def serves(self) -> bool:
+        """Whether the compiled step serves now: the policy still acts in one compiled call
+        (its settings allow it) and the weights are contiguous CPU tensors. Else the loop
+        steps through ``policy.choose`` and ``loss.update`` (same numbers)."""
+        with torch.no_grad():
+            if not self.policy._fused(False):
+                return False
+        return all(t.is_contiguous() and t.device.type == "cpu" for t in self.weights(self.loss))
+
     def _tables(self) -> dict[str, Any]:
-        """The kernels' fixed arguments, read again when a weight tensor was replaced."""
-        weights = self.weights(self.loss)
-        if self._bound and all(a is b and a.data_ptr() == p for a, b, p in
-                               zip(weights, self._bound[0], self._bound[1], strict=True)):
-            return self._bound[2]
+        """The kernel's fixed arguments, read again when one of their tensors was replaced
+        (or its storage moved)."""
+        sources = self._sources()
+        bound = self._bound
+        if bound and all(a is b and a.data_ptr() == p for a, b, p in
+                         zip(sources, bound[0], bound[1], strict=True)):
+            return bound[2]
         policy = self.policy
         policy.check_theta()
         lower, upper, inside, sensitive, n_cells = NumbaBackend._tables(policy.gibbs)
         tables = {
             "coding": _kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
                                      "upper"),
-            "numpy": tuple(t.detach().numpy() for t in weights),
+            "numpy": tuple(t.detach().numpy() for t in self.weights(self.loss)),
             "norm": float(policy.n_state_features * policy.n_action_features),
             "grid": (n_cells, lower, upper, inside, sensitive),
             "box": _kernels.views(policy.action_coding, "low", "high"),
             "action": torch.promote_types(policy.action_coding.low.dtype, torch.float32),
         }
-        self._bound = (weights, [t.data_ptr() for t in weights], tables)
+        self._bound = (sources, [t.data_ptr() for t in sources], tables)
         return tables
 
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
@@ -670,7 +692,10 @@ class OnlineStep:
         alpha_p = float(alpha_p)
         if self.kind == "qlearning":  # the update's draws come first, as in loss.update
             starts = loss.row_starts(cells).numpy()
-        draws = policy._draws(batch) if act_next else _NO_DRAWS
+        draws = _NO_DRAWS
+        if act_next:
+            policy.follow_global_rng_away_from_home()  # as policy.choose does before it draws
+            draws = policy._draws(batch)
         next_idx = torch.empty(batch, n_s, dtype=torch.long)
         if act_next:
             dim = cells.shape[1]

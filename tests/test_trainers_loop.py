@@ -223,6 +223,44 @@ def test_a_plain_gym_env_is_stepped_directly_for_the_unfused_learner_too():
         loop.env.close()
 
 
+@pytest.mark.parametrize("algo", ["ngac", "qlearning"])
+def test_the_fused_step_follows_a_reload_of_other_rectangles_between_steps(algo):
+    # load_state_dict copies θ and the rectangles in place and rebuilds the sampler's bit
+    # sets: the compiled step must read them again
+    donor = _loop("Pendulum-v1", algo, 1, 7, "plain")
+    state = {k: v.clone() for k, v in donor.loss.state_dict().items()}
+    donor.env.close()
+    loops = [_loop("Pendulum-v1", algo, 1, 0, mode) for mode in ("direct", "fused", "plain")]
+    for i in range(40):
+        outs = [loop.step(act_next=i != 20) for loop in loops]  # no draw across the reload
+        if i == 20:
+            for loop in loops:
+                loop.loss.load_state_dict(state)
+        assert all(o[:2] == outs[-1][:2] and torch.equal(o[2], outs[-1][2])
+                   for o in outs[:-1]), i
+    for loop in loops[:-1]:
+        _assert_same(_weights(loop.loss), _weights(loops[-1].loss))
+    for loop in loops:
+        loop.env.close()
+
+
+def test_a_gym_env_is_stepped_directly_only_where_its_numbers_are_the_losss():
+    from torchrl.envs import GymEnv
+
+    loop = _loop("Pendulum-v1", "ngac", 1, 0)
+    assert loop._gym is not None
+    loop.env.close()
+    for build, keys in ((lambda: GymEnv("Pendulum-v1"), {"terminated": "done"}),
+                        (lambda: GymEnv("Pendulum-v1", convert_actions_to_numpy=False), {})):
+        env = build()
+        policy, loss = make_agent(get_task("Pendulum-v1"), "ngac", env, 0)
+        loss.set_keys(**keys)
+        assert OnlineLoop(env, policy, loss, ALPHA_P)._gym is None
+        env.close()
+    with pytest.raises(ValueError, match="alpha_p must be a finite number >= 0, got nan"):
+        OnlineLoop(env, policy, loss, float("nan"))
+
+
 class _NaNAfter:
     """A Pendulum-v1 whose observation turns NaN at its ``k``-th step (a broken user env)."""
 

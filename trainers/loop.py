@@ -36,6 +36,7 @@ from torchrl.envs import EnvBase
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss, NGACLoss, QLearningLoss
 from rrcc_torch._td_loss import Transition
+from rrcc_torch.checks import as_real
 
 __all__ = ["OnlineLoop"]
 
@@ -79,13 +80,15 @@ class OnlineLoop:
                  loss: NGACLoss | NGACLambdaLoss | QLearningLoss, alpha_p: float,
                  optimizer: torch.optim.Optimizer | None = None):
         self.env, self.policy, self.loss = env, policy, loss
+        self._ngac = isinstance(loss, NGACLoss | NGACLambdaLoss)  # they take alpha_p
+        if self._ngac:  # checked here once: the compiled step takes it as it is
+            alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
         self.alpha_p, self.optimizer = float(alpha_p), optimizer
         self.num_envs = max(1, env.batch_size.numel())
         keys = loss.tensor_keys
         self._reward_key = keys.reward
         self._ended_key = keys.terminated if keys.terminated in env.full_done_spec.keys(
             True, True) else keys.done
-        self._ngac = isinstance(loss, NGACLoss | NGACLambdaLoss)  # they take alpha_p
         # one compiled call per step where the backend has one for this learner
         self._fused = None if optimizer is not None else policy.backend.online_step(policy,
                                                                                      loss)
@@ -95,7 +98,8 @@ class OnlineLoop:
         self._pending = False  # the root holds the actions _chosen (drawn by the last step)
         self._action: torch.Tensor | None = None  # the actions _chosen, as written
         # a plain gymnasium env under TorchRL's GymEnv: stepped directly (the same numbers)
-        self._gym = _DirectGym.of(env, policy) if optimizer is None else None
+        self._gym = (_DirectGym.of(env, policy) if optimizer is None and (
+            self._reward_key, self._ended_key) == ("reward", "terminated") else None)
         self._gym_obs: np.ndarray | None = None  # its observation the root does not hold yet
         self._transition: Transition | None = None  # the last step's N transitions (coded)
         self._raw: tuple | None = None  # or its parts, read into one on first access
@@ -170,13 +174,19 @@ class OnlineLoop:
         Where the backend fuses the learner's step (the paper's NGAC and Q-learning on the
         compiled backend, no ``optimizer``), coding the next states, the update and the next
         actions are one compiled call, so the next step's actions are drawn at the end of
-        this one (``act_next``), after the update, as the step-by-step order draws them.
+        this one (``act_next``), after the update, as the step-by-step order draws them. The
+        run is the step-by-step run to the bit as long as nothing else draws from the
+        policy's generator (away from home: torch's global one) between steps, and the
+        policy's settings (``sweeps``,
+        ``warm_start``, ...) stay as they are: a setting changed between steps applies from the
+        next action drawn, one step later than step by step.
 
         Args:
             act_next: draw the next step's actions now, where the step is fused. Pass False
-                before reading or saving the policy's generator state (a checkpoint): the
-                next step then draws them first, and the generator is where the step-by-step
-                loop leaves it. Defaults to ``True``.
+                before anything between steps that draws from the policy's generator, reads
+                or saves its state (a checkpoint, an evaluation that samples) or changes the
+                policy's settings: the next step then draws them first, and the generator is
+                where the step-by-step loop leaves it. Defaults to ``True``.
 
         Returns:
             ``(reward, td_error, cells)``: the sum of the ``N`` rewards, the sum of the ``N``
@@ -185,7 +195,7 @@ class OnlineLoop:
 
         Raises:
             ValueError: if an update diverged (a TD error is NaN or inf), or a next state holds
-                NaN or inf.
+                NaN or inf (a reset state: when the step draws the actions for it).
         """
         if self._gym is not None:
             return self._direct_step(act_next)
@@ -207,7 +217,7 @@ class OnlineLoop:
             return float(reward.sum()), td_sum, cells
         ended = nxt.get("done").reshape(n)
         terminated = nxt.get(self._ended_key).reshape(n)
-        if self._fused is not None:
+        if self._fused is not None and self._fused.serves():
             return self._fused_step(root, nxt, reward, terminated, ended, act_next)
         next_obs = self._obs(nxt)
         next_idx = self.policy.state_coding(next_obs)
@@ -236,6 +246,8 @@ class OnlineLoop:
         act_obs = None
         if restarted and act_next:  # the next actions act on the reset observations
             act_obs = _numpy_obs(self._obs(root))
+        if reward.dtype not in (torch.float32, torch.float64):
+            reward = reward.to(torch.float32)  # as the losses read it
         rewards, flags = reward.numpy(), terminated.numpy()
         next_idx, diag, chosen = self._fused(
             state_idx.numpy(), action_idx.numpy(), cells, _numpy_obs(self._obs(nxt)), rewards,
@@ -269,7 +281,7 @@ class OnlineLoop:
         act_obs = gym.reset() if restarted else None
         self.ended = torch.tensor([restarted])
         self._gym_obs = act_obs if restarted else next_obs
-        if self._fused is None:  # the learner's own update, then the next step acts
+        if self._fused is None or not self._fused.serves():  # the learner's own update
             next_idx = self.policy.state_coding(torch.from_numpy(next_obs))
             tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
                             next_state_idx=next_idx, reward=torch.from_numpy(reward),
@@ -295,9 +307,10 @@ class OnlineLoop:
 
 class _DirectGym:
     """The gymnasium env inside a plain TorchRL ``GymEnv`` (one env, no frame skip, no info
-    readers, one observation entry), stepped directly: the numbers ``step_and_maybe_reset``
-    gives (the observation in its spec's dtype, the reward rounded to float32, done =
-    terminated or truncated, a reset when an episode ends), without its tensordicts."""
+    readers, one ``Box`` observation, NumPy actions), stepped directly: the numbers
+    ``step_and_maybe_reset`` gives (the observation in its spec's dtype, the reward rounded to
+    float32, done = terminated or truncated, a reset when an episode ends), without its
+    tensordicts."""
 
     def __init__(self, env: Any, obs_key: str, obs_dtype: np.dtype):
         self.env, self.obs_key, self.obs_dtype = env, obs_key, obs_dtype
@@ -309,8 +322,13 @@ class _DirectGym:
             from torchrl.envs import GymEnv
         except ImportError:  # pragma: no cover - torchrl always has it
             return None
+        import gymnasium
+
         keys = list(env.observation_spec.keys(True, True)) if type(env) is GymEnv else []
         if not (keys == ["observation"] and policy.in_keys == keys
+                and isinstance(getattr(env._env, "observation_space", None),
+                               gymnasium.spaces.Box)
+                and getattr(env, "_convert_actions_to_numpy", False)
                 and env.batch_size == torch.Size([]) and env.wrapper_frame_skip == 1
                 and not env.info_dict_reader and not env.from_pixels
                 and env.action_keys == ["action"] and policy.out_keys[0] == "action"
