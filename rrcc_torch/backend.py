@@ -456,12 +456,7 @@ class NumbaBackend(TorchBackend):
 
     def online_step(self, policy, loss):
         kind = getattr(loss, "online_kind", None)
-        with torch.no_grad():  # the step runs without autograd, as a collector's rollout
-            fused = policy._fused(False)
-        if kind is None or not (fused and all(
-                t.is_contiguous() and self._serves(t) for t in OnlineStep.weights(loss))):
-            return None
-        return OnlineStep(policy, loss, kind)
+        return None if kind is None else OnlineStep(policy, loss, kind)  # asked each step
 
     def q_steps(self, loss, tr, starts, pair_rate):
         policy = loss.actor_network
@@ -612,24 +607,19 @@ class OnlineStep:
 
     def __init__(self, policy: GibbsBoltzmannPolicy, loss: Any, kind: str):
         self.policy, self.loss, self.kind = policy, loss, kind
+        # the modules' own tensor tables (live dicts: a reload or .double() replaces entries)
+        self._tensors = (policy._parameters, loss._parameters, policy.state_coding._buffers,
+                         policy.action_coding._buffers, policy.gibbs._buffers)
         self._bound: tuple = ()
-
-    @staticmethod
-    def weights(loss: Any) -> tuple[torch.Tensor, ...]:
-        """The tensors the update writes: ``theta`` (and NGAC's critic and ``w``)."""
-        theta = loss.actor_network._parameters["theta"]
-        if getattr(loss, "online_kind", None) == "ngac":
-            own = loss._parameters
-            return theta, own["critic_weights"], own["advantage_weights"]
-        return (theta,)
+        self._verdict: tuple | None = None
 
     def _sources(self) -> tuple[torch.Tensor, ...]:
         """Every tensor the kernel reads: the weights, then the codings' and the sampler's
         tables (a reload or a dtype change replaces some of them)."""
-        policy = self.policy
-        state, action = policy.state_coding._buffers, policy.action_coding._buffers
-        bits = policy.gibbs._buffers
-        return (*self.weights(self.loss),
+        params, own, state, action, bits = self._tensors
+        weights = ((params["theta"], own["critic_weights"], own["advantage_weights"])
+                   if self.kind == "ngac" else (params["theta"],))
+        return (*weights,
                 *(state[k] for k in ("low", "scale", "cells", "lower", "upper")),
                 *(action[k] for k in ("low", "high", "cells", "lower", "upper")),
                 bits["inside_bits"], bits["sensitive_bits"])
@@ -637,19 +627,27 @@ class OnlineStep:
     def serves(self) -> bool:
         """Whether the compiled step serves now: the policy still acts in one compiled call
         (its settings allow it) and the weights are contiguous CPU tensors. Else the loop
-        steps through ``policy.choose`` and ``loss.update`` (same numbers)."""
-        with torch.no_grad():
-            if not self.policy._fused(False):
-                return False
-        return all(t.is_contiguous() and t.device.type == "cpu" for t in self.weights(self.loss))
+        steps through ``policy.choose`` and ``loss.update`` (same numbers). Asked again only
+        when a setting that decides it, or one of the kernel's tensors, changed."""
+        policy = self.policy
+        settings = (policy.sampler, policy.warm_start, policy.backend, type(policy))
+        tables = self._tables()
+        verdict = self._verdict
+        if verdict is None or verdict[0] != settings or verdict[1] is not tables:
+            with torch.no_grad():
+                ok = policy._fused(False) and all(
+                    t.is_contiguous() and t.device.type == "cpu"
+                    for t in self._bound[0][:len(self._bound[1])])
+            self._verdict = verdict = (settings, tables, ok)
+        return verdict[2]
 
     def _tables(self) -> dict[str, Any]:
         """The kernel's fixed arguments, read again when one of their tensors was replaced
-        (or its storage moved)."""
+        (or a weight's storage moved)."""
         sources = self._sources()
         bound = self._bound
-        if bound and all(a is b and a.data_ptr() == p for a, b, p in
-                         zip(sources, bound[0], bound[1], strict=True)):
+        if bound and all(a is b for a, b in zip(sources, bound[0], strict=True)) and all(
+                a.data_ptr() == p for a, p in zip(sources, bound[1], strict=False)):  # weights
             return bound[2]
         policy = self.policy
         policy.check_theta()
@@ -657,13 +655,15 @@ class OnlineStep:
         tables = {
             "coding": _kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
                                      "upper"),
-            "numpy": tuple(t.detach().numpy() for t in self.weights(self.loss)),
+            "numpy": tuple(t.detach().numpy() for t in sources[:3 if self.kind == "ngac"
+                                                                 else 1]),
             "norm": float(policy.n_state_features * policy.n_action_features),
             "grid": (n_cells, lower, upper, inside, sensitive),
             "box": _kernels.views(policy.action_coding, "low", "high"),
             "action": torch.promote_types(policy.action_coding.low.dtype, torch.float32),
         }
-        self._bound = (sources, [t.data_ptr() for t in sources], tables)
+        weights = sources[:3 if self.kind == "ngac" else 1]
+        self._bound = (sources, [t.data_ptr() for t in weights], tables)
         return tables
 
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
