@@ -595,8 +595,8 @@ class OnlineStep:
     actions from the coded next states, or from the reset observations where an episode
     restarted. The draws are those of the step-by-step path, in its order: the update's
     (Q-learning's ascent starts), then the actions' (``policy.choose``), so a run is the same
-    run to the bit. Built by :meth:`NumbaBackend.online_step`; the kernel's tables are read
-    once, and again when a weight tensor is replaced.
+    run to the bit. Built by :meth:`NumbaBackend.online_step`; each call first checks that it
+    still serves, reading the kernel's tables again only when a tensor or setting changed.
 
     Args:
         policy: the actor (its compiled action path serves: ``policy._fused(False)``).
@@ -610,8 +610,8 @@ class OnlineStep:
         # the modules' own tensor tables (live dicts: a reload or .double() replaces entries)
         self._tensors = (policy._parameters, loss._parameters, policy.state_coding._buffers,
                          policy.action_coding._buffers, policy.gibbs._buffers)
-        self._bound: tuple = ()
-        self._verdict: tuple | None = None
+        self._n_weights = 3 if kind == "ngac" else 1  # theta (and NGAC's critic and w)
+        self._bound: tuple = ()  # (sources, the weights' storage, tables, settings, serves)
 
     def _sources(self) -> tuple[torch.Tensor, ...]:
         """Every tensor the kernel reads: the weights, then the codings' and the sampler's
@@ -624,46 +624,38 @@ class OnlineStep:
                 *(action[k] for k in ("low", "high", "cells", "lower", "upper")),
                 bits["inside_bits"], bits["sensitive_bits"])
 
-    def serves(self) -> bool:
-        """Whether the compiled step serves now: the policy still acts in one compiled call
-        (its settings allow it) and the weights are contiguous CPU tensors. Else the loop
-        steps through ``policy.choose`` and ``loss.update`` (same numbers). Asked again only
-        when a setting that decides it, or one of the kernel's tensors, changed."""
+    def _tables(self) -> dict[str, Any] | None:
+        """The kernel's fixed arguments, or None where the compiled step does not serve now
+        (the policy's settings no longer let it act in one compiled call, or a weight is not
+        a contiguous CPU tensor: the loop then steps through ``policy.choose`` and
+        ``loss.update``, with the same numbers). Read again only when one of their tensors
+        was replaced, a weight's storage moved or a setting that decides it changed."""
         policy = self.policy
-        settings = (policy.sampler, policy.warm_start, policy.backend, type(policy))
-        tables = self._tables()
-        verdict = self._verdict
-        if verdict is None or verdict[0] != settings or verdict[1] is not tables:
-            with torch.no_grad():
-                ok = policy._fused(False) and all(
-                    t.is_contiguous() and t.device.type == "cpu"
-                    for t in self._bound[0][:len(self._bound[1])])
-            self._verdict = verdict = (settings, tables, ok)
-        return verdict[2]
-
-    def _tables(self) -> dict[str, Any]:
-        """The kernel's fixed arguments, read again when one of their tensors was replaced
-        (or a weight's storage moved)."""
         sources = self._sources()
+        weights = sources[:self._n_weights]
+        settings = (policy.sampler, policy.warm_start, policy.backend, type(policy))
         bound = self._bound
-        if bound and all(a is b for a, b in zip(sources, bound[0], strict=True)) and all(
-                a.data_ptr() == p for a, p in zip(sources, bound[1], strict=False)):  # weights
-            return bound[2]
-        policy = self.policy
-        policy.check_theta()
-        lower, upper, inside, sensitive, n_cells = NumbaBackend._tables(policy.gibbs)
-        tables = {
-            "coding": _kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
-                                     "upper"),
-            "numpy": tuple(t.detach().numpy() for t in sources[:3 if self.kind == "ngac"
-                                                                 else 1]),
-            "norm": float(policy.n_state_features * policy.n_action_features),
-            "grid": (n_cells, lower, upper, inside, sensitive),
-            "box": _kernels.views(policy.action_coding, "low", "high"),
-            "action": torch.promote_types(policy.action_coding.low.dtype, torch.float32),
-        }
-        weights = sources[:3 if self.kind == "ngac" else 1]
-        self._bound = (sources, [t.data_ptr() for t in weights], tables)
+        if bound and bound[3] == settings and all(
+                a is b for a, b in zip(sources, bound[0], strict=True)) and all(
+                a.data_ptr() == p for a, p in zip(weights, bound[1], strict=True)):
+            return bound[2] if bound[4] else None
+        with torch.no_grad():
+            serves = policy._fused(False) and all(
+                t.is_contiguous() and t.device.type == "cpu" for t in weights)
+        tables = None
+        if serves:
+            policy.check_theta()
+            lower, upper, inside, sensitive, n_cells = NumbaBackend._tables(policy.gibbs)
+            tables = {
+                "coding": _kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
+                                         "upper"),
+                "numpy": tuple(t.detach().numpy() for t in weights),
+                "norm": float(policy.n_state_features * policy.n_action_features),
+                "grid": (n_cells, lower, upper, inside, sensitive),
+                "box": _kernels.views(policy.action_coding, "low", "high"),
+                "action": torch.promote_types(policy.action_coding.low.dtype, torch.float32),
+            }
+        self._bound = (sources, [t.data_ptr() for t in weights], tables, settings, serves)
         return tables
 
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
@@ -679,7 +671,8 @@ class OnlineStep:
         Returns:
             ``(next_idx, diag, chosen)``: the coded next states ``[B, T_s]``, the update's
                 per-transition terms (as ``loss.update`` returns them) and the next actions'
-                ``(cells, action, state_idx, action_idx)`` (None without ``act_next``).
+                ``(cells, action, state_idx, action_idx)`` (None without ``act_next``); or
+                None, nothing drawn or done, where the compiled step does not serve now.
 
         Raises:
             ValueError: a next or reset observation holds NaN or inf (named by the coding),
@@ -687,6 +680,8 @@ class OnlineStep:
         """
         policy, loss = self.policy, self.loss
         tables = self._tables()
+        if tables is None:
+            return None
         batch, n_s = state_idx.shape
         n_a = action_idx.shape[1]
         alpha_p = float(alpha_p)

@@ -177,9 +177,9 @@ class OnlineLoop:
         this one (``act_next``), after the update, as the step-by-step order draws them. The
         run is the step-by-step run to the bit as long as nothing else draws from the
         policy's generator (away from home: torch's global one) between steps, and the
-        policy's settings (``sweeps``,
-        ``warm_start``, ...) stay as they are: a setting changed between steps applies from the
-        next action drawn, one step later than step by step.
+        policy's settings (``sweeps``, ``warm_start``, ...) stay as they are: a setting
+        changed between steps applies from the next action drawn, one step later than step by
+        step.
 
         Args:
             act_next: draw the next step's actions now, where the step is fused. Pass False
@@ -201,7 +201,7 @@ class OnlineLoop:
             return self._direct_step(act_next)
         if not self._pending:
             self._act(self._td, self._next_idx)
-        cells, state_idx, action_idx = self._chosen
+        cells = self._chosen[0]
         full, root = self.env.step_and_maybe_reset(self._td)
         self._pending = False
         nxt = full.get("next")
@@ -217,9 +217,29 @@ class OnlineLoop:
             return float(reward.sum()), td_sum, cells
         ended = nxt.get("done").reshape(n)
         terminated = nxt.get(self._ended_key).reshape(n)
-        if self._fused is not None and self._fused.serves():
-            return self._fused_step(root, nxt, reward, terminated, ended, act_next)
-        next_obs = self._obs(nxt)
+        restarted = bool(ended.any())
+        if self._fused is not None:
+            act_obs = None
+            if restarted and act_next:  # the next actions act on the reset observations
+                act_obs = _numpy_obs(self._obs(root))
+            read = reward if reward.dtype in (torch.float32, torch.float64) else \
+                reward.to(torch.float32)  # as the losses read it
+            out = self._fused_update(_numpy_obs(self._obs(nxt)), read.numpy(),
+                                     terminated.numpy(), ended, restarted, act_obs, act_next)
+            if out is not None:
+                self._td = root
+                if self._pending:
+                    self._write(root, self._chosen[0], self._action)
+                return float(reward.sum()), out, cells
+        td_sum = self._update(self._obs(nxt), reward, terminated, ended, restarted)
+        self._td = root  # where no episode restarted, it holds the next states just coded
+        return float(reward.sum()), td_sum, cells
+
+    def _update(self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor,
+                ended: torch.Tensor, restarted: bool) -> float:
+        """The learner's own update on the step's transitions (step by step); the sum of
+        their TD errors, each rounded to float32."""
+        cells, state_idx, action_idx = self._chosen
         next_idx = self.policy.state_coding(next_obs)
         tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
                         next_state_idx=next_idx, reward=reward.to(torch.float32),
@@ -228,44 +248,32 @@ class OnlineLoop:
             diag = self.loss.update(tr, self.alpha_p, sequential=True, ended=ended)
         else:
             diag = self.loss.update(tr, sequential=True)
-        self._transition, self._raw, self.diagnostics = tr, None, diag
-        self.ended = ended
-        td_sum = float(diag[:, 0].to(torch.float32).double().sum())
-        # where no episode restarted, the root holds the next states just coded
-        self._td, self._next_idx = root, None if ended.any() else next_idx
-        return float(reward.sum()), td_sum, cells
+        self._transition, self._raw, self.diagnostics, self.ended = tr, None, diag, ended
+        self._next_idx = None if restarted else next_idx
+        return float(diag[:, 0].to(torch.float32).double().sum())
 
-    def _fused_step(self, root: TensorDictBase, nxt: TensorDictBase, reward: torch.Tensor,
-                    terminated: torch.Tensor, ended: torch.Tensor, act_next: bool
-                    ) -> tuple[float, float, torch.Tensor]:
-        """:meth:`step` past the env step, in one compiled call (``backend.online_step``)."""
+    def _fused_update(self, next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+                      ended: torch.Tensor, restarted: bool, act_obs: np.ndarray | None,
+                      act_next: bool) -> float | None:
+        """The update and (with ``act_next``) the next actions in one compiled call
+        (``backend.online_step``); the sum of the TD errors as :meth:`_update` gives it, or
+        None, nothing done, where the compiled step does not serve now."""
         cells, state_idx, action_idx = self._chosen
-        n = self.num_envs
-        done = ended.numpy()
-        restarted = bool(done[0]) if n == 1 else bool(done.any())
-        act_obs = None
-        if restarted and act_next:  # the next actions act on the reset observations
-            act_obs = _numpy_obs(self._obs(root))
-        if reward.dtype not in (torch.float32, torch.float64):
-            reward = reward.to(torch.float32)  # as the losses read it
-        rewards, flags = reward.numpy(), terminated.numpy()
-        next_idx, diag, chosen = self._fused(
-            state_idx.numpy(), action_idx.numpy(), cells, _numpy_obs(self._obs(nxt)), rewards,
-            flags, act_obs, act_next, self.alpha_p)
-        self._raw = (state_idx, action_idx, cells, next_idx, rewards, flags)
+        out = self._fused(state_idx.numpy(), action_idx.numpy(), cells, next_obs, reward,
+                          terminated, act_obs, act_next, self.alpha_p)
+        if out is None:
+            return None
+        next_idx, diag, chosen = out
+        self._raw = (state_idx, action_idx, cells, next_idx, reward, terminated)
         self._transition, self.diagnostics, self.ended = None, diag, ended
-        self._td = root
         if chosen is None:
             self._next_idx = None if restarted else next_idx
         else:
-            self._write(root, chosen[0], chosen[1])
-            self._chosen = (chosen[0], chosen[2], chosen[3])
+            self._chosen, self._action = (chosen[0], chosen[2], chosen[3]), chosen[1]
             self._pending = True
-        if n == 1:  # one value: the sums below without their tensor ops
-            return float(rewards[0]), float(np.float32(diag.numpy()[0, 0])), cells
-        return (float(reward.sum()), float(diag[:, 0].to(torch.float32).double().sum()),
-                cells)
-
+        if diag.shape[0] == 1:  # one value: the sum below without its tensor ops
+            return float(np.float32(diag.numpy()[0, 0]))
+        return float(diag[:, 0].to(torch.float32).double().sum())
 
     def _direct_step(self, act_next: bool) -> tuple[float, float, torch.Tensor]:
         """:meth:`step` on a plain gymnasium env, stepped without TorchRL's tensordicts."""
@@ -276,33 +284,19 @@ class OnlineLoop:
                 self._gym_obs = None
             self._act(self._td, self._next_idx)
         self._pending = False
-        cells, state_idx, action_idx = self._chosen
+        cells = self._chosen[0]
         next_obs, reward, terminated, restarted = gym.step(self._action.reshape(-1).numpy())
         act_obs = gym.reset() if restarted else None
-        self.ended = torch.tensor([restarted])
         self._gym_obs = act_obs if restarted else next_obs
-        if self._fused is None or not self._fused.serves():  # the learner's own update
-            next_idx = self.policy.state_coding(torch.from_numpy(next_obs))
-            tr = Transition(state_idx=state_idx, action_idx=action_idx, action_cells=cells,
-                            next_state_idx=next_idx, reward=torch.from_numpy(reward),
-                            bootstrap=torch.from_numpy(np.float32(1.0) - terminated.astype(
-                                np.float32)))
-            diag = (self.loss.update(tr, self.alpha_p, sequential=True, ended=self.ended)
-                    if self._ngac else self.loss.update(tr, sequential=True))
-            self._transition, self._raw, self.diagnostics = tr, None, diag
-            self._next_idx = None if restarted else next_idx
-            return float(reward[0]), float(diag[:, 0].to(torch.float32).double().sum()), cells
-        next_idx, diag, chosen = self._fused(
-            state_idx.numpy(), action_idx.numpy(), cells, next_obs, reward, terminated,
-            act_obs if act_next else None, act_next, self.alpha_p)
-        self._raw = (state_idx, action_idx, cells, next_idx, reward, terminated)
-        self._transition, self.diagnostics = None, diag
-        if chosen is None:
-            self._next_idx = None if restarted else next_idx
-        else:
-            self._chosen, self._action = (chosen[0], chosen[2], chosen[3]), chosen[1]
-            self._pending = True
-        return float(reward[0]), float(np.float32(diag.numpy()[0, 0])), cells
+        ended = torch.tensor([restarted])
+        td_sum = None
+        if self._fused is not None:
+            td_sum = self._fused_update(next_obs, reward, terminated, ended, restarted,
+                                        act_obs if act_next else None, act_next)
+        if td_sum is None:
+            td_sum = self._update(torch.from_numpy(next_obs), torch.from_numpy(reward),
+                                  torch.from_numpy(terminated), ended, restarted)
+        return float(reward[0]), td_sum, cells
 
 
 class _DirectGym:
