@@ -685,6 +685,9 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
         if on_checkpoint is not None:
             on_checkpoint(step)
 
+    def saved(at: int) -> bool:  # a checkpoint is written after the step that reaches `at`
+        return at % config.checkpoint_every == 0 or at == config.steps
+
     remaining = config.steps - step
     if stop_after is not None:
         remaining = min(remaining, stop_after)
@@ -706,9 +709,11 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
         iterations = remaining // n
         try:
             for i in range(iterations):
-                after = step + n  # a checkpoint there saves the generators before any draw
-                saved = after % config.checkpoint_every == 0 or after == config.steps
-                reward, td_error, cells = loop.step(act_next=not (saved or i == iterations - 1))
+                # no draw ahead where the generators are saved or a callback may use them
+                after = step + n
+                called = on_window is not None and after % config.window == 0
+                reward, td_error, cells = loop.step(
+                    act_next=not (saved(after) or called or i == iterations - 1))
                 actions[step:step + n] = cells
                 step += n
                 sums["reward"] += reward
@@ -734,7 +739,7 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
                     else:
                         bar.update(n)
                 first = False
-                if step % config.checkpoint_every == 0 or step == config.steps:
+                if saved(step):
                     elapsed = time.perf_counter() - start
                     checkpoint()
         finally:  # an error or Ctrl-C in the loop still closes the bar
@@ -743,6 +748,6 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
     if bar is not None:
         bar.close()
     elapsed = time.perf_counter() - start
-    if step % config.checkpoint_every != 0 and step != config.steps:
+    if not saved(step):
         checkpoint()  # interrupted on purpose (stop_after): save where we are
     return TrainResult(config, curve, policy, loss, elapsed, out_dir)
