@@ -13,12 +13,12 @@ update on the ``N`` transitions, choose the next step's actions from the states 
 (or from the reset states where an episode restarted). Its draws are the step-by-step path's,
 in the same order, so both give the same run to the bit; the next actions are drawn at the
 end of a step rather than at the start of the next, which :meth:`OnlineLoop.step`'s
-``act_next`` controls (the trainer passes False before each checkpoint). One plain gymnasium
-env under TorchRL's ``GymEnv`` (batch size ``[]``, no transforms, frame skip or info readers)
-is then stepped directly, without the tensordicts of ``step_and_maybe_reset``: the same
-observations (in the spec's dtype), rewards (rounded to float32), done flags and resets, so
-again the same run to the bit, without the wrapper's cost per step (for every learner without
-an ``optimizer``).
+``act_next`` controls (the trainer passes False before each checkpoint and each
+``on_window`` call). One plain gymnasium env under TorchRL's ``GymEnv`` (batch size ``[]``, no
+transforms, frame skip or info readers) is then stepped directly, without the tensordicts of
+``step_and_maybe_reset``: the same observations (in the spec's dtype), rewards (rounded to
+float32), done flags and resets, so again the same run to the bit, without the wrapper's cost
+per step (for every learner without an ``optimizer``).
 
 With ``N = 1`` a run is the run TorchRL's one-frame ``Collector`` gives, to the bit: that
 collector runs the policy once on the first state while it sets up, and a fresh loop draws that
