@@ -11,8 +11,13 @@ evaluation episodes are played); the points are ranked on each env and the lowes
 wins. Writes ``<out>/<env>/`` (the sweep's curves and ``summary.csv``) and
 ``<out>/search.csv`` (one row per point: its score on each env, its ranks, the mean rank).
 
-Usage: ``python benchmarks/search_ngac_lambda.py [--steps 50000] [--seeds 1]
-[--out results/learners/search]``.
+Two grids (``--grid``): ``entropy``, the first search (the target entropy, λ and the target's
+annealing), and ``centring``, the second, run from the first's winner at the benchmarks'
+length: the step ``η`` of the average reward subtracted from every reward (0: none).
+
+Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
+[--out results/learners/search]``; the second search: ``--grid centring --steps 100000
+--seeds 2`` (written to ``results/learners/search-centring``).
 """
 
 from __future__ import annotations
@@ -23,24 +28,36 @@ import statistics
 from pathlib import Path
 
 ENVS = ["Pendulum-v1", "arm-8"]
-GRID = {"target_entropy": [0.2, 0.3, 0.5], "lmbda": [0.7, 0.9],
-        "entropy_anneal": [0, 10_000, 25_000]}
+GRIDS = {
+    # the first search: the target entropy, its annealing and λ (50,000 steps, one seed)
+    "entropy": {"target_entropy": [0.2, 0.3, 0.5], "lmbda": [0.7, 0.9],
+                "entropy_anneal": [0, 10_000, 25_000]},
+    # the second, at the benchmarks' length from the first's winner: reward centring, the
+    # average reward's step η (0: none)
+    "centring": {"average_reward_step": [0.0, 0.001, 0.01]},
+}
 
 
 def main() -> None:
     from rrcc_torch.trainers.grid import run_grid
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--grid", choices=sorted(GRIDS), default="entropy")
     parser.add_argument("--steps", type=int, default=50_000)
     parser.add_argument("--window", type=int, default=5_000)
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--first-seed", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path("results/learners/search"))
+    parser.add_argument("--out", type=Path, default=None,
+                        help="default: results/learners/search (the entropy grid), "
+                             "results/learners/search-<grid> (another)")
     args = parser.parse_args()
+    if args.out is None:
+        args.out = Path("results/learners/search" if args.grid == "entropy"
+                        else f"results/learners/search-{args.grid}")
     scores: dict[str, dict[str, float]] = {}
     for env in ENVS:
-        summary = run_grid(GRID, seeds=args.seeds, results=args.out / env,
+        summary = run_grid(GRIDS[args.grid], seeds=args.seeds, results=args.out / env,
                            first_seed=args.first_seed, workers=args.workers,
                            task=env, algo="ngac-lambda", steps=args.steps, window=args.window)
         by_label: dict[str, list[float]] = {}
