@@ -35,6 +35,12 @@ GRIDS = {
     # the second, at the benchmarks' length from the first's winner: reward centring, the
     # average reward's step η (0: none)
     "centring": {"average_reward_step": [0.0, 0.001, 0.01]},
+    # the third, also from the first's winner: optimism, V's initial value in units of the
+    # scaled reward (rewards are divided by their running std)
+    "optimism": {"v_init": [0.0, 5.0, 20.0]},
+    # the fourth, also from the first's winner: a floor under the target entropy, about k
+    # likely values per action axis
+    "floor": {"axis_choices": [1.0, 2.0, 3.0]},
 }
 
 

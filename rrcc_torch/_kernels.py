@@ -663,7 +663,8 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
     ``expected [B, T_a]`` holds ``E_π g`` (or ``g(a')``) and ``same [B]`` the collision sample
     of each row, both from the weights before the call. ``settings`` is ``[γ, γλ, α, α_p, κ,
     target (negative: none), log C, ρ_a, 1 / (T_a ρ_a), the true-online step, η, the
-    target's annealing time constant (0: none), β's lower and upper bound]``; ``updates``
+    target's annealing time constant (0: none), β's lower and upper bound, the target's floor
+    (a fraction of log C)]``; ``updates``
     counts the transitions learned.
     The traces are kept on the rows of ``age >= 0`` only (``age``: steps since the row's
     rectangle last held the state; -1 off the trace), and a row leaves them once its age passes
@@ -676,7 +677,7 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
     gamma, decay, alpha, alpha_p = settings[0], settings[1], settings[2], settings[3]
     kappa, target, log_cells, rho = settings[4], settings[5], settings[6], settings[7]
     g_scale, online_step, eta, anneal = settings[8], settings[9], settings[10], settings[11]
-    beta_low, beta_high = settings[12], settings[13]
+    beta_low, beta_high, floor = settings[12], settings[13], settings[14]
     real = w.dtype.type
     psi = np.empty(n_a, dtype=w.dtype)
     acc = np.empty(n_a, dtype=np.float64)
@@ -805,6 +806,7 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
             goal = target
             if anneal > 0.0:  # from 1 (uniform) down to the target
                 goal = target + (1.0 - target) * np.exp(-updates[()] / anneal)
+            goal = max(goal, floor)
             beta[()] = min(max(beta_old * np.exp(kappa * (entropy - goal)), beta_low),
                            beta_high)
         # θ = β θ_nat / ρ_a: rescaled to the new β, then the step θ_nat += α_p w

@@ -513,7 +513,7 @@ class NumbaBackend(TorchBackend):
         settings = np.array([
             loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
             loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
-            loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE])
+            loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE, loss._entropy_floor])
         diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
         v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
         done = _kernels.ngac_lambda_steps(

@@ -109,6 +109,10 @@ class NGACLambdaLoss(LinearTDLoss):
         entropy_anneal: ``τ``, the time constant in transitions over which the target falls
             from 1 (the uniform policy) to ``target_entropy`` (:meth:`entropy_target`), a
             number >= 0; 0 holds the target from the start. Defaults to ``25000``.
+        axis_choices: ``k``, a floor under the target: the collision entropy held never
+            falls below ``D log k`` nats, about ``k`` likely values on each of the ``D``
+            action axes (capped at ``log C``), a number >= 1; 1: no floor. Defaults to
+            ``1``.
 
     Raises:
         TypeError: if ``actor_network`` is not a :class:`~rrcc_torch.GibbsBoltzmannPolicy`
@@ -152,6 +156,7 @@ class NGACLambdaLoss(LinearTDLoss):
         true_online: bool = False,
         average_reward_step: float = 0.0,
         entropy_anneal: float = 25_000.0,
+        axis_choices: float = 1.0,
     ):
         if isinstance(actor_network, GibbsBoltzmannPolicy) and \
                 type(actor_network) is not GibbsBoltzmannPolicy:
@@ -177,6 +182,10 @@ class NGACLambdaLoss(LinearTDLoss):
         self._g_scale = 1.0 / (n_a * self._rho)
         cells = math.prod(coding.cells.tolist())
         self._log_cells = math.log(cells) if cells > 1 else 1.0
+        self.axis_choices = float(as_real(axis_choices, "axis_choices", at_least=1.0))
+        # the target's floor as a fraction of log C: D log k nats
+        self._entropy_floor = min(1.0, coding.cells.numel() * math.log(self.axis_choices)
+                                  / self._log_cells)
         self._grid_g: torch.Tensor | None = None  # g of every cell [C, T_a], if exact
         if cells <= as_int(exact_cells, "exact_cells", minimum=0):
             axes = [torch.arange(int(n)) for n in coding.cells.tolist()]
@@ -254,17 +263,19 @@ class NGACLambdaLoss(LinearTDLoss):
     def entropy_target(self) -> float:
         """The collision entropy held now, as a fraction of ``log C``: ``target_entropy``, or
         with ``entropy_anneal = τ > 0``, ``target + (1 - target) exp(-t / τ)`` after ``t``
-        transitions (from the uniform policy's 1 down to the target).
+        transitions (from the uniform policy's 1 down to the target); never below
+        ``D log k / log C`` (``k = axis_choices``).
 
         Returns:
             The fraction (``nan`` when ``target_entropy`` is None: no target).
         """
         if self.target_entropy is None:
             return math.nan
-        if self.entropy_anneal == 0.0:
-            return self.target_entropy
-        fade = math.exp(-float(self.updates) / self.entropy_anneal)
-        return self.target_entropy + (1.0 - self.target_entropy) * fade
+        goal = self.target_entropy
+        if self.entropy_anneal != 0.0:
+            fade = math.exp(-float(self.updates) / self.entropy_anneal)
+            goal = self.target_entropy + (1.0 - self.target_entropy) * fade
+        return max(goal, self._entropy_floor)
 
     def _reward_std(self) -> float:
         """The running standard deviation of the rewards so far (1 before the second)."""

@@ -36,11 +36,12 @@ def _batch(policy, obs, next_obs, reward, terminated):
     return td
 
 
-VARIANTS = {  # trace_cutoff, true_online, average_reward_step, entropy_anneal
-    "truncated": (0.01, False, 0.0, 0.0),
-    "dense": (0.0, False, 0.0, 0.0),
-    "true-online-differential": (0.01, True, 0.05, 0.0),
-    "annealed": (0.01, False, 0.0, 30.0),
+VARIANTS = {  # trace_cutoff, true_online, average_reward_step, entropy_anneal, axis_choices
+    "truncated": (0.01, False, 0.0, 0.0, 1.0),
+    "dense": (0.0, False, 0.0, 0.0, 1.0),
+    "true-online-differential": (0.01, True, 0.05, 0.0, 1.0),
+    "annealed": (0.01, False, 0.0, 30.0, 1.0),
+    "annealed-to-a-floor": (0.01, False, 0.0, 30.0, 3.0),  # log 3 / log 7 = 0.56 > 0.4
 }
 
 
@@ -48,10 +49,12 @@ VARIANTS = {  # trace_cutoff, true_online, average_reward_step, entropy_anneal
     (True, "auto", "truncated"), (False, "auto", "truncated"), (True, "torch", "truncated"),
     (False, "auto", "dense"), (True, "auto", "true-online-differential"),
     (False, "torch", "true-online-differential"), (True, "auto", "annealed"),
-    (False, "torch", "annealed"),
+    (False, "torch", "annealed"), (True, "auto", "annealed-to-a-floor"),
+    (False, "torch", "annealed-to-a-floor"),
 ])
 def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, variant):
-    """Truncated (or dense) traces, the true-online critic and the average reward, compatible
+    """Truncated (or dense) traces, the true-online critic and the average reward, the
+    target's annealing and its floor, compatible
     features (``E_π g`` exact, or from a second draw ``a'``), reward scaling and the
     temperature, transition by transition, on both backends: a twin policy (same seed) draws
     the same actions from the reference's θ."""
@@ -59,12 +62,12 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, var
     policy.use_backend(backend)
     twin.normalize_state = True  # as the loss sets its own policy's
     gamma, alpha, lmbda, kappa, target, alpha_p = 0.9, 0.3, 0.6, 0.05, 0.4, 0.01
-    cutoff, online, eta, anneal = VARIANTS[variant]
+    cutoff, online, eta, anneal, choices = VARIANTS[variant]
     loss = NGACLambdaLoss(policy, gamma=gamma, alpha=alpha, lmbda=lmbda, v_init=0.5,
                           target_entropy=target, entropy_rate=kappa,
                           exact_cells=4096 if exact else 0, trace_cutoff=cutoff,
                           true_online=online, average_reward_step=eta,
-                          entropy_anneal=anneal)
+                          entropy_anneal=anneal, axis_choices=choices)
     # rows leave the traces (γλ)^k < cutoff steps after they last held the state
     horizon = math.inf if cutoff == 0 else math.floor(math.log(cutoff) / math.log(gamma * lmbda))
     assert loss.trace_horizon == (2**62 if cutoff == 0 else horizon) == (2**62 if cutoff == 0
@@ -139,6 +142,8 @@ def test_updates_equal_a_plain_numpy_loop_on_100_transitions(exact, backend, var
             z[:], big_z[:], age[:], previous = 0.0, 0.0, -1, 0.0
         collision += kappa * (same - collision)
         goal = target + (1 - target) * math.exp(-(t + 1) / anneal) if anneal else target
+        goal = max(goal, math.log(choices) / math.log(cells))  # one axis: log k nats
+        assert loss.entropy_target() == pytest.approx(goal, rel=1e-12)
         beta *= math.exp(kappa * (-math.log(collision) / math.log(cells) - goal))
         theta_nat += alpha_p * w
         theta = beta * theta_nat / rho
@@ -231,12 +236,13 @@ def test_the_algo_defaults_fill_only_what_is_left_out():
     ({"true_online": 2}, "true_online"),
     ({"average_reward_step": 1.5}, "average_reward_step must be a finite number >= 0 and <= 1"),
     ({"entropy_anneal": -1.0}, "entropy_anneal must be a finite number >= 0"),
+    ({"axis_choices": 0.5}, "axis_choices must be a finite number >= 1"),
 ])
 def test_bad_settings_are_refused_naming_them(kwargs, message):
     with pytest.raises(ValueError, match=message):
         NGACLambdaLoss(_policy(), **kwargs)
     if set(kwargs) <= {"lmbda", "trace_cutoff", "true_online", "average_reward_step",
-                       "entropy_anneal"}:
+                       "entropy_anneal", "axis_choices"}:
         with pytest.raises(ValueError, match=message):  # the same through train()'s config
             TrainConfig(task="Pendulum-v1", algo="ngac-lambda", **kwargs).check()
 

@@ -82,6 +82,11 @@ def _nonnegative(text: str) -> float:
     return _real(text, lambda value: value >= 0, "a finite number >= 0")
 
 
+def _at_least_one(text: str) -> float:
+    """argparse type: a finite number >= 1."""
+    return _real(text, lambda v: v >= 1.0, "a number >= 1")
+
+
 def _flag(text: str) -> bool:
     """argparse type: 1/0 (or true/false, yes/no, on/off)."""
     value = text.strip().lower()
@@ -163,7 +168,7 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "state_activation": _positive_real, "target_entropy": _unit_interval,
                  "normalize_reward": _flag, "trace_cutoff": _unit_interval,
                  "true_online": _flag, "average_reward_step": _unit_interval,
-                 "entropy_anneal": _nonnegative}
+                 "entropy_anneal": _nonnegative, "axis_choices": _at_least_one}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
                    "trace": ["replacing", "accumulating"], "edges": ["inside", "even"]}
 

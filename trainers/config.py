@@ -36,7 +36,7 @@ RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features"
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
               "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
               "target_entropy", "normalize_reward", "trace_cutoff", "true_online",
-              "average_reward_step", "entropy_anneal")
+              "average_reward_step", "entropy_anneal", "axis_choices")
 
 
 @dataclass
@@ -111,6 +111,9 @@ class TrainConfig:
         entropy_anneal: ``"ngac-lambda"``: the time constant ``τ`` (transitions) over which
             its target entropy falls from 1 (uniform) to ``target_entropy``, a number >= 0; 0
             holds the target from the start; ``None``: the algo's (:data:`ALGO_DEFAULTS`).
+        axis_choices: ``"ngac-lambda"``: a floor ``k`` under its target entropy: the policy
+            keeps at least ``D log k`` nats, about ``k`` likely values on each of the ``D``
+            action axes, a number >= 1; 1: no floor. Defaults to ``1``.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -148,6 +151,7 @@ class TrainConfig:
     true_online: bool = False  # ngac-lambda: a true-online TD(λ) critic
     average_reward_step: float = 0.0  # ngac-lambda: η of the average reward R̄; 0: off
     entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
+    axis_choices: float = 1.0  # ngac-lambda: the target's floor, k likely values per axis
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -205,6 +209,7 @@ class TrainConfig:
         self.entropy_anneal = as_real(self.entropy_anneal, "entropy_anneal", at_least=0.0)
         self.average_reward_step = as_real(self.average_reward_step, "average_reward_step",
                                            at_least=0.0, at_most=1.0)
+        self.axis_choices = as_real(self.axis_choices, "axis_choices", at_least=1.0)
         if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
             raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
                              "critic trace and its V_old")
@@ -285,4 +290,6 @@ HELP = {
     "entropy_anneal": "ngac-lambda: the time constant (transitions) over which its target "
                       "entropy falls from 1 (uniform) to --target-entropy; 0: held from the "
                       "start; default 25000",
+    "axis_choices": "ngac-lambda: a floor k under its target entropy, about k likely values "
+                    "on each action axis (D log k nats), a number >= 1; 1: no floor",
 }

@@ -214,7 +214,8 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
                                       normalize_reward=c.normalize_reward,
                                       trace_cutoff=c.trace_cutoff, true_online=c.true_online,
                                       average_reward_step=c.average_reward_step,
-                                      entropy_anneal=c.entropy_anneal)
+                                      entropy_anneal=c.entropy_anneal,
+                                      axis_choices=c.axis_choices)
     return policy, QLearningLoss(policy, gamma=c.gamma, alpha=c.alpha)
 
 
