@@ -1,0 +1,84 @@
+"""Where ``ngac-lambda``'s reward stops: how often the state stays where it was, over training.
+
+Trains ``ngac-lambda`` with its defaults (``ALGO_DEFAULTS``, any setting overridable) on
+``--task`` for ``--steps`` decision steps through ``OnlineLoop`` and reports per window of
+``--window`` steps:
+
+* ``avg_reward``: the mean reward per step (arm: goals per step);
+* ``stay``: the fraction of steps whose next state has the same coding as the state (on an arm,
+  a move that stops at once at a collision);
+* ``states``: how many different coded states the window visited;
+* ``target`` and ``held``: the collision entropy the temperature controller aims at and its
+  running estimate of the policy's, as fractions of ``log C``;
+* ``beta``: the inverse temperature ``β``.
+
+Usage: ``python benchmarks/diagnose_stuck.py --task arm-8 --steps 100000 [--seed 100]
+[--axis-choices 3] [--csv results/learners/diagnosis_arm8.csv]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import torch
+
+from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
+
+FIELDS = ["step", "avg_reward", "stay", "states", "target", "held", "beta"]
+
+
+def diagnose(task_name: str, steps: int, window: int, seed: int, **settings) -> list[dict]:
+    task = get_task(task_name)
+    config = TrainConfig(task=task_name, algo="ngac-lambda", seed=seed, steps=steps, **settings)
+    config.check()
+    torch.manual_seed(seed)
+    env = task.env(seed)
+    policy, loss = make_agent(task, "ngac-lambda", env, seed, config)
+    loop = OnlineLoop(env, policy, loss, config.alpha_p)
+    loop.start()
+    rows, reward_sum, stays, seen = [], 0.0, 0, set()
+    for t in range(1, steps + 1):
+        reward, _, _ = loop.step()
+        tr = loop.transition
+        reward_sum += reward
+        stays += bool(torch.equal(tr.state_idx, tr.next_state_idx))
+        seen.add(tuple(tr.state_idx[0].tolist()))
+        if t % window == 0:
+            rows.append({
+                "step": t, "avg_reward": reward_sum / window, "stay": stays / window,
+                "states": len(seen), "target": loss.entropy_target(),
+                "held": -math.log(float(loss.collision)) / loss._log_cells,
+                "beta": float(loss.inverse_temperature),
+            })
+            print(", ".join(f"{k} {v:.4g}" for k, v in rows[-1].items()), flush=True)
+            reward_sum, stays, seen = 0.0, 0, set()
+    env.close()
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", default="arm-8")
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--window", type=int, default=5_000)
+    parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--axis-choices", type=float, default=None,
+                        help="ngac-lambda's floor under its target entropy (default: its own)")
+    parser.add_argument("--csv", type=Path, default=None)
+    args = parser.parse_args()
+    settings = {} if args.axis_choices is None else {"axis_choices": args.axis_choices}
+    rows = diagnose(args.task, args.steps, args.window, args.seed, **settings)
+    if args.csv is not None:
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        with args.csv.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        print(f"written to {args.csv}")
+
+
+if __name__ == "__main__":
+    main()
