@@ -41,6 +41,8 @@ GRIDS = {
     # the fourth, also from the first's winner: a floor under the target entropy, about k
     # likely values per action axis
     "floor": {"axis_choices": [1.0, 2.0, 3.0]},
+    # the fifth, also from the first's winner: uniformly random actions mixed into the samples
+    "explore": {"epsilon": [0.0, 0.02, 0.1]},
 }
 
 

@@ -301,7 +301,7 @@ class NGACLambdaLoss(LinearTDLoss):
         exact ``Σ π²`` ``[B]`` (else None) and the drawn cells ``[B, D]`` (else None)."""
         policy = self.actor_network
         if self._grid_g is None:
-            cells, _, _, second = policy.choose(None, state_idx)
+            cells, _, _, second = policy.choose(None, state_idx, explore=False)
             return self._g(second), None, cells
         v, _ = policy.energy_weights(state_idx)  # c0 = 0: the complement columns are zero
         energy = v @ (self._grid_g / self._g_scale).T

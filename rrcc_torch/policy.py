@@ -116,6 +116,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             energy is then a mean over its own rectangles, whatever their number (what
             :class:`~rrcc_torch.NGACLambdaLoss` learns; its complement rows stay zero).
             Defaults to ``False`` (Eq. 8).
+        epsilon: ``ε``, the probability that a sampled action is a uniformly random cell
+            instead of the Boltzmann policy's draw, in ``[0, 1]`` (an escape from states where
+            the policy's likely actions all lead to the same outcome); greedy actions and the
+            draws a loss makes of the policy itself are never mixed. Defaults to ``0.0``.
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -162,6 +166,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         action_dtype: torch.dtype | None = None,
         backend: str | TorchBackend | None = None,
         normalize_state: bool = False,
+        epsilon: float = 0.0,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -191,6 +196,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         self.sampler = sampler
         self.warm_start = as_flag(warm_start, "warm_start")
         self.normalize_state = as_flag(normalize_state, "normalize_state")
+        self.epsilon = float(as_real(epsilon, "epsilon", at_least=0.0, at_most=1.0))
         mode_starts = as_int(mode_starts, "mode_starts")
         self.exact_mode_cells = as_int(exact_mode_cells, "exact_mode_cells", minimum=0)
         n_s, n_a = state_coding.n_features, action_coding.n_features
@@ -285,9 +291,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``None``: the spec's.
             **kwargs (Any): further keyword arguments of the constructor (``feature_keys``,
                 ``sampler``, ``warm_start``, ``mode_starts``, ``exact_mode_cells``,
-                ``theta_init``, ``normalize_state``, ``action_dtype``, and a subclass's own,
-                such as :class:`QBoltzmannPolicy`'s ``temperature``); ``action_dtype`` defaults
-                to the action spec's dtype.
+                ``theta_init``, ``normalize_state``, ``epsilon``, ``action_dtype``, and a
+                subclass's own, such as :class:`QBoltzmannPolicy`'s ``temperature``);
+                ``action_dtype`` defaults to the action spec's dtype.
 
         Returns:
             The policy, an instance of the class this is called on, reading the observation
@@ -662,7 +668,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 "u_start": u_start, "noise": noise}
 
     def choose(self, obs: torch.Tensor | None = None, state_idx: torch.Tensor | None = None,
-               greedy: bool = False
+               greedy: bool = False, explore: bool = True
                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """:meth:`forward` on flat tensors, without a tensordict: what a training loop calls.
 
@@ -672,6 +678,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             state_idx: the states already coded, ``[B, T_s]`` long in ``[0, 2T_s)`` (as the
                 state coding writes them), or None to code ``obs``. Defaults to ``None``.
             greedy: return the maximiser of Θ instead of a sample. Defaults to ``False``.
+            explore: mix in ``epsilon``'s uniformly random cells (the behaviour policy);
+                ``False``: a draw of the Boltzmann policy itself. Defaults to ``True``.
 
         Returns:
             ``(cells, action, state_idx, action_idx)``: the chosen cells ``[B, D]`` long,
@@ -698,9 +706,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             raise ValueError("choose needs the observations (obs) or the coded states "
                              "(state_idx)")
         self.follow_global_rng_away_from_home()
-        return self._choose(obs, state_idx, greedy)
+        return self._choose(obs, state_idx, greedy, explore)
 
-    def _choose(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None, greedy: bool
+    def _choose(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None, greedy: bool,
+                explore: bool = True
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         if self._fused(greedy):
             cells, action, state_idx, action_idx = self._act(obs, state_idx)
@@ -710,9 +719,29 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             cells = self.select_cells(state_idx, greedy=greedy)
             action = self.action_coding.cell_centres(cells, check=False)
             action_idx = self.action_coding.indices_from_cells(cells, check=False)
+        if explore and not greedy and self.epsilon > 0.0:
+            cells, action, action_idx = self._mix_uniform(cells, action, action_idx)
         if self.action_dtype is not None and action.dtype != self.action_dtype:
             action = action.to(self.action_dtype)
         return cells, action, state_idx, action_idx
+
+    def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Each row's cells replaced by a uniformly random cell with probability ``epsilon``;
+        both draws are made for every row (``[B]`` then ``[B, D]`` uniforms), so the
+        generator moves by the same amount whatever is picked."""
+        batch = cells.shape[0]
+        pick = (torch.rand(batch, generator=self.generator) < self.epsilon)[:, None]
+        uniform = self.gibbs.uniform_cells(batch, self.generator)
+        if not bool(pick.any()):
+            return cells, action, action_idx
+        coding = self.action_coding
+        cells = torch.where(pick, uniform, cells)
+        action = torch.where(pick, coding.cell_centres(cells, check=False).to(action.dtype),
+                             action)
+        action_idx = torch.where(pick, coding.indices_from_cells(cells, check=False),
+                                 action_idx)
+        return cells, action, action_idx
 
     # ------------------------------------------------------------------ forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -193,7 +193,8 @@ def test_the_temperature_controller_reaches_its_target_entropy_on_a_toy_task():
     assert float(loss.inverse_temperature) != 1.0
 
 
-@pytest.mark.parametrize("options", [{}, {"true_online": True, "average_reward_step": 0.01}])
+@pytest.mark.parametrize("options", [{}, {"true_online": True, "average_reward_step": 0.01,
+                                          "axis_choices": 3.0, "epsilon": 0.1}])
 def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     run = {"env": "Pendulum-v1", "algo": "ngac-lambda", "steps": 300, "window": 100,
            "checkpoint_every": 100, "seed": 1, "n_state_features": 100, **options}
@@ -213,6 +214,7 @@ def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     assert (saved["gamma"], saved["lmbda"], saved["target_entropy"],
             saved["normalize_reward"], saved["state_activation"], saved["trace_cutoff"],
             saved["true_online"]) == (0.98, 0.7, 0.2, True, 0.05, 0.01, bool(options))
+    assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.0)
 
 
 def test_the_algo_defaults_fill_only_what_is_left_out():
@@ -245,6 +247,11 @@ def test_bad_settings_are_refused_naming_them(kwargs, message):
                        "entropy_anneal", "axis_choices"}:
         with pytest.raises(ValueError, match=message):  # the same through train()'s config
             TrainConfig(task="Pendulum-v1", algo="ngac-lambda", **kwargs).check()
+
+
+def test_an_epsilon_outside_the_unit_interval_is_refused_by_the_config():
+    with pytest.raises(ValueError, match="epsilon must be a finite number >= 0 and <= 1"):
+        TrainConfig(task="Pendulum-v1", algo="ngac-lambda", epsilon=-0.1).check()
 
 
 def test_truncated_traces_hold_only_the_rows_met_within_their_horizon():

@@ -178,3 +178,32 @@ def test_every_entry_the_policy_writes_lies_in_its_output_spec():
     assert sorted(spec.keys()) == sorted(policy.out_keys)
     for row in range(5):
         assert spec.is_in(td[row].select(*policy.out_keys))
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_epsilon_mixes_uniform_cells_into_samples_but_not_into_greedy_or_own_draws(backend):
+    """With ``epsilon`` a sampled row is a uniformly random cell with that probability (its
+    action and features those of the cell); the Boltzmann draws before the mixing, greedy
+    actions and ``explore=False`` draws are those of the same policy without it."""
+    kwargs = {"cells": 10, "seed": 3, "backend": backend, "theta_init": 0.0}
+    plain = GibbsBoltzmannPolicy.from_specs(OBS, ACT, **kwargs)
+    mixed = GibbsBoltzmannPolicy.from_specs(OBS, ACT, epsilon=0.3, **kwargs)
+    with torch.no_grad():  # a peaked policy, so that uniform cells stand out
+        plain.theta.normal_(0.0, 30.0, generator=torch.Generator().manual_seed(1))
+        mixed.theta.copy_(plain.theta)
+    obs = torch.cat([_obs(4000)["joint_angles"], _obs(4000)["touch"]], -1)
+    cells, action, s_idx, a_idx = mixed.choose(obs)
+    ref_cells, *_ = plain.choose(obs)
+    picked = (cells != ref_cells).any(-1)
+    assert 0.25 < picked.float().mean() < 0.32  # 0.3, less the uniform cells that coincide
+    assert torch.equal(action, mixed.action_coding.cell_centres(cells))
+    assert torch.equal(a_idx, mixed.action_coding.indices_from_cells(cells))
+    for axis, n in enumerate(mixed.action_coding.cells.tolist()):  # the picked rows: uniform
+        counts = torch.bincount(cells[picked, axis], minlength=n).float()
+        assert counts.min() > 0.5 * counts.mean()
+    for p in (plain, mixed):
+        p.generator.manual_seed(7)
+    assert torch.equal(mixed.choose(obs, explore=False)[0], plain.choose(obs)[0])
+    assert torch.equal(mixed.choose(obs, greedy=True)[0], plain.choose(obs, greedy=True)[0])
+    with pytest.raises(ValueError, match="epsilon must be a finite number >= 0 and <= 1"):
+        GibbsBoltzmannPolicy.from_specs(OBS, ACT, epsilon=1.5, **kwargs)

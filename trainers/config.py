@@ -16,7 +16,8 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 (``NGACLambdaLoss`` with a ``GibbsBoltzmannPolicy``: compatible features, traces, reward
 scaling and a target entropy)."""
 _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_init": 20.0,
-          "lmbda": 0.0, "target_entropy": None, "normalize_reward": False, "entropy_anneal": 0.0}
+          "lmbda": 0.0, "target_entropy": None, "normalize_reward": False, "entropy_anneal": 0.0,
+          "epsilon": 0.0}
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
@@ -24,7 +25,7 @@ ALGO_DEFAULTS = {
     # (benchmarks/search_ngac_lambda.py, docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
-                    "normalize_reward": True, "entropy_anneal": 25_000.0},
+                    "normalize_reward": True, "entropy_anneal": 25_000.0, "epsilon": 0.0},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -36,7 +37,7 @@ RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features"
               "n_action_features", "sweeps", "gamma", "alpha", "v_init", "temperature",
               "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
               "target_entropy", "normalize_reward", "trace_cutoff", "true_online",
-              "average_reward_step", "entropy_anneal", "axis_choices")
+              "average_reward_step", "entropy_anneal", "axis_choices", "epsilon")
 
 
 @dataclass
@@ -114,6 +115,9 @@ class TrainConfig:
         axis_choices: ``"ngac-lambda"``: a floor ``k`` under its target entropy: the policy
             keeps at least ``D log k`` nats, about ``k`` likely values on each of the ``D``
             action axes, a number >= 1; 1: no floor. Defaults to ``1``.
+        epsilon: the probability that a sampled action is a uniformly random cell instead of
+            the policy's draw, in ``[0, 1]`` (greedy actions are never mixed); ``None``: the
+            algo's (:data:`ALGO_DEFAULTS`).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -152,6 +156,7 @@ class TrainConfig:
     average_reward_step: float = 0.0  # ngac-lambda: η of the average reward R̄; 0: off
     entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
     axis_choices: float = 1.0  # ngac-lambda: the target's floor, k likely values per axis
+    epsilon: float | None = None  # the chance of a uniformly random action instead of a draw
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -210,6 +215,8 @@ class TrainConfig:
         self.average_reward_step = as_real(self.average_reward_step, "average_reward_step",
                                            at_least=0.0, at_most=1.0)
         self.axis_choices = as_real(self.axis_choices, "axis_choices", at_least=1.0)
+        if self.epsilon is not None:
+            self.epsilon = as_real(self.epsilon, "epsilon", at_least=0.0, at_most=1.0)
         if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
             raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
                              "critic trace and its V_old")
@@ -292,4 +299,6 @@ HELP = {
                       "start; default 25000",
     "axis_choices": "ngac-lambda: a floor k under its target entropy, about k likely values "
                     "on each action axis (D log k nats), a number >= 1; 1: no floor",
+    "epsilon": "the probability that a sampled action is a uniformly random cell instead of "
+               "the policy's draw, in [0, 1]; greedy actions are never mixed; default 0",
 }
