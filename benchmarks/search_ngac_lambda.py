@@ -1,23 +1,28 @@
-"""The search behind ``ngac-lambda``'s frozen defaults: a grid of its target entropy, its
-annealing and the trace decay on two envs, a one-axis and an eight-axis one (Pendulum-v1 and
-arm-8: a grid of 20 cells, and one of 10⁸), judged by training reward only.
+"""The search behind ``ngac-lambda``'s frozen defaults: grids of its settings on two envs, a
+one-axis and an eight-axis one (Pendulum-v1 and arm-8: a grid of 20 cells, and one of 10⁸),
+judged by training reward only.
 
 Each grid point trains ``--seeds`` runs from seed ``--first-seed`` (100: apart from the seeds
-0, 1, 2 that ``bench_learners.py`` reports) for ``--steps`` decision steps through
-``rrcc sweep`` (:func:`~rrcc_torch.trainers.grid.run_grid`, resumable: finished runs are
-skipped), with every other setting at ``ngac-lambda``'s defaults. A point's score on an env is
-its mean training reward per step over the last fifth of the run (``end_of_training``; no
-evaluation episodes are played); the points are ranked on each env and the lowest mean rank
-wins. Writes ``<out>/<env>/`` (the sweep's curves and ``summary.csv``) and
-``<out>/search.csv`` (one row per point: its score on each env, its ranks, the mean rank).
+0-4 that the benchmarks report) for ``--steps`` decision steps through ``rrcc sweep``
+(:func:`~rrcc_torch.trainers.grid.run_grid`, resumable: finished runs are skipped), with every
+other setting at ``ngac-lambda``'s defaults. A point's score on an env is its mean training
+reward per step over the last fifth of the run (``end_of_training``; no evaluation episodes
+are played); the points are ranked on each env. A point whose score is above the uniform
+random policy's mean reward per step on both envs (``--floor-steps`` steps from the same seed)
+comes before any that is not; among those, the lowest mean rank wins. Writes ``<out>/<env>/``
+(the sweep's curves and ``summary.csv``) and ``<out>/search.csv`` (one row per point: its score
+on each env, its ranks, the mean rank, whether it is above random on both).
 
-Two grids (``--grid``): ``entropy``, the first search (the target entropy, λ and the target's
-annealing), and ``centring``, the second, run from the first's winner at the benchmarks'
-length: the step ``η`` of the average reward subtracted from every reward (0: none).
+The grids (``--grid``): ``entropy``, the first search (the target entropy, λ and the target's
+annealing, 50,000 steps, one seed); then, each from the first's winner at the benchmarks'
+length (100,000 steps, two seeds): ``centring`` (the step ``η`` of the average reward
+subtracted from every reward), ``optimism`` (V's initial value in scaled reward units),
+``floor`` (``axis_choices``, a floor under the target entropy) and ``explore`` (``epsilon``,
+uniformly random actions mixed into the samples).
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
-[--out results/learners/search]``; the second search: ``--grid centring --steps 100000
---seeds 2`` (written to ``results/learners/search-centring``).
+[--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
+(written to ``results/learners/search-G``).
 """
 
 from __future__ import annotations
@@ -46,6 +51,18 @@ GRIDS = {
 }
 
 
+def random_reward(env: str, seed: int, steps: int) -> float:
+    """The uniform random policy's mean reward per step over ``steps`` steps of ``env``
+    seeded ``seed`` (episodes restart as in training)."""
+    from rrcc_torch.trainers import average_reward, get_task
+
+    instance = get_task(env).env(seed)
+    try:
+        return average_reward(instance, None, steps=steps, seed=seed)
+    finally:
+        instance.close()
+
+
 def main() -> None:
     from rrcc_torch.trainers.grid import run_grid
 
@@ -56,6 +73,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--first-seed", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--floor-steps", type=int, default=20_000,
+                        help="steps of the uniform random policy measured on each env")
     parser.add_argument("--out", type=Path, default=None,
                         help="default: results/learners/search (the entropy grid), "
                              "results/learners/search-<grid> (another)")
@@ -73,6 +92,7 @@ def main() -> None:
             for row in csv.DictReader(fh):
                 by_label.setdefault(row["label"], []).append(float(row["end_of_training"]))
         scores[env] = {label: statistics.fmean(v) for label, v in by_label.items()}
+    floors = {env: random_reward(env, args.first_seed, args.floor_steps) for env in ENVS}
     labels = list(scores[ENVS[0]])
     ranks = {env: {label: 1 + sorted(scores[env].values(), reverse=True).index(score)
                    for label, score in scores[env].items()} for env in ENVS}
@@ -83,13 +103,18 @@ def main() -> None:
             row[f"{env} reward/step"] = round(scores[env][label], 4)
             row[f"{env} rank"] = ranks[env][label]
         row["mean rank"] = statistics.fmean(ranks[env][label] for env in ENVS)
+        row["above random on both"] = all(scores[env][label] > floors[env] for env in ENVS)
         rows.append(row)
-    rows.sort(key=lambda r: (r["mean rank"], -r[f"{ENVS[0]} reward/step"]))
+    # the issue this learner answers first: above the random policy on every env; then rank
+    rows.sort(key=lambda r: (not r["above random on both"], r["mean rank"],
+                             -r[f"{ENVS[0]} reward/step"]))
     path = args.out / "search.csv"
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    print("uniform random policy, reward per step: "
+          + ", ".join(f"{env} {floors[env]:.4f}" for env in ENVS))
     for row in rows:
         print(", ".join(f"{k} {v}" for k, v in row.items()))
     print(f"best: {rows[0]['label']} (written to {path})")

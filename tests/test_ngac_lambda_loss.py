@@ -214,7 +214,7 @@ def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     assert (saved["gamma"], saved["lmbda"], saved["target_entropy"],
             saved["normalize_reward"], saved["state_activation"], saved["trace_cutoff"],
             saved["true_online"]) == (0.98, 0.7, 0.2, True, 0.05, 0.01, bool(options))
-    assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.0)
+    assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.02)
 
 
 def test_the_algo_defaults_fill_only_what_is_left_out():

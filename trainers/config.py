@@ -21,11 +21,11 @@ _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_ini
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
-    # target_entropy, lmbda and entropy_anneal chosen on Pendulum-v1 and arm-8
+    # target_entropy, lmbda, entropy_anneal and epsilon chosen on Pendulum-v1 and arm-8
     # (benchmarks/search_ngac_lambda.py, docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
-                    "normalize_reward": True, "entropy_anneal": 25_000.0, "epsilon": 0.0},
+                    "normalize_reward": True, "entropy_anneal": 25_000.0, "epsilon": 0.02},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -300,5 +300,6 @@ HELP = {
     "axis_choices": "ngac-lambda: a floor k under its target entropy, about k likely values "
                     "on each action axis (D log k nats), a number >= 1; 1: no floor",
     "epsilon": "the probability that a sampled action is a uniformly random cell instead of "
-               "the policy's draw, in [0, 1]; greedy actions are never mixed; default 0",
+               "the policy's draw, in [0, 1]; greedy actions are never mixed; default the "
+               "algo's: 0, 0.02 for ngac-lambda",
 }
