@@ -49,6 +49,8 @@ GRIDS = {
     # the fifth, also from the first's winner: uniformly random actions mixed into the samples
     "explore": {"epsilon": [0.0, 0.02, 0.1]},
 }
+# the grids run before epsilon's, at the defaults of their time: no uniformly random actions
+FIXED = {name: {} if name == "explore" else {"epsilon": 0.0} for name in GRIDS}
 
 
 def random_reward(env: str, seed: int, steps: int) -> float:
@@ -84,7 +86,8 @@ def main() -> None:
                         else f"results/learners/search-{args.grid}")
     scores: dict[str, dict[str, float]] = {}
     for env in ENVS:
-        summary = run_grid(GRIDS[args.grid], seeds=args.seeds, results=args.out / env,
+        summary = run_grid(GRIDS[args.grid], **FIXED[args.grid], seeds=args.seeds,
+                           results=args.out / env,
                            first_seed=args.first_seed, workers=args.workers,
                            task=env, algo="ngac-lambda", steps=args.steps, window=args.window)
         by_label: dict[str, list[float]] = {}
