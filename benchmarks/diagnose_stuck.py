@@ -12,8 +12,11 @@ Trains ``ngac-lambda`` with its defaults (``ALGO_DEFAULTS``, any setting overrid
   running estimate of the policy's, as fractions of ``log C``;
 * ``beta``: the inverse temperature ``β``.
 
+On an arm it then reports, from the pose where training ended, the fraction of 2,000 uniformly
+random targets that move the arm at all (the rest stop at once at a collision).
+
 Usage: ``python benchmarks/diagnose_stuck.py --task arm-8 --steps 100000 [--seed 100]
-[--axis-choices 3] [--csv results/learners/diagnosis_arm8.csv]``.
+[--epsilon 0] [--axis-choices 3] [--csv results/learners/diagnosis_arm8.csv]``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
@@ -55,6 +59,17 @@ def diagnose(task_name: str, steps: int, window: int, seed: int, **settings) -> 
             })
             print(", ".join(f"{k} {v:.4g}" for k, v in rows[-1].items()), flush=True)
             reward_sum, stays, seen = 0.0, 0, set()
+    sim = getattr(env, "sim", None)
+    if sim is not None and hasattr(sim, "q"):  # an arm: which moves leave the final pose
+        pose, rng = sim.q.copy(), np.random.default_rng(seed)
+        low, high = env.action_spec.space.low.numpy(), env.action_spec.space.high.numpy()
+        moved = 0
+        for _ in range(2000):
+            sim.reset(pose)
+            sim.step(rng.uniform(low, high))
+            moved += bool(np.abs(sim.q - pose).max() > 1e-9)
+        print(f"from the final pose, uniformly random targets that move the arm: "
+              f"{moved / 2000:.3f}")
     env.close()
     return rows
 
@@ -67,9 +82,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--axis-choices", type=float, default=None,
                         help="ngac-lambda's floor under its target entropy (default: its own)")
+    parser.add_argument("--epsilon", type=float, default=None,
+                        help="the policy's chance of a uniformly random action (default: "
+                             "ngac-lambda's)")
     parser.add_argument("--csv", type=Path, default=None)
     args = parser.parse_args()
-    settings = {} if args.axis_choices is None else {"axis_choices": args.axis_choices}
+    settings = {key: value for key, value in (("axis_choices", args.axis_choices),
+                                              ("epsilon", args.epsilon)) if value is not None}
     rows = diagnose(args.task, args.steps, args.window, args.seed, **settings)
     if args.csv is not None:
         args.csv.parent.mkdir(parents=True, exist_ok=True)

@@ -120,7 +120,8 @@ def main() -> None:
           + ", ".join(f"{env} {floors[env]:.4f}" for env in ENVS))
     for row in rows:
         print(", ".join(f"{k} {v}" for k, v in row.items()))
-    print(f"best: {rows[0]['label']} (written to {path})")
+    verdict = "" if rows[0]["above random on both"] else " (none is above random on both)"
+    print(f"best: {rows[0]['label']}{verdict} (written to {path})")
 
 
 if __name__ == "__main__":

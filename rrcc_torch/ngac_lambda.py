@@ -81,6 +81,11 @@ class NGACLambdaLoss(LinearTDLoss):
     and ``a'`` of every row come from ``θ`` and ``β`` as they were before the batch, and the
     rows share one set of traces (so ``true_online`` needs batches of one env).
 
+    The actions it learns from are the policy's samples, whatever drew them: ``train()``
+    gives ``algo="ngac-lambda"`` a policy with ``epsilon=0.02`` (a uniformly random cell in 2 %
+    of the samples; :class:`~rrcc_torch.GibbsBoltzmannPolicy`), which this loss's own draw
+    ``a'`` never mixes in.
+
     Args:
         actor_network: the policy, a :class:`~rrcc_torch.GibbsBoltzmannPolicy` (its own
             class: the sampler's energy is its ``theta``); its ``theta`` is overwritten with
