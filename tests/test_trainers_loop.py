@@ -207,6 +207,23 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
         loop.env.close()
 
 
+def test_the_fused_step_steps_aside_for_a_policy_that_mixes_in_uniform_actions():
+    # the compiled step draws the Boltzmann sample only: with epsilon the loop goes step by
+    # step, and the run is the step-by-step loop's, uniform actions included
+    loops = [_loop("Pendulum-v1", "ngac", 1, 5, mode) for mode in ("fused", "plain")]
+    for loop in loops:
+        loop.policy.epsilon = 0.3
+    for i in range(60):
+        a, b = (loop.step() for loop in loops)
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+        assert torch.equal(loops[0].diagnostics, loops[1].diagnostics), i
+    assert torch.equal(loops[0].policy.generator.get_state(),
+                       loops[1].policy.generator.get_state())
+    _assert_same(_weights(loops[0].loss), _weights(loops[1].loss))
+    for loop in loops:
+        loop.env.close()
+
+
 def test_a_plain_gym_env_is_stepped_directly_for_the_unfused_learner_too():
     # ngac-lambda acts and updates in its own calls; the direct env step gives it the numbers
     # TorchRL's step_and_maybe_reset gives (an episode ends at 200 steps)
