@@ -16,7 +16,7 @@ Learners (no tuning here; the same settings on every env):
   α_p 0.001, γ 0.9; 20 cells per action axis).
 * ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
   true-online critic (``true_online=True``), or in the average-reward setting (``gamma=1``,
-  ``average_reward_step=0.01``); options, not searched.
+  ``average_reward_step=0.01``); options, not searched, both with ``epsilon=0``.
 * ``ngac-l0.9``: the paper's NGAC with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not
   searched.
 * ``qlearning``: the paper's Q-learning with the same coding.
@@ -113,9 +113,12 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
     settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
                 "qlearning": {"algo": "qlearning"},
                 "ngac-lambda": {"algo": "ngac-lambda"},
-                "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True},
+                # the two options measured before epsilon's search, at epsilon 0
+                "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True,
+                                       "epsilon": 0.0},
                 "ngac-lambda-differential": {"algo": "ngac-lambda", "gamma": 1.0,
-                                             "average_reward_step": 0.01}}[learner]
+                                             "average_reward_step": 0.01, "epsilon": 0.0}
+                }[learner]
     task = get_task(env_id)
     config = TrainConfig(task=env_id, seed=seed, **settings)
     config.check()
