@@ -14,6 +14,7 @@ Learners (no tuning here; the same settings on every env):
   training reward; never on these evaluation episodes' seeds).
 * ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
   α_p 0.001, γ 0.9; 20 cells per action axis).
+* ``ngac-lambda-e0``: ``ngac-lambda`` with ``epsilon=0`` (no uniformly random actions).
 * ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
   true-online critic (``true_online=True``), or in the average-reward setting (``gamma=1``,
   ``average_reward_step=0.01``); options, not searched, both with ``epsilon=0``.
@@ -48,7 +49,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-online", "ngac-lambda-differential",
+LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-e0", "ngac-lambda-online",
+            "ngac-lambda-differential",
             "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
 EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
 THRESHOLDS = {"Pendulum-v1": -400.0, "MountainCarContinuous-v0": 50.0, "Swimmer-v5": 40.0}
@@ -113,6 +115,7 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
     settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
                 "qlearning": {"algo": "qlearning"},
                 "ngac-lambda": {"algo": "ngac-lambda"},
+                "ngac-lambda-e0": {"algo": "ngac-lambda", "epsilon": 0.0},
                 # the two options measured before epsilon's search, at epsilon 0
                 "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True,
                                        "epsilon": 0.0},
