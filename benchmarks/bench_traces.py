@@ -32,7 +32,9 @@ def main() -> None:
     task = get_task(args.env)
     loops, spent, held = {}, {}, {}
     for cutoff in (0.01, 0.0):
-        config = TrainConfig(task=args.env, algo="ngac-lambda", trace_cutoff=cutoff)
+        # epsilon 0: the trajectories docs/learners.md reports (measured before its search)
+        config = TrainConfig(task=args.env, algo="ngac-lambda", trace_cutoff=cutoff,
+                             epsilon=0.0)
         config.check()
         env = task.env(0)
         policy, loss = make_agent(task, config.algo, env, 0, config)
