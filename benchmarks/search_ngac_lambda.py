@@ -48,6 +48,9 @@ GRIDS = {
     "floor": {"axis_choices": [1.0, 2.0, 3.0]},
     # the fifth, also from the first's winner: uniformly random actions mixed into the samples
     "explore": {"epsilon": [0.0, 0.02, 0.1]},
+    # the sixth, from the first's winner with epsilon 0: a uniform action only where the
+    # coded state repeats the last one's
+    "repeat": {"uniform_on_repeat": [False, True]},
 }
 # the grids run before epsilon's, at the defaults of their time: no uniformly random actions
 FIXED = {name: {} if name == "explore" else {"epsilon": 0.0} for name in GRIDS}

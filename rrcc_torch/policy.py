@@ -120,6 +120,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             instead of the Boltzmann policy's draw, in ``[0, 1]`` (an escape from states where
             the policy's likely actions all lead to the same outcome); greedy actions and the
             draws a loss makes of the policy itself are never mixed. Defaults to ``0.0``.
+        uniform_on_repeat: a sampled action is also a uniformly random cell when its state
+            has the same coding as the state of the previous sample in that batch row (a step
+            that changed nothing the policy can see). Defaults to ``False``.
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -167,6 +170,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         backend: str | TorchBackend | None = None,
         normalize_state: bool = False,
         epsilon: float = 0.0,
+        uniform_on_repeat: bool = False,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -197,6 +201,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         self.warm_start = as_flag(warm_start, "warm_start")
         self.normalize_state = as_flag(normalize_state, "normalize_state")
         self.epsilon = float(as_real(epsilon, "epsilon", at_least=0.0, at_most=1.0))
+        self.uniform_on_repeat = as_flag(uniform_on_repeat, "uniform_on_repeat")
+        self._last_state: torch.Tensor | None = None  # the coded states of the last sample
         mode_starts = as_int(mode_starts, "mode_starts")
         self.exact_mode_cells = as_int(exact_mode_cells, "exact_mode_cells", minimum=0)
         n_s, n_a = state_coding.n_features, action_coding.n_features
@@ -719,19 +725,27 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             cells = self.select_cells(state_idx, greedy=greedy)
             action = self.action_coding.cell_centres(cells, check=False)
             action_idx = self.action_coding.indices_from_cells(cells, check=False)
-        if explore and not greedy and self.epsilon > 0.0:
-            cells, action, action_idx = self._mix_uniform(cells, action, action_idx)
+        if explore and not greedy and (self.epsilon > 0.0 or self.uniform_on_repeat):
+            cells, action, action_idx = self._mix_uniform(cells, action, action_idx,
+                                                          state_idx)
         if self.action_dtype is not None and action.dtype != self.action_dtype:
             action = action.to(self.action_dtype)
         return cells, action, state_idx, action_idx
 
-    def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor
+    def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor,
+                     state_idx: torch.Tensor
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Each row's cells replaced by a uniformly random cell with probability ``epsilon``;
-        both draws are made for every row (``[B]`` then ``[B, D]`` uniforms), so the
-        generator moves by the same amount whatever is picked."""
+        """Each row's cells replaced by a uniformly random cell with probability ``epsilon``,
+        or (``uniform_on_repeat``) where its coded state repeats the last sample's; both draws
+        are made for every row (``[B]`` then ``[B, D]`` uniforms), so the generator moves by
+        the same amount whatever is picked."""
         batch = cells.shape[0]
-        pick = (torch.rand(batch, generator=self.generator) < self.epsilon)[:, None]
+        pick = torch.rand(batch, generator=self.generator) < self.epsilon
+        if self.uniform_on_repeat:
+            last, self._last_state = self._last_state, state_idx.clone()
+            if last is not None and last.shape == state_idx.shape:
+                pick |= (last == state_idx).all(-1)
+        pick = pick[:, None]
         uniform = self.gibbs.uniform_cells(batch, self.generator)
         if not bool(pick.any()):
             return cells, action, action_idx

@@ -207,3 +207,26 @@ def test_epsilon_mixes_uniform_cells_into_samples_but_not_into_greedy_or_own_dra
     assert torch.equal(mixed.choose(obs, greedy=True)[0], plain.choose(obs, greedy=True)[0])
     with pytest.raises(ValueError, match="epsilon must be a finite number >= 0 and <= 1"):
         GibbsBoltzmannPolicy.from_specs(OBS, ACT, epsilon=1.5, **kwargs)
+
+
+def test_uniform_on_repeat_mixes_uniform_cells_only_where_the_coded_state_repeats():
+    """A batch sampled twice in the same states gets uniform cells the second time; one row
+    whose state changed keeps the policy's draw."""
+    kwargs = {"cells": 10, "seed": 3, "theta_init": 0.0}
+    plain = GibbsBoltzmannPolicy.from_specs(OBS, ACT, **kwargs)
+    mixed = GibbsBoltzmannPolicy.from_specs(OBS, ACT, uniform_on_repeat=True, **kwargs)
+    with torch.no_grad():  # a peaked policy: its draws sit on few cells
+        plain.theta.normal_(0.0, 30.0, generator=torch.Generator().manual_seed(1))
+        mixed.theta.copy_(plain.theta)
+    obs = torch.cat([_obs(2000)["joint_angles"], _obs(2000)["touch"]], -1)
+    first, *_ = mixed.choose(obs)
+    assert torch.equal(first, plain.choose(obs)[0])  # nothing to repeat yet
+    moved = obs.clone()
+    moved[0] = torch.tensor([0.9, -0.9, 0.9, -0.9, 1.0, 0.0])  # row 0 in another state
+    plain.generator.set_state(mixed.generator.get_state())
+    second, action, _, a_idx = mixed.choose(moved)
+    ref, *_ = plain.choose(moved)
+    changed = (second != ref).any(-1)
+    assert not changed[0] and changed[1:].float().mean() > 0.9  # uniform where repeated
+    assert torch.equal(action, mixed.action_coding.cell_centres(second))
+    assert torch.equal(a_idx, mixed.action_coding.indices_from_cells(second))

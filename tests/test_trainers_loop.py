@@ -207,12 +207,13 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
         loop.env.close()
 
 
-def test_the_fused_step_steps_aside_for_a_policy_that_mixes_in_uniform_actions():
-    # the compiled step draws the Boltzmann sample only: with epsilon the loop goes step by
-    # step, and the run is the step-by-step loop's, uniform actions included
+@pytest.mark.parametrize("setting", [("epsilon", 0.3), ("uniform_on_repeat", True)])
+def test_the_fused_step_steps_aside_for_a_policy_that_mixes_in_uniform_actions(setting):
+    # the compiled step draws the Boltzmann sample only: with uniform actions the loop goes
+    # step by step, and the run is the step-by-step loop's, uniform actions included
     loops = [_loop("Pendulum-v1", "ngac", 1, 5, mode) for mode in ("fused", "plain")]
     for loop in loops:
-        loop.policy.epsilon = 0.3
+        setattr(loop.policy, *setting)
     for i in range(60):
         a, b = (loop.step() for loop in loops)
         assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
