@@ -29,11 +29,11 @@ probabilities need a small action grid (``C`` ≤ 100,000 cells).
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 from pathlib import Path
 
 import torch
+from _timing import write_rows  # benchmarks/_timing.py
 
 from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
 
@@ -72,6 +72,7 @@ def diagnose(env_id: str, steps: int, window: int, seed: int, **settings
              ) -> tuple[float, float, list[dict]]:
     task = get_task(env_id)
     config = TrainConfig(task=env_id, seed=seed, **settings)
+    config.check()  # the algo's defaults where left at None (gamma among them)
     torch.manual_seed(seed)
     env = task.env(seed)
     policy, loss = make_agent(task, "ngac", env, seed, config)
@@ -155,11 +156,7 @@ def main() -> None:
     for row in rows:
         print(" ".join(f"{row[k]:>11.4g}" for k in FIELDS))
     if args.csv:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        with args.csv.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=FIELDS)
-            writer.writeheader()
-            writer.writerows(rows)
+        write_rows(args.csv, rows, FIELDS)
         print(f"wrote {args.csv}")
 
 
