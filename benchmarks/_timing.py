@@ -1,12 +1,15 @@
-"""What the benchmarks share: a one-line machine description and a per-call timer."""
+"""What the benchmarks share: a one-line machine description, a per-call timer and a CSV
+writer for their tables."""
 
 from __future__ import annotations
 
+import csv
 import os
 import platform
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -28,6 +31,16 @@ def machine() -> str:
         numba_version = "absent"
     return (f"{model}, nproc={os.cpu_count()}, torch {torch.__version__} "
             f"(threads={torch.get_num_threads()}), numpy {np.__version__}, numba {numba_version}")
+
+
+def write_rows(path: Path, rows: Sequence[dict], fields: Sequence[str] | None = None) -> None:
+    """Write ``rows`` to the CSV file ``path`` (its folder made if missing), one column per
+    name in ``fields`` (default: the first row's keys)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(fields or rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def per_call(fn: Callable[[], object], min_time: float, repeats: int = 5) -> float:

@@ -17,11 +17,11 @@ return at each evaluation, mean ± std over seeds.
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 from pathlib import Path
 
 import numpy as np
+from _timing import write_rows  # benchmarks/_timing.py
 
 CODINGS = {  # label: (complement, rectangles, activation)
     "complements, 200 at 0.1 (the paper's)": (True, 200, 0.1),
@@ -109,11 +109,7 @@ def main() -> None:
         print(label, "|", " | ".join(f"{r['mean']:.0f} ± {r['std']:.0f}" for r in rows
                                      if r["coding"] == label), flush=True)
     if args.csv:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        with args.csv.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        write_rows(args.csv, rows)
 
 
 if __name__ == "__main__":

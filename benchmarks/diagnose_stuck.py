@@ -22,12 +22,12 @@ Usage: ``python benchmarks/diagnose_stuck.py --task arm-8 --steps 100000 [--seed
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 from pathlib import Path
 
 import numpy as np
 import torch
+from _timing import write_rows  # benchmarks/_timing.py
 
 from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
 
@@ -91,11 +91,7 @@ def main() -> None:
                                               ("epsilon", args.epsilon)) if value is not None}
     rows = diagnose(args.task, args.steps, args.window, args.seed, **settings)
     if args.csv is not None:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        with args.csv.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=FIELDS)
-            writer.writeheader()
-            writer.writerows(rows)
+        write_rows(args.csv, rows, FIELDS)
         print(f"written to {args.csv}")
 
 

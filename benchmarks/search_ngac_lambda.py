@@ -17,8 +17,9 @@ The grids (``--grid``): ``entropy``, the first search (the target entropy, λ an
 annealing, 50,000 steps, one seed); then, each from the first's winner at the benchmarks'
 length (100,000 steps, two seeds): ``centring`` (the step ``η`` of the average reward
 subtracted from every reward), ``optimism`` (V's initial value in scaled reward units),
-``floor`` (``axis_choices``, a floor under the target entropy) and ``explore`` (``epsilon``,
-uniformly random actions mixed into the samples).
+``floor`` (``axis_choices``, a floor under the target entropy), ``explore`` (``epsilon``,
+uniformly random actions mixed into the samples) and ``repeat`` (``uniform_on_repeat``, a
+uniform action where the coded state repeats).
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
 [--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
@@ -31,6 +32,8 @@ import argparse
 import csv
 import statistics
 from pathlib import Path
+
+from _timing import write_rows  # benchmarks/_timing.py
 
 ENVS = ["Pendulum-v1", "arm-8"]
 GRIDS = {
@@ -52,7 +55,7 @@ GRIDS = {
     # coded state repeats the last one's
     "repeat": {"uniform_on_repeat": [False, True]},
 }
-# the grids run before epsilon's, at the defaults of their time: no uniformly random actions
+# every grid but epsilon's own at epsilon 0 (the earlier ones ran before it was searched)
 FIXED = {name: {} if name == "explore" else {"epsilon": 0.0} for name in GRIDS}
 
 
@@ -115,10 +118,7 @@ def main() -> None:
     rows.sort(key=lambda r: (not r["above random on both"], r["mean rank"],
                              -r[f"{ENVS[0]} reward/step"]))
     path = args.out / "search.csv"
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_rows(path, rows)
     print("uniform random policy, reward per step: "
           + ", ".join(f"{env} {floors[env]:.4f}" for env in ENVS))
     for row in rows:
