@@ -634,15 +634,14 @@ class OnlineStep:
         sources = self._sources()
         weights = sources[:self._n_weights]
         settings = (policy.sampler, policy.warm_start, policy.backend, type(policy),
-                    policy.epsilon, policy.uniform_on_repeat)
+                    policy.mixes_uniform)
         bound = self._bound
         if bound and bound[3] == settings and all(
                 a is b for a, b in zip(sources, bound[0], strict=True)) and all(
                 a.data_ptr() == p for a, p in zip(weights, bound[1], strict=True)):
             return bound[2] if bound[4] else None
         with torch.no_grad():
-            serves = policy._fused(False) and policy.epsilon == 0.0 and \
-                not policy.uniform_on_repeat and all(
+            serves = policy._fused(False) and not policy.mixes_uniform and all(
                 t.is_contiguous() and t.device.type == "cpu" for t in weights)
         tables = None
         if serves:

@@ -684,8 +684,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             state_idx: the states already coded, ``[B, T_s]`` long in ``[0, 2T_s)`` (as the
                 state coding writes them), or None to code ``obs``. Defaults to ``None``.
             greedy: return the maximiser of Θ instead of a sample. Defaults to ``False``.
-            explore: mix in ``epsilon``'s uniformly random cells (the behaviour policy);
-                ``False``: a draw of the Boltzmann policy itself. Defaults to ``True``.
+            explore: mix in the uniformly random cells of ``epsilon`` and
+                ``uniform_on_repeat`` (the behaviour policy); ``False``: a draw of the
+                Boltzmann policy itself. Defaults to ``True``.
 
         Returns:
             ``(cells, action, state_idx, action_idx)``: the chosen cells ``[B, D]`` long,
@@ -725,12 +726,18 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             cells = self.select_cells(state_idx, greedy=greedy)
             action = self.action_coding.cell_centres(cells, check=False)
             action_idx = self.action_coding.indices_from_cells(cells, check=False)
-        if explore and not greedy and (self.epsilon > 0.0 or self.uniform_on_repeat):
+        if explore and not greedy and self.mixes_uniform:
             cells, action, action_idx = self._mix_uniform(cells, action, action_idx,
                                                           state_idx)
         if self.action_dtype is not None and action.dtype != self.action_dtype:
             action = action.to(self.action_dtype)
         return cells, action, state_idx, action_idx
+
+    @property
+    def mixes_uniform(self) -> bool:
+        """Whether sampled actions may be uniformly random cells (``epsilon > 0`` or
+        ``uniform_on_repeat``), so that the samples are not the Boltzmann policy's alone."""
+        return self.epsilon > 0.0 or self.uniform_on_repeat
 
     def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor,
                      state_idx: torch.Tensor

@@ -17,7 +17,7 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 scaling and a target entropy)."""
 _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_init": 20.0,
           "lmbda": 0.0, "target_entropy": None, "normalize_reward": False, "entropy_anneal": 0.0,
-          "epsilon": 0.0, "uniform_on_repeat": False}
+          "epsilon": 0.0}
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
@@ -25,8 +25,7 @@ ALGO_DEFAULTS = {
     # (benchmarks/search_ngac_lambda.py, docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
-                    "normalize_reward": True, "entropy_anneal": 25_000.0, "epsilon": 0.02,
-                    "uniform_on_repeat": False},
+                    "normalize_reward": True, "entropy_anneal": 25_000.0, "epsilon": 0.02},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -121,7 +120,7 @@ class TrainConfig:
             the policy's draw, in ``[0, 1]`` (greedy actions are never mixed); ``None``: the
             algo's (:data:`ALGO_DEFAULTS`).
         uniform_on_repeat: a sampled action is also a uniformly random cell when its state's
-            coding repeats the previous sample's; ``None``: the algo's (off).
+            coding repeats the previous sample's. Defaults to ``False``.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -161,7 +160,7 @@ class TrainConfig:
     entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
     axis_choices: float = 1.0  # ngac-lambda: the target's floor, k likely values per axis
     epsilon: float | None = None  # the chance of a uniformly random action instead of a draw
-    uniform_on_repeat: bool | None = None  # a uniform action where the coded state repeats
+    uniform_on_repeat: bool = False  # a uniform action where the coded state repeats
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -222,8 +221,7 @@ class TrainConfig:
         self.axis_choices = as_real(self.axis_choices, "axis_choices", at_least=1.0)
         if self.epsilon is not None:
             self.epsilon = as_real(self.epsilon, "epsilon", at_least=0.0, at_most=1.0)
-        if self.uniform_on_repeat is not None:
-            self.uniform_on_repeat = as_flag(self.uniform_on_repeat, "uniform_on_repeat")
+        self.uniform_on_repeat = as_flag(self.uniform_on_repeat, "uniform_on_repeat")
         if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
             raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
                              "critic trace and its V_old")
