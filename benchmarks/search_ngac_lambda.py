@@ -19,7 +19,9 @@ length (100,000 steps, two seeds): ``centring`` (the step ``η`` of the average 
 subtracted from every reward), ``optimism`` (V's initial value in scaled reward units),
 ``floor`` (``axis_choices``, a floor under the target entropy), ``explore`` (``epsilon``,
 uniformly random actions mixed into the samples) and ``repeat`` (``uniform_on_repeat``, a
-uniform action where the coded state repeats).
+uniform action where the coded state repeats) and ``patience`` (the uniform action only after
+``k`` repeats in a row, ranked beside the explore grid's ``epsilon=0.02`` and the repeat
+grid's ``uniform_on_repeat=True``, read from their folders).
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
 [--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
@@ -54,9 +56,14 @@ GRIDS = {
     # the sixth, from the first's winner with epsilon 0: a uniform action only where the
     # coded state repeats the last one's
     "repeat": {"uniform_on_repeat": [False, True]},
+    # the seventh, as the sixth: the uniform action only after k repeats in a row
+    "patience": {"uniform_on_repeat": [4, 16, 64]},
 }
 # every grid but epsilon's own at epsilon 0 (the earlier ones ran before it was searched)
 FIXED = {name: {} if name == "explore" else {"epsilon": 0.0} for name in GRIDS}
+# points of earlier grids (same seeds and steps) ranked beside a grid's own: the
+# patience grid is judged against the defaults it would replace and the repeat it refines
+RIVALS = {"patience": {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}}
 
 
 def random_reward(env: str, seed: int, steps: int) -> float:
@@ -69,6 +76,21 @@ def random_reward(env: str, seed: int, steps: int) -> float:
         return average_reward(instance, None, steps=steps, seed=seed)
     finally:
         instance.close()
+
+
+def _read_scores(summary: Path, steps: int, seeds: int) -> dict[str, list[float]]:
+    """Each label's ``end_of_training`` scores in a sweep's ``summary.csv``; a rival's file
+    must hold runs of the same length and seeds."""
+    by_label: dict[str, list[float]] = {}
+    with summary.open() as fh:
+        for row in csv.DictReader(fh):
+            if int(float(row["steps"])) != steps:
+                raise ValueError(f"{summary} holds runs of {row['steps']} steps, not {steps}")
+            by_label.setdefault(row["label"], []).append(float(row["end_of_training"]))
+    short = [label for label, v in by_label.items() if len(v) < seeds]
+    if short:
+        raise ValueError(f"{summary}: fewer than {seeds} seeds for {short}")
+    return by_label
 
 
 def main() -> None:
@@ -96,10 +118,11 @@ def main() -> None:
                            results=args.out / env,
                            first_seed=args.first_seed, workers=args.workers,
                            task=env, algo="ngac-lambda", steps=args.steps, window=args.window)
-        by_label: dict[str, list[float]] = {}
-        with summary.open() as fh:
-            for row in csv.DictReader(fh):
-                by_label.setdefault(row["label"], []).append(float(row["end_of_training"]))
+        by_label = _read_scores(summary, args.steps, args.seeds)
+        for grid, labels in RIVALS.get(args.grid, {}).items():
+            rival = _read_scores(args.out.parent / f"search-{grid}" / env / "summary.csv",
+                                 args.steps, args.seeds)
+            by_label.update({f"{label} ({grid})": rival[label] for label in labels})
         scores[env] = {label: statistics.fmean(v) for label, v in by_label.items()}
     floors = {env: random_reward(env, args.first_seed, args.floor_steps) for env in ENVS}
     labels = list(scores[ENVS[0]])

@@ -64,6 +64,14 @@ def as_flag(value: Any, name: str) -> bool:
     raise ValueError(f"{name} must be True or False, got {value!r}")
 
 
+def as_repeats(value: Any, name: str = "uniform_on_repeat") -> int:
+    """A count of repeats, an int >= 0; ``True``/``False`` read as 1/0 (the option was a
+    flag before it was a count, and saved configs hold flags)."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return int(bool(value))
+    return as_int(value, name, minimum=0)
+
+
 def as_seed(value: Any, name: str = "seed", optional: bool = True,
             maximum: int = MAX_SEED) -> int | None:
     """An int in ``[0, maximum]`` (or ``None`` where ``optional``), else ``ValueError``;

@@ -29,6 +29,7 @@ from rrcc_torch.checks import (
     as_float_input,
     as_int,
     as_real,
+    as_repeats,
     as_seed,
 )
 from rrcc_torch.coding import RectangularCoarseCoding
@@ -120,9 +121,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             instead of the Boltzmann policy's draw, in ``[0, 1]`` (an escape from states where
             the policy's likely actions all lead to the same outcome); greedy actions and the
             draws a loss makes of the policy itself are never mixed. Defaults to ``0.0``.
-        uniform_on_repeat: a sampled action is also a uniformly random cell when its state
-            has the same coding as the state of the previous sample in that batch row (a step
-            that changed nothing the policy can see). Defaults to ``False``.
+        uniform_on_repeat: ``k``, an int >= 0: a sampled action is also a uniformly random
+            cell once the state of that batch row has had the same coding for ``k`` samples
+            in a row after the first (``k`` steps that changed nothing the policy can see);
+            ``0``: never. ``True``/``False`` read as 1/0. Defaults to ``0``.
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -170,7 +172,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         backend: str | TorchBackend | None = None,
         normalize_state: bool = False,
         epsilon: float = 0.0,
-        uniform_on_repeat: bool = False,
+        uniform_on_repeat: int | bool = 0,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -201,8 +203,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         self.warm_start = as_flag(warm_start, "warm_start")
         self.normalize_state = as_flag(normalize_state, "normalize_state")
         self.epsilon = float(as_real(epsilon, "epsilon", at_least=0.0, at_most=1.0))
-        self.uniform_on_repeat = as_flag(uniform_on_repeat, "uniform_on_repeat")
-        self._last_state: torch.Tensor | None = None  # the coded states of the last sample
+        self.uniform_on_repeat = as_repeats(uniform_on_repeat)
+        # the coded states of the last sample and, per row, how many samples in a row repeated
+        self._repeats: tuple[torch.Tensor, torch.Tensor] | None = None
         mode_starts = as_int(mode_starts, "mode_starts")
         self.exact_mode_cells = as_int(exact_mode_cells, "exact_mode_cells", minimum=0)
         n_s, n_a = state_coding.n_features, action_coding.n_features
@@ -737,21 +740,45 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
     def mixes_uniform(self) -> bool:
         """Whether sampled actions may be uniformly random cells (``epsilon > 0`` or
         ``uniform_on_repeat``), so that the samples are not the Boltzmann policy's alone."""
-        return self.epsilon > 0.0 or self.uniform_on_repeat
+        return self.epsilon > 0.0 or self.uniform_on_repeat > 0
+
+    @property
+    def repeats(self) -> dict[str, torch.Tensor] | None:
+        """What ``uniform_on_repeat`` remembers between samples: the last sample's coded
+        states (``"state"``, ``[B, T_s]``) and, per row, how many samples in a row repeated
+        them (``"run"``, ``[B]``); ``None`` before the first sample. A checkpoint saves it so
+        that a resumed run samples as the uninterrupted one; assign ``None`` to forget it."""
+        if self._repeats is None:
+            return None
+        return {"state": self._repeats[0].clone(), "run": self._repeats[1].clone()}
+
+    @repeats.setter
+    def repeats(self, value: dict[str, torch.Tensor] | None) -> None:
+        if value is None:
+            self._repeats = None
+            return
+        state, run = value["state"], value["run"]
+        if state.dim() != 2 or run.shape != state.shape[:1]:
+            raise ValueError(f"repeats needs a state [B, T_s] and a run [B], got "
+                             f"{tuple(state.shape)} and {tuple(run.shape)}")
+        self._repeats = (state.long().clone(), run.long().clone())
 
     def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor,
                      state_idx: torch.Tensor
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Each row's cells replaced by a uniformly random cell with probability ``epsilon``,
-        or (``uniform_on_repeat``) where its coded state repeats the last sample's; both draws
-        are made for every row (``[B]`` then ``[B, D]`` uniforms), so the generator moves by
-        the same amount whatever is picked."""
+        or (``uniform_on_repeat`` = k) where its coded state has repeated the last sample's
+        k times in a row; both draws are made for every row (``[B]`` then ``[B, D]``
+        uniforms), so the generator moves by the same amount whatever is picked."""
         batch = cells.shape[0]
         pick = torch.rand(batch, generator=self.generator) < self.epsilon
         if self.uniform_on_repeat:
-            last, self._last_state = self._last_state, state_idx.clone()
-            if last is not None and last.shape == state_idx.shape:
-                pick |= (last == state_idx).all(-1)
+            run = torch.zeros(batch, dtype=torch.long)
+            if self._repeats is not None and self._repeats[0].shape == state_idx.shape:
+                last, last_run = self._repeats
+                run = torch.where((last == state_idx).all(-1), last_run + 1, run)
+            self._repeats = (state_idx.clone(), run)
+            pick |= run >= self.uniform_on_repeat
         pick = pick[:, None]
         uniform = self.gibbs.uniform_cells(batch, self.generator)
         if not bool(pick.any()):

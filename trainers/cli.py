@@ -55,6 +55,11 @@ def _positive(text: str) -> int:
     return _int_between(text, 1, None, ">= 1")
 
 
+def _count(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_between(text, 0, None, ">= 0")
+
+
 def _seed(text: str) -> int:
     """argparse type: a seed, an integer in [0, 2**62]."""
     return _int_between(text, 0, MAX_SEED, "an int in [0, 2**62]")
@@ -169,7 +174,7 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "normalize_reward": _flag, "trace_cutoff": _unit_interval,
                  "true_online": _flag, "average_reward_step": _unit_interval,
                  "entropy_anneal": _nonnegative, "axis_choices": _at_least_one,
-                 "epsilon": _unit_interval, "uniform_on_repeat": _flag}
+                 "epsilon": _unit_interval, "uniform_on_repeat": _count}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
                    "trace": ["replacing", "accumulating"], "edges": ["inside", "even"]}
 

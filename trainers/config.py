@@ -119,8 +119,9 @@ class TrainConfig:
         epsilon: the probability that a sampled action is a uniformly random cell instead of
             the policy's draw, in ``[0, 1]`` (greedy actions are never mixed); ``None``: the
             algo's (:data:`ALGO_DEFAULTS`).
-        uniform_on_repeat: a sampled action is also a uniformly random cell when its state's
-            coding repeats the previous sample's. Defaults to ``False``.
+        uniform_on_repeat: ``k``, an int >= 0: a sampled action is also a uniformly random
+            cell once its state's coding has repeated the previous sample's ``k`` times in a
+            row; 0: never (``True``/``False`` read as 1/0). Defaults to ``0``.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -160,7 +161,7 @@ class TrainConfig:
     entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
     axis_choices: float = 1.0  # ngac-lambda: the target's floor, k likely values per axis
     epsilon: float | None = None  # the chance of a uniformly random action instead of a draw
-    uniform_on_repeat: bool = False  # a uniform action where the coded state repeats
+    uniform_on_repeat: int = 0  # a uniform action after k repeats of the coded state
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -176,7 +177,7 @@ class TrainConfig:
             ...
             ValueError: window must be an int >= 1, got 2.5
         """
-        from rrcc_torch.checks import as_cells, as_flag, as_int, as_real, as_seed
+        from rrcc_torch.checks import as_cells, as_flag, as_int, as_real, as_repeats, as_seed
         from rrcc_torch.trainers.tasks import get_task
 
         get_task(self.task)
@@ -221,7 +222,7 @@ class TrainConfig:
         self.axis_choices = as_real(self.axis_choices, "axis_choices", at_least=1.0)
         if self.epsilon is not None:
             self.epsilon = as_real(self.epsilon, "epsilon", at_least=0.0, at_most=1.0)
-        self.uniform_on_repeat = as_flag(self.uniform_on_repeat, "uniform_on_repeat")
+        self.uniform_on_repeat = as_repeats(self.uniform_on_repeat)
         if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
             raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
                              "critic trace and its V_old")
@@ -307,6 +308,7 @@ HELP = {
     "epsilon": "the probability that a sampled action is a uniformly random cell instead of "
                "the policy's draw, in [0, 1]; greedy actions are never mixed; default the "
                "algo's: 0, 0.02 for ngac-lambda",
-    "uniform_on_repeat": "a sampled action is also a uniformly random cell when its state's "
-                         "coding repeats the previous sample's (1 or 0); default 0",
+    "uniform_on_repeat": "k: a sampled action is also a uniformly random cell once its "
+                         "state's coding has repeated the previous sample's k times in a row, "
+                         "an int >= 0; 0: never; default 0",
 }

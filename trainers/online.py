@@ -683,6 +683,7 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
             "optimizer": optimizer.state_dict() if optimizer is not None else None,
             "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
             "actions": actions[:step].clone(), "window": dict(sums),
+            "repeats": policy.repeats,
         })
         if on_checkpoint is not None:
             on_checkpoint(step)
@@ -707,6 +708,7 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
         if rng_states is not None:
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
+            policy.repeats = state.get("repeats")  # absent from checkpoints older than it
         first, n = True, config.num_envs
         iterations = remaining // n
         try:
