@@ -217,6 +217,21 @@ def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.02)
 
 
+def test_a_resumed_run_remembers_how_long_the_coded_state_has_repeated(tmp_path):
+    # the car starts nearly at rest: its coded state repeats for steps on end, and at the
+    # checkpoint the next sample is due to be uniform (a run of 5 repeats, k = 2)
+    run = {"env": "MountainCarContinuous-v0", "algo": "ngac-lambda", "steps": 300,
+           "window": 100, "checkpoint_every": 100, "seed": 1, "n_state_features": 100,
+           "epsilon": 0.0, "uniform_on_repeat": 2}
+    straight = train(**run)
+    out = tmp_path / "run"
+    train(**run, out=out, stop_after=150)
+    assert int(load_checkpoint(out / "checkpoint.pt")["repeats"]["run"][0]) >= 2
+    resumed = train(**run, out=out, resume=True)
+    assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
+    assert torch.equal(straight.policy.theta, resumed.policy.theta)
+
+
 def test_the_algo_defaults_fill_only_what_is_left_out():
     config = TrainConfig(task="Pendulum-v1", algo="ngac-lambda", gamma=0.9)
     config.check()
@@ -252,6 +267,15 @@ def test_bad_settings_are_refused_naming_them(kwargs, message):
 def test_an_epsilon_outside_the_unit_interval_is_refused_by_the_config():
     with pytest.raises(ValueError, match="epsilon must be a finite number >= 0 and <= 1"):
         TrainConfig(task="Pendulum-v1", algo="ngac-lambda", epsilon=-0.1).check()
+
+
+@pytest.mark.parametrize("value", [2.5, -1, "3"])
+def test_a_repeat_count_that_is_not_an_int_from_0_is_refused_by_the_config(value):
+    with pytest.raises(ValueError, match="uniform_on_repeat must be an int >= 0"):
+        TrainConfig(task="Pendulum-v1", algo="ngac-lambda", uniform_on_repeat=value).check()
+    saved = TrainConfig(task="Pendulum-v1", algo="ngac-lambda", uniform_on_repeat=True)
+    saved.check()  # a config saved while the option was a flag
+    assert saved.uniform_on_repeat == 1 and type(saved.uniform_on_repeat) is int
 
 
 def test_truncated_traces_hold_only_the_rows_met_within_their_horizon():

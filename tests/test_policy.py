@@ -230,3 +230,36 @@ def test_uniform_on_repeat_mixes_uniform_cells_only_where_the_coded_state_repeat
     assert not changed[0] and changed[1:].float().mean() > 0.9  # uniform where repeated
     assert torch.equal(action, mixed.action_coding.cell_centres(second))
     assert torch.equal(a_idx, mixed.action_coding.indices_from_cells(second))
+
+
+def test_uniform_on_repeat_k_waits_for_k_repeats_in_a_row_and_a_new_state_restarts_the_count():
+    """With k = 3 the first three samples in one state are the policy's (runs of 0, 1 and 2
+    repeats), the fourth, the third repeat, is uniform; a row that moves starts counting
+    again; the memory round-trips through ``repeats``."""
+    kwargs = {"cells": 10, "seed": 3, "theta_init": 0.0}
+    plain = GibbsBoltzmannPolicy.from_specs(OBS, ACT, **kwargs)
+    mixed = GibbsBoltzmannPolicy.from_specs(OBS, ACT, uniform_on_repeat=3, **kwargs)
+    with torch.no_grad():  # a peaked policy: a uniform cell differs from its draw
+        plain.theta.normal_(0.0, 30.0, generator=torch.Generator().manual_seed(1))
+        mixed.theta.copy_(plain.theta)
+    obs = torch.cat([_obs(500)["joint_angles"], _obs(500)["touch"]], -1)
+    moved = obs.clone()
+    moved[0] = torch.tensor([0.9, -0.9, 0.9, -0.9, 1.0, 0.0])
+
+    def sample(x):
+        plain.generator.set_state(mixed.generator.get_state())
+        ref, *_ = plain.choose(x)
+        return (mixed.choose(x)[0] != ref).any(-1)
+
+    for _ in range(3):  # run lengths 0, 1, 2: below k
+        assert not sample(obs).any()
+    saved = mixed.repeats
+    assert torch.equal(saved["run"], torch.full((500,), 2))
+    changed = sample(moved)  # run 3 where the state stayed, 0 in row 0
+    assert not changed[0] and changed[1:].float().mean() > 0.9
+    mixed.repeats = saved  # back to the memory before that sample: the same picks again
+    assert torch.equal(sample(moved), changed)
+    mixed.repeats = None  # forgotten: nothing repeats
+    assert not sample(obs).any()
+    with pytest.raises(ValueError, match="uniform_on_repeat must be an int >= 0"):
+        GibbsBoltzmannPolicy.from_specs(OBS, ACT, uniform_on_repeat=-1, **kwargs)
