@@ -21,7 +21,8 @@ subtracted from every reward), ``optimism`` (V's initial value in scaled reward 
 uniformly random actions mixed into the samples) and ``repeat`` (``uniform_on_repeat``, a
 uniform action where the coded state repeats) and ``patience`` (the uniform action only after
 ``k`` repeats in a row, ranked beside the explore grid's ``epsilon=0.02`` and the repeat
-grid's ``uniform_on_repeat=True``, read from their folders).
+grid's ``uniform_on_repeat=True``, read from their folders) and ``stall`` (as ``patience``,
+with the repeat judged on the observation itself, ``repeat_of="observation"``).
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
 [--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
@@ -58,12 +59,17 @@ GRIDS = {
     "repeat": {"uniform_on_repeat": [False, True]},
     # the seventh, as the sixth: the uniform action only after k repeats in a row
     "patience": {"uniform_on_repeat": [4, 16, 64]},
+    # the eighth, as the sixth and seventh, with the repeat judged on the observation itself
+    # (a step after which nothing moved) instead of its coding
+    "stall": {"uniform_on_repeat": [1, 4]},
 }
 # every grid but epsilon's own at epsilon 0 (the earlier ones ran before it was searched)
 FIXED = {name: {} if name == "explore" else {"epsilon": 0.0} for name in GRIDS}
+FIXED["stall"]["repeat_of"] = "observation"
 # points of earlier grids (same seeds and steps) ranked beside a grid's own: the
 # patience grid is judged against the defaults it would replace and the repeat it refines
-RIVALS = {"patience": {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}}
+RIVALS = {grid: {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}
+          for grid in ("patience", "stall")}
 
 
 def random_reward(env: str, seed: int, steps: int) -> float:

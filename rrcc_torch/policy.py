@@ -45,6 +45,7 @@ from rrcc_torch.specs import (
 __all__ = ["BOOKKEEPING_KEYS", "GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
 
 SAMPLERS = ("gibbs", "exact")
+REPEAT_OF = ("coding", "observation")  # what uniform_on_repeat compares between samples
 
 
 class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
@@ -125,6 +126,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             cell once the state of that batch row has had the same coding for ``k`` samples
             in a row after the first (``k`` steps that changed nothing the policy can see);
             ``0``: never. ``True``/``False`` read as 1/0. Defaults to ``0``.
+        repeat_of: what must repeat for ``uniform_on_repeat``: ``"coding"``, the state's
+            active features, or ``"observation"``, the flat observation itself, exactly (a
+            step after which nothing at all moved; :meth:`choose` then needs ``obs``).
+            Defaults to ``"coding"``.
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -173,6 +178,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         normalize_state: bool = False,
         epsilon: float = 0.0,
         uniform_on_repeat: int | bool = 0,
+        repeat_of: str = "coding",
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -204,6 +210,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         self.normalize_state = as_flag(normalize_state, "normalize_state")
         self.epsilon = float(as_real(epsilon, "epsilon", at_least=0.0, at_most=1.0))
         self.uniform_on_repeat = as_repeats(uniform_on_repeat)
+        if repeat_of not in REPEAT_OF:
+            raise ValueError(f"unknown repeat_of {repeat_of!r}; choose one of {REPEAT_OF}")
+        self.repeat_of = repeat_of
         # the coded states of the last sample and, per row, how many samples in a row repeated
         self._repeats: tuple[torch.Tensor, torch.Tensor] | None = None
         mode_starts = as_int(mode_starts, "mode_starts")
@@ -685,7 +694,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             obs: flat observations ``[B, d_s]`` (the ``in_keys`` concatenated), or None when
                 ``state_idx`` is given.
             state_idx: the states already coded, ``[B, T_s]`` long in ``[0, 2T_s)`` (as the
-                state coding writes them), or None to code ``obs``. Defaults to ``None``.
+                state coding writes them), or None to code ``obs``; given both, ``obs`` is
+                read only where ``needs_observation``. Defaults to ``None``.
             greedy: return the maximiser of Θ instead of a sample. Defaults to ``False``.
             explore: mix in the uniformly random cells of ``epsilon`` and
                 ``uniform_on_repeat`` (the behaviour policy); ``False``: a draw of the
@@ -698,8 +708,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``[B, T_a]``, long.
 
         Raises:
-            ValueError: if ``obs`` has the wrong number of values or holds NaN or inf, or if
-                neither ``obs`` nor ``state_idx`` is given.
+            ValueError: if ``obs`` has the wrong number of values or holds NaN or inf, if
+                neither ``obs`` nor ``state_idx`` is given, or if a sample that compares
+                observations (``needs_observation``) is given no ``obs``.
 
         Example:
             >>> import torch
@@ -715,6 +726,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if obs is None and state_idx is None:
             raise ValueError("choose needs the observations (obs) or the coded states "
                              "(state_idx)")
+        if obs is None and explore and not greedy and self.needs_observation:
+            raise ValueError("uniform_on_repeat with repeat_of='observation' compares the "
+                             "observations: pass obs to choose (with state_idx if coded)")
         self.follow_global_rng_away_from_home()
         return self._choose(obs, state_idx, greedy, explore)
 
@@ -731,7 +745,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             action_idx = self.action_coding.indices_from_cells(cells, check=False)
         if explore and not greedy and self.mixes_uniform:
             cells, action, action_idx = self._mix_uniform(cells, action, action_idx,
-                                                          state_idx)
+                                                          state_idx, obs)
         if self.action_dtype is not None and action.dtype != self.action_dtype:
             action = action.to(self.action_dtype)
         return cells, action, state_idx, action_idx
@@ -743,10 +757,18 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         return self.epsilon > 0.0 or self.uniform_on_repeat > 0
 
     @property
+    def needs_observation(self) -> bool:
+        """Whether a sample compares the raw observations (``uniform_on_repeat`` with
+        ``repeat_of="observation"``), so that :meth:`choose` needs ``obs`` even with the states
+        already coded."""
+        return self.uniform_on_repeat > 0 and self.repeat_of == "observation"
+
+    @property
     def repeats(self) -> dict[str, torch.Tensor] | None:
         """What ``uniform_on_repeat`` remembers between samples: the last sample's coded
-        states (``"state"``, ``[B, T_s]``) and, per row, how many samples in a row repeated
-        them (``"run"``, ``[B]``); ``None`` before the first sample. A checkpoint saves it so
+        states (``"state"``, ``[B, T_s]``; with ``repeat_of="observation"`` its observations
+        ``[B, d_s]``) and, per row, how many samples in a row repeated them (``"run"``,
+        ``[B]``); ``None`` before the first sample. A checkpoint saves it so
         that a resumed run samples as the uninterrupted one; assign ``None`` to forget it."""
         if self._repeats is None:
             return None
@@ -761,10 +783,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if state.dim() != 2 or run.shape != state.shape[:1]:
             raise ValueError(f"repeats needs a state [B, T_s] and a run [B], got "
                              f"{tuple(state.shape)} and {tuple(run.shape)}")
-        self._repeats = (state.long().clone(), run.long().clone())
+        self._repeats = (state.clone(), run.long().clone())
 
     def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor,
-                     state_idx: torch.Tensor
+                     state_idx: torch.Tensor, obs: torch.Tensor | None
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Each row's cells replaced by a uniformly random cell with probability ``epsilon``,
         or (``uniform_on_repeat`` = k) where its coded state has repeated the last sample's
@@ -773,11 +795,12 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         batch = cells.shape[0]
         pick = torch.rand(batch, generator=self.generator) < self.epsilon
         if self.uniform_on_repeat:
+            seen = state_idx if self.repeat_of == "coding" else obs
             run = torch.zeros(batch, dtype=torch.long)
-            if self._repeats is not None and self._repeats[0].shape == state_idx.shape:
+            if self._repeats is not None and self._repeats[0].shape == seen.shape:
                 last, last_run = self._repeats
-                run = torch.where((last == state_idx).all(-1), last_run + 1, run)
-            self._repeats = (state_idx.clone(), run)
+                run = torch.where((last == seen).all(-1), last_run + 1, run)
+            self._repeats = (seen.clone(), run)
             pick |= run >= self.uniform_on_repeat
         pick = pick[:, None]
         uniform = self.gibbs.uniform_cells(batch, self.generator)

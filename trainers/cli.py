@@ -176,7 +176,8 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "entropy_anneal": _nonnegative, "axis_choices": _at_least_one,
                  "epsilon": _unit_interval, "uniform_on_repeat": _count}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
-                   "trace": ["replacing", "accumulating"], "edges": ["inside", "even"]}
+                   "trace": ["replacing", "accumulating"], "edges": ["inside", "even"],
+                   "repeat_of": ["coding", "observation"]}
 
 
 def _add_settings(parser: argparse.ArgumentParser, otherwise: str,

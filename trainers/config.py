@@ -38,7 +38,7 @@ RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features"
               "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
               "target_entropy", "normalize_reward", "trace_cutoff", "true_online",
               "average_reward_step", "entropy_anneal", "axis_choices", "epsilon",
-              "uniform_on_repeat")
+              "uniform_on_repeat", "repeat_of")
 
 
 @dataclass
@@ -122,6 +122,9 @@ class TrainConfig:
         uniform_on_repeat: ``k``, an int >= 0: a sampled action is also a uniformly random
             cell once its state's coding has repeated the previous sample's ``k`` times in a
             row; 0: never (``True``/``False`` read as 1/0). Defaults to ``0``.
+        repeat_of: what must repeat for ``uniform_on_repeat``: ``"coding"`` (the state's
+            active features) or ``"observation"`` (the observation itself, exactly).
+            Defaults to ``"coding"``.
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -161,7 +164,8 @@ class TrainConfig:
     entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
     axis_choices: float = 1.0  # ngac-lambda: the target's floor, k likely values per axis
     epsilon: float | None = None  # the chance of a uniformly random action instead of a draw
-    uniform_on_repeat: int = 0  # a uniform action after k repeats of the coded state
+    uniform_on_repeat: int = 0  # a uniform action after k repeats of the state
+    repeat_of: str = "coding"  # what must repeat: the coded state or the observation itself
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -237,6 +241,11 @@ class TrainConfig:
 
         if self.edges not in EDGES:
             raise ValueError(f"unknown edges {self.edges!r}; choose one of {list(EDGES)}")
+        from rrcc_torch.policy import REPEAT_OF
+
+        if self.repeat_of not in REPEAT_OF:
+            raise ValueError(f"unknown repeat_of {self.repeat_of!r}; choose one of "
+                             f"{list(REPEAT_OF)}")
 
 
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
@@ -311,4 +320,6 @@ HELP = {
     "uniform_on_repeat": "k: a sampled action is also a uniformly random cell once its "
                          "state's coding has repeated the previous sample's k times in a row, "
                          "an int >= 0; 0: never; default 0",
+    "repeat_of": "what must repeat for --uniform-on-repeat: the state's coding, or the "
+                 "observation itself, exactly (a step after which nothing moved)",
 }

@@ -128,8 +128,9 @@ class OnlineLoop:
         """Choose the actions for the states in ``td`` and write them there."""
         policy = self.policy
         with torch.no_grad():  # as in a collector's rollout: the compiled kernels act
-            cells, action, state_idx, action_idx = policy.choose(
-                None if state_idx is not None else self._obs(td), state_idx)
+            obs = (self._obs(td) if state_idx is None or policy.needs_observation
+                   else None)
+            cells, action, state_idx, action_idx = policy.choose(obs, state_idx)
         shape = td.batch_size
         self._write(td, cells, action)
         if self.optimizer is not None:  # the loss's forward reads the features from the batch

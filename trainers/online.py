@@ -199,7 +199,8 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
     kwargs = {"cells": c.cells or task.cells, "n_state_features": c.n_state_features,
               "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed,
               "edges": c.edges, "activation": c.state_activation, "action_activation": 0.1,
-              "epsilon": c.epsilon, "uniform_on_repeat": c.uniform_on_repeat}
+              "epsilon": c.epsilon, "uniform_on_repeat": c.uniform_on_repeat,
+              "repeat_of": c.repeat_of}
     if algo == "qlearning":
         kwargs.update(temperature=c.temperature, q_init=c.v_init)
     if unboxed_keys(env.observation_spec):
