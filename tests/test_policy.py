@@ -263,3 +263,34 @@ def test_uniform_on_repeat_k_waits_for_k_repeats_in_a_row_and_a_new_state_restar
     assert not sample(obs).any()
     with pytest.raises(ValueError, match="uniform_on_repeat must be an int >= 0"):
         GibbsBoltzmannPolicy.from_specs(OBS, ACT, uniform_on_repeat=-1, **kwargs)
+
+
+def test_repeat_of_observation_waits_for_the_observation_itself_to_repeat():
+    """Judged on the observation, a change too small to move the coding still counts as a
+    move; the same observation again gets a uniform cell; without ``obs`` it is an error."""
+    kwargs = {"cells": 10, "seed": 3, "theta_init": 0.0, "uniform_on_repeat": 1}
+    by_coding = GibbsBoltzmannPolicy.from_specs(OBS, ACT, **kwargs)
+    by_obs = GibbsBoltzmannPolicy.from_specs(OBS, ACT, repeat_of="observation", **kwargs)
+    with torch.no_grad():
+        by_coding.theta.normal_(0.0, 30.0, generator=torch.Generator().manual_seed(1))
+        by_obs.theta.copy_(by_coding.theta)
+    obs = torch.cat([_obs(500)["joint_angles"], _obs(500)["touch"]], -1)
+    nudged = obs.clone()
+    nudged[:, 0] += 1e-6  # the same rectangles, another observation
+    for policy in (by_coding, by_obs):
+        policy.choose(obs)
+    state_idx = by_obs.state_coding(nudged)
+    assert torch.equal(state_idx, by_obs.state_coding(obs))
+    by_coding.generator.set_state(by_obs.generator.get_state())
+    plain, *_ = by_coding.choose(nudged, explore=False)
+    by_coding.generator.set_state(by_obs.generator.get_state())
+    assert torch.equal(by_obs.choose(nudged, state_idx)[0], plain)  # moved: the policy's
+    assert (by_coding.choose(nudged)[0] != plain).any(-1).float().mean() > 0.9  # coding: same
+    by_obs.choose(nudged, state_idx)  # the same observation again: a run of 1
+    assert by_obs.repeats["run"].eq(1).all() and by_obs.repeats["state"].dtype == obs.dtype
+    with pytest.raises(ValueError, match="pass obs to choose"):
+        by_obs.choose(None, state_idx)
+    assert torch.equal(by_obs.choose(None, state_idx, greedy=True)[0],
+                       by_obs.choose(nudged, greedy=True)[0])  # greedy needs no observation
+    with pytest.raises(ValueError, match="unknown repeat_of 'obs'"):
+        GibbsBoltzmannPolicy.from_specs(OBS, ACT, repeat_of="obs", **kwargs)
