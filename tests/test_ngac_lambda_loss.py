@@ -217,16 +217,20 @@ def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.02)
 
 
-def test_a_resumed_run_remembers_how_long_the_coded_state_has_repeated(tmp_path):
-    # the car starts nearly at rest: its coded state repeats for steps on end, and at the
-    # checkpoint the next sample is due to be uniform (a run of 5 repeats, k = 2)
-    run = {"env": "MountainCarContinuous-v0", "algo": "ngac-lambda", "steps": 300,
-           "window": 100, "checkpoint_every": 100, "seed": 1, "n_state_features": 100,
-           "epsilon": 0.0, "uniform_on_repeat": 2}
+@pytest.mark.parametrize("env, repeat_of, k, stop", [("MountainCarContinuous-v0", "coding", 2, 150),
+                                                     ("arm-8", "observation", 1, 200)])
+def test_a_resumed_run_remembers_how_long_the_state_has_repeated(tmp_path, env, repeat_of, k,
+                                                                  stop):
+    # the car starts nearly at rest: its coded state repeats for steps on end; the arm stops
+    # at obstacles: its observation repeats. At the checkpoint the next sample is due to be
+    # uniform (a run of at least k repeats)
+    run = {"env": env, "algo": "ngac-lambda", "steps": 300, "window": 100,
+           "checkpoint_every": 100, "seed": 1, "n_state_features": 100, "epsilon": 0.0,
+           "uniform_on_repeat": k, "repeat_of": repeat_of}
     straight = train(**run)
     out = tmp_path / "run"
-    train(**run, out=out, stop_after=150)
-    assert int(load_checkpoint(out / "checkpoint.pt")["repeats"]["run"][0]) >= 2
+    train(**run, out=out, stop_after=stop)
+    assert int(load_checkpoint(out / "checkpoint.pt")["repeats"]["run"][0]) >= k
     resumed = train(**run, out=out, resume=True)
     assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
     assert torch.equal(straight.policy.theta, resumed.policy.theta)
