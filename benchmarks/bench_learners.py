@@ -14,10 +14,14 @@ Learners (no tuning here; the same settings on every env):
   training reward; never on these evaluation episodes' seeds).
 * ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
   α_p 0.001, γ 0.9; 20 cells per action axis).
-* ``ngac-lambda-e0``: ``ngac-lambda`` with ``epsilon=0`` (no uniformly random actions).
+* ``ngac-lambda-e0`` / ``ngac-lambda-e2``: ``ngac-lambda`` with no uniformly random actions
+  (``uniform_on_repeat=0``), or with 2 % of them instead (``epsilon=0.02``,
+  ``uniform_on_repeat=0``): its defaults before the searches that chose the uniform action
+  after a step that moved nothing.
 * ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
   true-online critic (``true_online=True``), or in the average-reward setting (``gamma=1``,
-  ``average_reward_step=0.01``); options, not searched, both with ``epsilon=0``.
+  ``average_reward_step=0.01``); options, not searched, both with no uniform actions
+  (``uniform_on_repeat=0``).
 * ``ngac-l0.9``: the paper's NGAC with NGAC(λ)'s ``lmbda=0.9`` (replacing traces), not
   searched.
 * ``qlearning``: the paper's Q-learning with the same coding.
@@ -49,7 +53,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-e0", "ngac-lambda-online",
+LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-e0", "ngac-lambda-e2",
+            "ngac-lambda-online",
             "ngac-lambda-differential",
             "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
 EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
@@ -115,12 +120,16 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
     settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
                 "qlearning": {"algo": "qlearning"},
                 "ngac-lambda": {"algo": "ngac-lambda"},
-                "ngac-lambda-e0": {"algo": "ngac-lambda", "epsilon": 0.0},
-                # the two options measured before epsilon's search, at epsilon 0
+                # the defaults of the earlier searches: no uniform actions, and 2 % of them
+                "ngac-lambda-e0": {"algo": "ngac-lambda", "uniform_on_repeat": 0},
+                "ngac-lambda-e2": {"algo": "ngac-lambda", "epsilon": 0.02,
+                                   "uniform_on_repeat": 0},
+                # the two options measured before the searches of uniform actions, without them
                 "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True,
-                                       "epsilon": 0.0},
+                                       "uniform_on_repeat": 0},
                 "ngac-lambda-differential": {"algo": "ngac-lambda", "gamma": 1.0,
-                                             "average_reward_step": 0.01, "epsilon": 0.0}
+                                             "average_reward_step": 0.01,
+                                             "uniform_on_repeat": 0}
                 }[learner]
     task = get_task(env_id)
     config = TrainConfig(task=env_id, seed=seed, **settings)

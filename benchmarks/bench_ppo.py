@@ -2,8 +2,9 @@
 
 Same task, same number of decision steps, same seeds: the paper's online NGAC
 (:func:`rrcc_torch.trainers.train`, one update per step, Gibbs actions on the 10-cell grid), the
-recommended ``ngac-lambda`` (its frozen defaults, the same grid; ``ngac-lambda-e0``: with
-``epsilon=0``, no uniformly random actions) and
+recommended ``ngac-lambda`` (its frozen defaults, the same grid; ``ngac-lambda-e0``: with no
+uniformly random actions, ``uniform_on_repeat=0``; ``ngac-lambda-e2``: with 2 % of them
+instead, ``epsilon=0.02``, ``uniform_on_repeat=0``: its defaults of the earlier searches) and
 a standard TorchRL PPO (``ClipPPOLoss`` + ``GAE``, a 64-64 MLP ``TanhNormal`` actor and a 64-64
 critic on the concatenated observation, 1000-frame batches, 10 epochs of 64-transition
 minibatches, Adam 3e-4, γ 0.99, λ 0.95, clip 0.2, entropy 1e-3: common defaults, **not tuned**
@@ -179,8 +180,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, first-seed+1, ...")
     ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"],
-                    choices=["random", "ngac", "ngac-lambda", "ngac-lambda-e0", "ppo",
-                             "sb3-ppo", "sb3-sac"])
+                    choices=["random", "ngac", "ngac-lambda", "ngac-lambda-e0",
+                             "ngac-lambda-e2", "ppo", "sb3-ppo", "sb3-sac"])
     ap.add_argument("--sac-steps", type=int, default=20_000,
                     help="decision steps of an SB3 SAC run (at most --steps)")
     ap.add_argument("--json", default=None,
@@ -200,7 +201,9 @@ def main() -> None:
                                ("ngac", "NGAC (rrcc-torch)", ours("ngac")),
                                ("ngac-lambda", "ngac-lambda (rrcc-torch)", ours("ngac-lambda")),
                                ("ngac-lambda-e0", "ngac-lambda, epsilon 0 (rrcc-torch)",
-                                ours("ngac-lambda", epsilon=0.0)),
+                                ours("ngac-lambda", uniform_on_repeat=0)),
+                               ("ngac-lambda-e2", "ngac-lambda, epsilon 0.02 (rrcc-torch)",
+                                ours("ngac-lambda", epsilon=0.02, uniform_on_repeat=0)),
                                ("ppo", "PPO (TorchRL)", ppo_run),
                                ("sb3-ppo", "PPO (SB3)", sb3_run("sb3-ppo")),
                                ("sb3-sac", "SAC (SB3)", sb3_run("sb3-sac", args.sac_steps))):

@@ -32,9 +32,10 @@ def main() -> None:
     task = get_task(args.env)
     loops, spent, held = {}, {}, {}
     for cutoff in (0.01, 0.0):
-        # epsilon 0: the trajectories docs/learners.md reports (measured before its search)
+        # no uniform actions: the trajectories docs/learners.md reports (measured before
+        # their searches)
         config = TrainConfig(task=args.env, algo="ngac-lambda", trace_cutoff=cutoff,
-                             epsilon=0.0)
+                             uniform_on_repeat=0)
         config.check()
         env = task.env(0)
         policy, loss = make_agent(task, config.algo, env, 0, config)

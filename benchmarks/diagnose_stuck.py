@@ -16,7 +16,7 @@ On an arm it then reports, from the pose where training ended, the fraction of 2
 random targets that move the arm at all (the rest stop at once at a collision).
 
 Usage: ``python benchmarks/diagnose_stuck.py --task arm-8 --steps 100000 [--seed 100]
-[--epsilon 0] [--axis-choices 3] [--csv results/learners/diagnosis_arm8.csv]``.
+[--epsilon 0.02] [--uniform-on-repeat 0] [--axis-choices 3] [--csv F]``.
 """
 
 from __future__ import annotations
@@ -85,10 +85,15 @@ def main() -> None:
     parser.add_argument("--epsilon", type=float, default=None,
                         help="the policy's chance of a uniformly random action (default: "
                              "ngac-lambda's)")
+    parser.add_argument("--uniform-on-repeat", type=int, default=None,
+                        help="a uniform action after this many repeats in a row (default: "
+                             "ngac-lambda's)")
     parser.add_argument("--csv", type=Path, default=None)
     args = parser.parse_args()
     settings = {key: value for key, value in (("axis_choices", args.axis_choices),
-                                              ("epsilon", args.epsilon)) if value is not None}
+                                              ("epsilon", args.epsilon),
+                                              ("uniform_on_repeat", args.uniform_on_repeat))
+                if value is not None}
     rows = diagnose(args.task, args.steps, args.window, args.seed, **settings)
     if args.csv is not None:
         write_rows(args.csv, rows, FIELDS)

@@ -18,11 +18,12 @@ annealing, 50,000 steps, one seed); then, each from the first's winner at the be
 length (100,000 steps, two seeds): ``centring`` (the step ``η`` of the average reward
 subtracted from every reward), ``optimism`` (V's initial value in scaled reward units),
 ``floor`` (``axis_choices``, a floor under the target entropy), ``explore`` (``epsilon``,
-uniformly random actions mixed into the samples) and ``repeat`` (``uniform_on_repeat``, a
-uniform action where the coded state repeats) and ``patience`` (the uniform action only after
+uniformly random actions mixed into the samples), ``repeat`` (``uniform_on_repeat``, a
+uniform action where the coded state repeats), ``patience`` (the uniform action only after
 ``k`` repeats in a row, ranked beside the explore grid's ``epsilon=0.02`` and the repeat
 grid's ``uniform_on_repeat=True``, read from their folders) and ``stall`` (as ``patience``,
-with the repeat judged on the observation itself, ``repeat_of="observation"``).
+with the repeat judged on the observation itself, ``repeat_of="observation"``; ranked beside
+the same two and the patience grid's winner).
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
 [--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
@@ -63,13 +64,17 @@ GRIDS = {
     # (a step after which nothing moved) instead of its coding
     "stall": {"uniform_on_repeat": [1, 4]},
 }
-# every grid but epsilon's own at epsilon 0 (the earlier ones ran before it was searched)
-FIXED = {name: {} if name == "explore" else {"epsilon": 0.0} for name in GRIDS}
-FIXED["stall"]["repeat_of"] = "observation"
+# what each grid held fixed when it ran, so that a rerun reproduces it: epsilon 0 but in its
+# own grid, no uniform action on repeats but in the three grids of it, judged on the coding
+# but in the last
+FIXED = {name: {"epsilon": 0.0, "uniform_on_repeat": 0} for name in GRIDS}
+FIXED["explore"] = {"uniform_on_repeat": 0}
+FIXED["repeat"] = FIXED["patience"] = {"epsilon": 0.0, "repeat_of": "coding"}
+FIXED["stall"] = {"epsilon": 0.0, "repeat_of": "observation"}
 # points of earlier grids (same seeds and steps) ranked beside a grid's own: the
 # patience grid is judged against the defaults it would replace and the repeat it refines
-RIVALS = {grid: {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}
-          for grid in ("patience", "stall")}
+RIVALS = {"patience": {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}}
+RIVALS["stall"] = {**RIVALS["patience"], "patience": ["uniform_on_repeat=64"]}
 
 
 def random_reward(env: str, seed: int, steps: int) -> float:

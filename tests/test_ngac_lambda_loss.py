@@ -214,7 +214,9 @@ def test_train_runs_ngac_lambda_and_resumes_exactly(tmp_path, options):
     assert (saved["gamma"], saved["lmbda"], saved["target_entropy"],
             saved["normalize_reward"], saved["state_activation"], saved["trace_cutoff"],
             saved["true_online"]) == (0.98, 0.7, 0.2, True, 0.05, 0.01, bool(options))
-    assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.02)
+    assert straight.policy.epsilon == saved["epsilon"] == (0.1 if options else 0.0)
+    assert (saved["uniform_on_repeat"], saved["repeat_of"]) == (1, "observation")
+    assert (straight.policy.uniform_on_repeat, straight.policy.repeat_of) == (1, "observation")
 
 
 @pytest.mark.parametrize("env, repeat_of, k, stop", [("MountainCarContinuous-v0", "coding", 2, 150),

@@ -17,15 +17,17 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 scaling and a target entropy)."""
 _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_init": 20.0,
           "lmbda": 0.0, "target_entropy": None, "normalize_reward": False, "entropy_anneal": 0.0,
-          "epsilon": 0.0}
+          "uniform_on_repeat": 0, "repeat_of": "coding"}
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
-    # target_entropy, lmbda, entropy_anneal and epsilon chosen on Pendulum-v1 and arm-8
-    # (benchmarks/search_ngac_lambda.py, docs/learners.md), frozen
+    # target_entropy, lmbda, entropy_anneal and the uniform action after a step that moved
+    # nothing chosen on Pendulum-v1 and arm-8 (benchmarks/search_ngac_lambda.py,
+    # docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
-                    "normalize_reward": True, "entropy_anneal": 25_000.0, "epsilon": 0.02},
+                    "normalize_reward": True, "entropy_anneal": 25_000.0,
+                    "uniform_on_repeat": 1, "repeat_of": "observation"},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -117,14 +119,16 @@ class TrainConfig:
             keeps at least ``D log k`` nats, about ``k`` likely values on each of the ``D``
             action axes, a number >= 1; 1: no floor. Defaults to ``1``.
         epsilon: the probability that a sampled action is a uniformly random cell instead of
-            the policy's draw, in ``[0, 1]`` (greedy actions are never mixed); ``None``: the
-            algo's (:data:`ALGO_DEFAULTS`).
+            the policy's draw, in ``[0, 1]`` (greedy actions are never mixed). Defaults to
+            ``0``.
         uniform_on_repeat: ``k``, an int >= 0: a sampled action is also a uniformly random
             cell once its state's coding has repeated the previous sample's ``k`` times in a
-            row; 0: never (``True``/``False`` read as 1/0). Defaults to ``0``.
+            row; 0: never (``True``/``False`` read as 1/0). ``None``: the algo's
+            (:data:`ALGO_DEFAULTS`: 0; 1 for ``"ngac-lambda"``).
         repeat_of: what must repeat for ``uniform_on_repeat``: ``"coding"`` (the state's
             active features) or ``"observation"`` (the observation itself, exactly).
-            Defaults to ``"coding"``.
+            ``None``: the algo's (:data:`ALGO_DEFAULTS`: ``"coding"``; ``"observation"`` for
+            ``"ngac-lambda"``).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -163,9 +167,9 @@ class TrainConfig:
     average_reward_step: float = 0.0  # ngac-lambda: η of the average reward R̄; 0: off
     entropy_anneal: float | None = None  # ngac-lambda: τ of the target's fall from 1; 0: off
     axis_choices: float = 1.0  # ngac-lambda: the target's floor, k likely values per axis
-    epsilon: float | None = None  # the chance of a uniformly random action instead of a draw
-    uniform_on_repeat: int = 0  # a uniform action after k repeats of the state
-    repeat_of: str = "coding"  # what must repeat: the coded state or the observation itself
+    epsilon: float = 0.0  # the chance of a uniformly random action instead of a draw
+    uniform_on_repeat: int | None = None  # a uniform action after k repeats of the state
+    repeat_of: str | None = None  # what must repeat: the coded state or the observation
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -224,8 +228,7 @@ class TrainConfig:
         self.average_reward_step = as_real(self.average_reward_step, "average_reward_step",
                                            at_least=0.0, at_most=1.0)
         self.axis_choices = as_real(self.axis_choices, "axis_choices", at_least=1.0)
-        if self.epsilon is not None:
-            self.epsilon = as_real(self.epsilon, "epsilon", at_least=0.0, at_most=1.0)
+        self.epsilon = as_real(self.epsilon, "epsilon", at_least=0.0, at_most=1.0)
         self.uniform_on_repeat = as_repeats(self.uniform_on_repeat)
         if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
             raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
@@ -315,11 +318,11 @@ HELP = {
     "axis_choices": "ngac-lambda: a floor k under its target entropy, about k likely values "
                     "on each action axis (D log k nats), a number >= 1; 1: no floor",
     "epsilon": "the probability that a sampled action is a uniformly random cell instead of "
-               "the policy's draw, in [0, 1]; greedy actions are never mixed; default the "
-               "algo's: 0, 0.02 for ngac-lambda",
+               "the policy's draw, in [0, 1]; greedy actions are never mixed; default 0",
     "uniform_on_repeat": "k: a sampled action is also a uniformly random cell once its "
                          "state's coding has repeated the previous sample's k times in a row, "
-                         "an int >= 0; 0: never; default 0",
+                         "an int >= 0; 0: never; default the algo's: 0, 1 for ngac-lambda",
     "repeat_of": "what must repeat for --uniform-on-repeat: the state's coding, or the "
-                 "observation itself, exactly (a step after which nothing moved)",
+                 "observation itself, exactly (a step after which nothing moved); "
+                 "default the algo's: coding, observation for ngac-lambda",
 }
