@@ -84,7 +84,7 @@ def main() -> None:
                         help="ngac-lambda's floor under its target entropy (default: its own)")
     parser.add_argument("--epsilon", type=float, default=None,
                         help="the policy's chance of a uniformly random action (default: "
-                             "ngac-lambda's)")
+                             "0)")
     parser.add_argument("--uniform-on-repeat", type=int, default=None,
                         help="a uniform action after this many repeats in a row (default: "
                              "ngac-lambda's)")

@@ -69,7 +69,8 @@ GRIDS = {
 # but in the last
 FIXED = {name: {"epsilon": 0.0, "uniform_on_repeat": 0} for name in GRIDS}
 FIXED["explore"] = {"uniform_on_repeat": 0}
-FIXED["repeat"] = FIXED["patience"] = {"epsilon": 0.0, "repeat_of": "coding"}
+FIXED["repeat"] = {"epsilon": 0.0, "repeat_of": "coding"}
+FIXED["patience"] = dict(FIXED["repeat"])
 FIXED["stall"] = {"epsilon": 0.0, "repeat_of": "observation"}
 # points of earlier grids (same seeds and steps) ranked beside a grid's own: the
 # patience grid is judged against the defaults it would replace and the repeat it refines

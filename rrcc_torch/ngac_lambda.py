@@ -82,9 +82,10 @@ class NGACLambdaLoss(LinearTDLoss):
     rows share one set of traces (so ``true_online`` needs batches of one env).
 
     The actions it learns from are the policy's samples, whatever drew them: ``train()``
-    gives ``algo="ngac-lambda"`` a policy with ``epsilon=0.02`` (a uniformly random cell in 2 %
-    of the samples; :class:`~rrcc_torch.GibbsBoltzmannPolicy`), which this loss's own draw
-    ``a'`` never mixes in.
+    gives ``algo="ngac-lambda"`` a policy with ``uniform_on_repeat=1`` and
+    ``repeat_of="observation"`` (a uniformly random cell after a step whose observation
+    repeats the last one; :class:`~rrcc_torch.GibbsBoltzmannPolicy`), which this loss's own
+    draw ``a'`` never mixes in.
 
     Args:
         actor_network: the policy, a :class:`~rrcc_torch.GibbsBoltzmannPolicy` (its own

@@ -309,7 +309,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``None``: the spec's.
             **kwargs (Any): further keyword arguments of the constructor (``feature_keys``,
                 ``sampler``, ``warm_start``, ``mode_starts``, ``exact_mode_cells``,
-                ``theta_init``, ``normalize_state``, ``epsilon``, ``action_dtype``, and a
+                ``theta_init``, ``normalize_state``, ``epsilon``, ``uniform_on_repeat``,
+                ``repeat_of``, ``action_dtype``, and a
                 subclass's own, such as :class:`QBoltzmannPolicy`'s ``temperature``);
                 ``action_dtype`` defaults to the action spec's dtype.
 
@@ -726,9 +727,15 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if obs is None and state_idx is None:
             raise ValueError("choose needs the observations (obs) or the coded states "
                              "(state_idx)")
-        if obs is None and explore and not greedy and self.needs_observation:
-            raise ValueError("uniform_on_repeat with repeat_of='observation' compares the "
-                             "observations: pass obs to choose (with state_idx if coded)")
+        if explore and not greedy and self.needs_observation:
+            if obs is None:
+                raise ValueError("uniform_on_repeat with repeat_of='observation' compares the "
+                                 "observations: pass obs to choose (with state_idx if coded)")
+            obs = as_float_input(obs, self.state_coding.in_dim, "obs")
+            if state_idx is not None and obs.shape[:-1] != state_idx.shape[:-1]:
+                raise ValueError(f"obs has {tuple(obs.shape[:-1])} rows and state_idx "
+                                 f"{tuple(state_idx.shape[:-1])}: one observation per coded "
+                                 "state")
         self.follow_global_rng_away_from_home()
         return self._choose(obs, state_idx, greedy, explore)
 
@@ -779,10 +786,17 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if value is None:
             self._repeats = None
             return
-        state, run = value["state"], value["run"]
-        if state.dim() != 2 or run.shape != state.shape[:1]:
-            raise ValueError(f"repeats needs a state [B, T_s] and a run [B], got "
-                             f"{tuple(state.shape)} and {tuple(run.shape)}")
+        state, run = (value.get(key) if isinstance(value, Mapping) else None
+                      for key in ("state", "run"))
+        width = (self.state_coding.n_features if self.repeat_of == "coding"
+                 else self.state_coding.in_dim)
+        if not (isinstance(state, torch.Tensor) and isinstance(run, torch.Tensor)
+                and state.dim() == 2 and state.shape[1] == width
+                and run.shape == state.shape[:1] and not run.is_floating_point()
+                and bool((run >= 0).all())):
+            raise ValueError(f"repeats must be None or a dict of a 'state' [B, {width}] and "
+                             f"a 'run' [B] of counts >= 0 (repeat_of={self.repeat_of!r}), "
+                             f"got {value!r}")
         self._repeats = (state.clone(), run.long().clone())
 
     def _mix_uniform(self, cells: torch.Tensor, action: torch.Tensor, action_idx: torch.Tensor,

@@ -392,3 +392,48 @@ def test_the_losses_td_error_subtracts_the_average_reward():
     seen = float(loss(td)["td_error"])
     delta = float(loss.update(loss.transition(td))[0, 0])
     assert seen == pytest.approx(delta, abs=1e-5)
+
+
+def test_a_checkpoint_older_than_the_repeat_settings_resumes_as_it_ran(tmp_path):
+    """A saved config without ``uniform_on_repeat``/``repeat_of`` ran with neither: ``rrcc
+    train --resume`` continues it so (the straight run's curve), and ``train()`` with today's
+    defaults names the difference instead of changing the run."""
+    from rrcc_torch.trainers.checkpoint import save_checkpoint
+    from rrcc_torch.trainers.cli import main
+    from rrcc_torch.trainers.online import ResumeError, read_curve
+
+    run = {"env": "Pendulum-v1", "algo": "ngac-lambda", "steps": 300, "window": 100,
+           "checkpoint_every": 100, "seed": 1, "n_state_features": 100}
+    straight = train(**run, uniform_on_repeat=0)
+    out = tmp_path / "run"
+    train(**run, uniform_on_repeat=0, out=out, stop_after=200)
+    state = load_checkpoint(out / "checkpoint.pt")
+    for key in ("uniform_on_repeat", "repeat_of"):
+        del state["config"][key]
+    del state["repeats"]
+    save_checkpoint(out / "checkpoint.pt", state)
+    with pytest.raises(ResumeError, match="uniform_on_repeat 0 -> 1"):
+        train(**run, out=out, resume=True)
+    main(["train", "--env", "Pendulum-v1", "--algo", "ngac-lambda", "--steps", "300",
+          "--out", str(out), "--resume"])
+    resumed = load_checkpoint(out / "checkpoint.pt")
+    assert int(resumed["step"]) == 300
+    assert (resumed["config"]["uniform_on_repeat"], resumed["config"]["repeat_of"]) == (0,
+                                                                                        "coding")
+    curve = [float(r["avg_reward"]) for r in read_curve(out / "curve.csv")]
+    assert curve == pytest.approx([r["avg_reward"] for r in straight.curve], rel=1e-9)
+
+
+def test_a_checkpoint_whose_repeat_memory_does_not_fit_is_refused_naming_it(tmp_path):
+    from rrcc_torch.trainers.checkpoint import CheckpointError, save_checkpoint
+
+    run = {"env": "Pendulum-v1", "algo": "ngac-lambda", "steps": 200, "window": 100,
+           "checkpoint_every": 100, "seed": 1, "n_state_features": 100}
+    out = tmp_path / "run"
+    train(**run, out=out, stop_after=100)
+    state = load_checkpoint(out / "checkpoint.pt")
+    state["repeats"] = {"state": torch.zeros(1, 2), "run": torch.zeros(1, dtype=torch.long)}
+    save_checkpoint(out / "checkpoint.pt", state)
+    with pytest.raises(CheckpointError, match=r"repeats must be None or a dict of a 'state' "
+                                              r"\[B, 3\]"):
+        train(**run, out=out, resume=True)

@@ -294,3 +294,27 @@ def test_repeat_of_observation_waits_for_the_observation_itself_to_repeat():
                        by_obs.choose(nudged, greedy=True)[0])  # greedy needs no observation
     with pytest.raises(ValueError, match="unknown repeat_of 'obs'"):
         GibbsBoltzmannPolicy.from_specs(OBS, ACT, repeat_of="obs", **kwargs)
+
+
+def test_observations_compared_for_repeats_are_checked_and_so_is_a_restored_memory():
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=3, uniform_on_repeat=1,
+                                             repeat_of="observation")
+    obs = torch.cat([_obs(5)["joint_angles"], _obs(5)["touch"]], -1)
+    state_idx = policy.state_coding(obs)
+    with pytest.raises(ValueError, match=r"obs must have shape \[\*batch, 6\]"):
+        policy.choose(obs[:, :5], state_idx)
+    bad = obs.clone()
+    bad[0, 0] = float("nan")
+    with pytest.raises(ValueError, match="obs contains NaN"):
+        policy.choose(bad, state_idx)
+    with pytest.raises(ValueError, match="one observation per coded state"):
+        policy.choose(obs[:1], state_idx)
+    policy.choose(obs, state_idx)
+    memory = policy.repeats
+    for wrong in ({"state": memory["state"]}, {"state": memory["state"][:, :5],
+                                              "run": memory["run"]},
+                  {"state": memory["state"], "run": -memory["run"] - 1}, "memory"):
+        with pytest.raises(ValueError, match=r"repeats must be None or a dict"):
+            policy.repeats = wrong
+    policy.repeats = memory
+    assert torch.equal(policy.repeats["state"], obs)

@@ -41,6 +41,22 @@ def test_shipped_policy_beats_uniform_random_by_the_stated_margin(name):
     assert beats_random(task.name, trained, random), (trained, random)
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_policy_samples_as_it_did_when_the_manifest_measured_it(name):
+    # a file saved before a setting existed loads with the value its run had then, not
+    # today's default (ngac-lambda's uniform action after a repeat would move its draws)
+    policy = load_pretrained(name)
+    assert not policy.mixes_uniform
+    entry = pretrained_manifest()[name]
+    task = get_task(task_of(name))
+    policy.generator.manual_seed(entry["eval_seed"])
+    torch.manual_seed(entry["eval_seed"])
+    env = task.env(entry["eval_seed"])
+    assert average_reward(env, policy, entry["eval_steps"]) == pytest.approx(
+        entry["eval_reward"], rel=1e-6)
+    env.close()
+
+
 def test_unknown_pretrained_name_lists_what_is_shipped():
     with pytest.raises(ValueError, match="shipped"):
         load_pretrained("crawler-9")

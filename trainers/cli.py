@@ -425,8 +425,9 @@ def _train(args: argparse.Namespace) -> None:
         from rrcc_torch.trainers.checkpoint import load_checkpoint
 
         saved = load_checkpoint(out / "checkpoint.pt")["config"]
-    config = {**DEFAULTS, **{k: v for k, v in saved.items() if k in DEFAULTS}, **given}
-    from rrcc_torch.trainers.config import TrainConfig
+    from rrcc_torch.trainers.config import TrainConfig, saved_fields
+
+    config = {**DEFAULTS, **saved_fields(saved), **given}
 
     try:  # settings that do not go together, named before anything is written
         TrainConfig(**config).check()

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 
 __all__ = ["ALGOS", "ALGO_DEFAULTS", "CHECKPOINT_EVERY", "DEFAULTS", "HELP", "LOGGERS",
-           "RUN_FIELDS", "UPDATES", "TrainConfig", "resolve_settings"]
+           "RUN_FIELDS", "UPDATES", "TrainConfig", "resolve_settings", "saved_fields"]
 
 ALGOS = ("ngac", "qlearning", "ngac-lambda")
 """The learners :func:`train` knows, by the name ``TrainConfig.algo`` takes: ``"ngac"``, the
@@ -122,8 +122,8 @@ class TrainConfig:
             the policy's draw, in ``[0, 1]`` (greedy actions are never mixed). Defaults to
             ``0``.
         uniform_on_repeat: ``k``, an int >= 0: a sampled action is also a uniformly random
-            cell once its state's coding has repeated the previous sample's ``k`` times in a
-            row; 0: never (``True``/``False`` read as 1/0). ``None``: the algo's
+            cell once its state (see ``repeat_of``) has repeated the previous sample's ``k``
+            times in a row; 0: never (``True``/``False`` read as 1/0). ``None``: the algo's
             (:data:`ALGO_DEFAULTS`: 0; 1 for ``"ngac-lambda"``).
         repeat_of: what must repeat for ``uniform_on_repeat``: ``"coding"`` (the state's
             active features) or ``"observation"`` (the observation itself, exactly).
@@ -254,6 +254,25 @@ class TrainConfig:
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 
 
+# what a run had before each of these fields existed: a saved config without one ran so
+FIELDS_BEFORE = {"entropy_anneal": 0.0, "epsilon": 0.0, "uniform_on_repeat": 0,
+                 "repeat_of": "coding"}
+
+
+def saved_fields(saved: dict) -> dict:
+    """The ``TrainConfig`` fields of a config a checkpoint or a pretrained file saved (other keys
+    dropped), with each field it predates at the value its run had then
+    (:data:`FIELDS_BEFORE`), not at today's default.
+
+    Example:
+        >>> from rrcc_torch.trainers.config import saved_fields
+        >>> saved_fields({"algo": "ngac-lambda", "seed": 0, "steps": 1000})["uniform_on_repeat"]
+        0
+    """
+    known = {k: v for k, v in saved.items() if k in DEFAULTS}
+    return {**{k: v for k, v in FIELDS_BEFORE.items() if k not in known}, **known}
+
+
 def resolve_settings(settings: dict) -> dict:
     """``settings`` (some ``TrainConfig`` fields, as a checkpoint or a sweep stores them) with
     every other field at its default, and those left at None whose default depends on the
@@ -318,10 +337,11 @@ HELP = {
     "axis_choices": "ngac-lambda: a floor k under its target entropy, about k likely values "
                     "on each action axis (D log k nats), a number >= 1; 1: no floor",
     "epsilon": "the probability that a sampled action is a uniformly random cell instead of "
-               "the policy's draw, in [0, 1]; greedy actions are never mixed; default 0",
+               "the policy's draw, in [0, 1]; greedy actions are never mixed",
     "uniform_on_repeat": "k: a sampled action is also a uniformly random cell once its "
-                         "state's coding has repeated the previous sample's k times in a row, "
-                         "an int >= 0; 0: never; default the algo's: 0, 1 for ngac-lambda",
+                         "state (--repeat-of) has repeated the previous sample's k times in a "
+                         "row, an int >= 0; 0: never; default the algo's: 0, 1 for "
+                         "ngac-lambda",
     "repeat_of": "what must repeat for --uniform-on-repeat: the state's coding, or the "
                  "observation itself, exactly (a step after which nothing moved); "
                  "default the algo's: coding, observation for ngac-lambda",

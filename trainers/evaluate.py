@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ from rrcc_torch.checks import as_int, as_seed
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 from rrcc_torch.threads import single_thread
 from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, policy_state
-from rrcc_torch.trainers.config import ALGOS, TrainConfig
+from rrcc_torch.trainers.config import ALGOS, TrainConfig, saved_fields
 from rrcc_torch.trainers.online import make_agent
 from rrcc_torch.trainers.tasks import Task, get_task
 
@@ -100,8 +99,7 @@ def load_policy(path: str | Path) -> tuple[GibbsBoltzmannPolicy, Task]:
                               "damaged run, not a usable policy")
     env = task.env(0)
     try:
-        known = {f.name for f in fields(TrainConfig)}
-        settings = TrainConfig(**{k: v for k, v in config.items() if k in known})
+        settings = TrainConfig(**saved_fields(config))
         policy, _ = make_agent(task, config["algo"], env, config["seed"], settings)
     finally:
         env.close()

@@ -46,12 +46,12 @@ from rrcc_torch.trainers.checkpoint import CheckpointError, load_checkpoint, sav
 from rrcc_torch.trainers.config import (
     ALGOS,
     CHECKPOINT_EVERY,
-    DEFAULTS,
     LOGGERS,
     RUN_FIELDS,
     UPDATES,
     TrainConfig,
     resolve_settings,
+    saved_fields,
 )
 from rrcc_torch.trainers.loop import OnlineLoop
 from rrcc_torch.trainers.tasks import Task, get_task
@@ -597,8 +597,8 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
     checkpoint past ``config.steps``."""
     state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
     saved = state["config"]
-    resolved = resolve_settings({k: v for k, v in saved.items() if k in DEFAULTS})
-    known = {key: resolved[key] for key in RUN_FIELDS}  # older checkpoints: the defaults
+    resolved = resolve_settings(saved_fields(saved))
+    known = {key: resolved[key] for key in RUN_FIELDS}  # older checkpoints: as they ran
     changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
                if known[key] != getattr(config, key)]
     if changed:
@@ -709,7 +709,11 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
         if rng_states is not None:
             torch.set_rng_state(rng_states["torch"])
             policy.generator.set_state(rng_states["policy"])
-            policy.repeats = state.get("repeats")  # absent from checkpoints older than it
+            try:  # absent from checkpoints older than it
+                policy.repeats = state.get("repeats")
+            except ValueError as err:
+                raise CheckpointError(f"{ckpt_path} does not fit the {config.task} "
+                                      f"{config.algo} learner: {err}") from err
         first, n = True, config.num_envs
         iterations = remaining // n
         try:

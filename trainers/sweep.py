@@ -292,7 +292,7 @@ def state(run: Run, storage: Storage) -> tuple[str, str]:
     """``("done" | "todo" | "conflict", why)`` for ``run``, from its curve in the ledger and its
     checkpoint in the storage: a curve longer than the run, of other windows, or a checkpoint of
     other settings or past the run's steps is a conflict (never overwritten)."""
-    from rrcc_torch.trainers.config import DEFAULTS, RUN_FIELDS, resolve_settings
+    from rrcc_torch.trainers.config import DEFAULTS, RUN_FIELDS, resolve_settings, saved_fields
     from rrcc_torch.trainers.online import read_curve
 
     window = int(run.settings.get("window", DEFAULTS["window"]))
@@ -308,7 +308,7 @@ def state(run: Run, storage: Storage) -> tuple[str, str]:
             return "conflict", f"{run.curve} holds a run of {reached:,} steps"
     saved = storage.checkpoint(run.key)
     if saved is not None:
-        config = resolve_settings({k: v for k, v in saved["config"].items() if k in DEFAULTS})
+        config = resolve_settings(saved_fields(saved["config"]))
         wanted = resolve_settings(dict(run.settings))
         other = [f"{k} {config[k]!r}" for k in ("task", "algo", *RUN_FIELDS)
                  if config[k] != wanted[k]]
