@@ -410,7 +410,7 @@ def test_a_checkpoint_older_than_the_repeat_settings_resumes_as_it_ran(tmp_path)
     state = load_checkpoint(out / "checkpoint.pt")
     for key in ("uniform_on_repeat", "repeat_of"):
         del state["config"][key]
-    del state["repeats"]
+    assert "repeats" not in state  # a policy without the escape remembers nothing
     save_checkpoint(out / "checkpoint.pt", state)
     with pytest.raises(ResumeError, match="uniform_on_repeat 0 -> 1"):
         train(**run, out=out, resume=True)

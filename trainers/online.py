@@ -678,14 +678,16 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
         # the curve first: cut between the two writes, the kept checkpoint is the older one,
         # and a resume reads the curve only up to the checkpoint's step
         _write_curve(curve_path, curve)
-        save_checkpoint(ckpt_path, {
+        payload = {
             "config": asdict(config), "step": step, "seconds": elapsed,
             "loss": loss.state_dict(),
             "optimizer": optimizer.state_dict() if optimizer is not None else None,
             "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
             "actions": actions[:step].clone(), "window": dict(sums),
-            "repeats": policy.repeats,
-        })
+        }
+        if policy.repeats is not None:  # only a policy that compares states remembers one
+            payload["repeats"] = policy.repeats
+        save_checkpoint(ckpt_path, payload)
         if on_checkpoint is not None:
             on_checkpoint(step)
 
