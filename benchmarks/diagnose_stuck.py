@@ -7,6 +7,8 @@ Trains ``ngac-lambda`` with its defaults (``ALGO_DEFAULTS``, any setting overrid
 * ``avg_reward``: the mean reward per step (arm: goals per step);
 * ``stay``: the fraction of steps whose next state has the same coding as the state (on an arm,
   a move that stops at once at a collision);
+* ``fired``: the fraction of steps whose action the repeat escape (``uniform_on_repeat``) made
+  uniformly random;
 * ``states``: how many different coded states the window visited;
 * ``target`` and ``held``: the collision entropy the temperature controller aims at and its
   running estimate of the policy's, as fractions of ``log C``;
@@ -31,7 +33,7 @@ from _timing import write_rows  # benchmarks/_timing.py
 
 from rrcc_torch.trainers import OnlineLoop, TrainConfig, get_task, make_agent
 
-FIELDS = ["step", "avg_reward", "stay", "states", "target", "held", "beta"]
+FIELDS = ["step", "avg_reward", "stay", "fired", "states", "target", "held", "beta"]
 
 
 def diagnose(task_name: str, steps: int, window: int, seed: int, **settings) -> list[dict]:
@@ -43,22 +45,26 @@ def diagnose(task_name: str, steps: int, window: int, seed: int, **settings) -> 
     policy, loss = make_agent(task, "ngac-lambda", env, seed, config)
     loop = OnlineLoop(env, policy, loss, config.alpha_p)
     loop.start()
-    rows, reward_sum, stays, seen = [], 0.0, 0, set()
+    rows, reward_sum, stays, fired, seen = [], 0.0, 0, 0, set()
+    k = policy.uniform_on_repeat
     for t in range(1, steps + 1):
         reward, _, _ = loop.step()
         tr = loop.transition
         reward_sum += reward
         stays += bool(torch.equal(tr.state_idx, tr.next_state_idx))
+        memory = policy.repeats  # of the step's one sample: did the escape make it uniform
+        fired += bool(k and memory is not None and (memory["run"] >= k).any())
         seen.add(tuple(tr.state_idx[0].tolist()))
         if t % window == 0:
             rows.append({
                 "step": t, "avg_reward": reward_sum / window, "stay": stays / window,
+                "fired": fired / window,
                 "states": len(seen), "target": loss.entropy_target(),
                 "held": -math.log(float(loss.collision)) / loss._log_cells,
                 "beta": float(loss.inverse_temperature),
             })
             print(", ".join(f"{k} {v:.4g}" for k, v in rows[-1].items()), flush=True)
-            reward_sum, stays, seen = 0.0, 0, set()
+            reward_sum, stays, fired, seen = 0.0, 0, 0, set()
     sim = getattr(env, "sim", None)
     if sim is not None and hasattr(sim, "q"):  # an arm: which moves leave the final pose
         pose, rng = sim.q.copy(), np.random.default_rng(seed)
