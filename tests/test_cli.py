@@ -61,6 +61,22 @@ def test_eval_takes_a_gymnasium_task_with_a_shipped_policy(capsys):
         capsys.readouterr().out
 
 
+def test_a_fresh_train_gets_its_algos_defaults_not_the_values_older_files_ran_with(tmp_path):
+    # the values a saved config predates apply to saved configs only (a resume); a new run
+    # of ngac-lambda has its escape and its target's anneal
+    from rrcc_torch.trainers import TrainConfig, load_checkpoint
+
+    out = tmp_path / "run"
+    main(["train", "--env", "Pendulum-v1", "--algo", "ngac-lambda", "--steps", "100",
+          "--window", "100", "--out", str(out), "--no-progress"])
+    saved = load_checkpoint(out / "checkpoint.pt")["config"]
+    expected = TrainConfig(task="Pendulum-v1", algo="ngac-lambda", steps=100, window=100)
+    expected.check()
+    for key in ("uniform_on_repeat", "repeat_of", "entropy_anneal", "epsilon"):
+        assert saved[key] == getattr(expected, key), key
+    assert (saved["uniform_on_repeat"], saved["repeat_of"]) == (1, "observation")
+
+
 def test_train_names_settings_that_do_not_go_together_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "run"
     with pytest.raises(SystemExit):

@@ -420,14 +420,14 @@ def _train(args: argparse.Namespace) -> None:
     problem = _not_a_folder_problem(out)  # --out was checked by argparse, the default not yet
     if problem:
         raise UsageError(problem)
-    saved = {}  # a resumed run keeps its settings unless told otherwise
+    from rrcc_torch.trainers.config import TrainConfig, saved_fields
+
+    saved = {}  # a resumed run keeps its settings (as it ran them) unless told otherwise
     if args.resume and (out / "checkpoint.pt").is_file():
         from rrcc_torch.trainers.checkpoint import load_checkpoint
 
-        saved = load_checkpoint(out / "checkpoint.pt")["config"]
-    from rrcc_torch.trainers.config import TrainConfig, saved_fields
-
-    config = {**DEFAULTS, **saved_fields(saved), **given}
+        saved = saved_fields(load_checkpoint(out / "checkpoint.pt")["config"])
+    config = {**DEFAULTS, **saved, **given}
 
     try:  # settings that do not go together, named before anything is written
         TrainConfig(**config).check()
