@@ -59,15 +59,20 @@ def as_real(value: Any, name: str, *, above: float | None = None, at_least: floa
 def as_flag(value: Any, name: str) -> bool:
     """``value`` as a ``bool`` (Python or NumPy bool only: a string such as ``'no'`` is
     refused rather than read as True)."""
-    if isinstance(value, bool) or type(value).__name__ == "bool_":
+    if _is_bool(value):
         return bool(value)
     raise ValueError(f"{name} must be True or False, got {value!r}")
+
+
+def _is_bool(value: Any) -> bool:
+    """A Python or NumPy bool."""
+    return isinstance(value, bool) or type(value).__name__ == "bool_"
 
 
 def as_repeats(value: Any, name: str = "uniform_on_repeat") -> int:
     """A count of repeats, an int >= 0; ``True``/``False`` read as 1/0 (the option was a
     flag before it was a count, and saved configs hold flags)."""
-    if isinstance(value, bool) or type(value).__name__ == "bool_":
+    if _is_bool(value):
         return int(bool(value))
     return as_int(value, name, minimum=0)
 

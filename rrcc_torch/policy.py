@@ -803,9 +803,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                      state_idx: torch.Tensor, obs: torch.Tensor | None
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Each row's cells replaced by a uniformly random cell with probability ``epsilon``,
-        or (``uniform_on_repeat`` = k) where its coded state has repeated the last sample's
-        k times in a row; both draws are made for every row (``[B]`` then ``[B, D]``
-        uniforms), so the generator moves by the same amount whatever is picked."""
+        or (``uniform_on_repeat`` = k) where its state (its coding or its observation, as
+        ``repeat_of`` says) has repeated the last sample's k times in a row; both draws are
+        made for every row (``[B]`` then ``[B, D]`` uniforms), so the generator moves by the
+        same amount whatever is picked."""
         batch = cells.shape[0]
         pick = torch.rand(batch, generator=self.generator) < self.epsilon
         if self.uniform_on_repeat:

@@ -685,8 +685,9 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
             "rng": {"torch": torch.get_rng_state(), "policy": policy.generator.get_state()},
             "actions": actions[:step].clone(), "window": dict(sums),
         }
-        if policy.repeats is not None:  # only a policy that compares states remembers one
-            payload["repeats"] = policy.repeats
+        repeats = policy.repeats  # only a policy that compares states remembers one
+        if repeats is not None:
+            payload["repeats"] = repeats
         save_checkpoint(ckpt_path, payload)
         if on_checkpoint is not None:
             on_checkpoint(step)
