@@ -316,9 +316,9 @@ def add_scaled(target, source, alpha):  # pragma: no cover - compiled
 def energy_weights(state_idx, theta, n_a, norm, per_state, v, c0):  # pragma: no cover
     """Eq. 8 folded: ``u = F(s)ᵀθ``, ``v = (u[:n_a] - u[n_a:]) / norm``, ``c0 = Σ u[n_a:] /
     norm`` for state features ``[B, T_s]``; ``u`` summed in the order of ``state_idx``. With
-    ``per_state``, each row's ``norm`` is ``n_a`` times its number of features below
-    ``theta.shape[0] / 2`` (rectangles containing the state; at least 1). False (nothing
-    written for that row on) when an index is outside ``theta``."""
+    ``per_state``, ``u`` sums only the rows of the features below ``theta.shape[0] / 2`` (the
+    rectangles containing the state) and each row's ``norm`` is ``n_a`` times their number (at
+    least 1). False (nothing written for that row on) when an index is outside ``theta``."""
     batch, n_s = state_idx.shape
     u = np.empty(theta.shape[1], dtype=theta.dtype)
     half = theta.shape[0] // 2
@@ -331,6 +331,8 @@ def energy_weights(state_idx, theta, n_a, norm, per_state, v, c0):  # pragma: no
                 return False
             if row < half:
                 inside += 1
+            elif per_state:  # a complement: not read
+                continue
             for c in range(u.shape[0]):
                 u[c] += theta[row, c]
         row_norm = norm

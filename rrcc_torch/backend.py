@@ -456,6 +456,8 @@ class NumbaBackend(TorchBackend):
 
     def online_step(self, policy, loss):
         kind = getattr(loss, "online_kind", None)
+        if kind == "ngac-lambda":
+            return NGACLambdaStep(policy, loss)
         return None if kind is None else OnlineStep(policy, loss, kind)  # asked each step
 
     def q_steps(self, loss, tr, starts, pair_rate):
@@ -500,31 +502,16 @@ class NumbaBackend(TorchBackend):
         return diag, int(done)
 
     def ngac_lambda_steps(self, loss, tr, ended, expected, collisions, alpha_p):
-        from rrcc_torch.ngac_lambda import BETA_RANGE
-
         policy = loss.actor_network
-        tensors = (policy.theta, loss.critic_weights, loss.advantage_weights,
-                   loss.critic_trace, loss.advantage_trace)  # the buffers move with them
-        if not (self._compiles(policy) and all(
-                t.is_contiguous() and self._serves(t) for t in tensors)):
+        if not _ngac_lambda_serves(self, loss):
             return None
         policy.check_theta()
-        target = -1.0 if loss.target_entropy is None else loss.target_entropy
-        settings = np.array([
-            loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
-            loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
-            loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE, loss._entropy_floor])
-        diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
-        v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
-        done = _kernels.ngac_lambda_steps(
-            tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
+        return _ngac_lambda_kernel(
+            loss, tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
             tr.next_state_idx.contiguous().numpy(), tr.reward.numpy(), tr.bootstrap.numpy(),
             ended.to(torch.bool).contiguous().numpy(),
             expected.to(torch.float32).contiguous().numpy(),
-            collisions.to(torch.float64).contiguous().numpy(), v, w,
-            *_kernels.views(policy, "theta"), z, big_z, age, stats, *scalars, settings,
-            loss.trace_horizon, loss.normalize_reward, loss.true_online, diag.numpy())
-        return diag, int(done)
+            collisions.to(torch.float64).contiguous().numpy(), alpha_p)
 
     def in_range(self, idx, size):
         return bool(_kernels.in_range(idx.contiguous().numpy(), size))
@@ -661,13 +648,15 @@ class OnlineStep:
 
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
                  next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
-                 act_obs: np.ndarray | None, act_next: bool, alpha_p: float) -> tuple:
+                 act_obs: np.ndarray | None, act_next: bool, alpha_p: float,
+                 ended: np.ndarray | None = None) -> tuple:
         """One step: ``B`` transitions from the coded states ``state_idx [B, T_s]``, their
         actions (``action_idx [B, T_a]``, ``cells [B, D]``), the next observations
         ``next_obs [B, d_s]`` (float32 or float64), rewards ``[B]`` (floating) and terminated
         flags ``[B]`` (bool); the next actions act on the next states, or on ``act_obs [B,
         d_s]`` (the reset observations, where an episode restarted), unless ``act_next`` is
-        False.
+        False. ``ended`` (which episodes ended, truncated ones too) is not read: neither
+        learner keeps traces.
 
         Returns:
             ``(next_idx, diag, chosen)``: the coded next states ``[B, T_s]``, the update's
@@ -749,6 +738,82 @@ class OnlineStep:
         raise ValueError(f"the online step failed (code {code})")
 
 
+class NGACLambdaStep:
+    """One online step of :class:`~rrcc_torch.NGACLambdaLoss` in a handful of compiled calls,
+    without the tensordicts, transitions and checks of the step-by-step path: the update's
+    draw of ``a'`` (or its exact ``E_π g``), the next observations coded, the update on the
+    ``B`` transitions in batch order, then the next actions (with the policy's uniform
+    actions mixed in). The draws and the numbers are the step-by-step path's, in its order
+    (``loss.update``'s, then ``policy.choose``'s), so a run is the same run to the bit. Built
+    by :meth:`NumbaBackend.online_step`; each call first checks that it still serves.
+
+    Args:
+        policy: the actor (its compiled action path serves: ``policy._fused(False)``).
+        loss: the ``NGACLambdaLoss`` on ``policy``.
+    """
+
+    def __init__(self, policy: GibbsBoltzmannPolicy, loss: Any):
+        self.policy, self.loss = policy, loss
+
+    def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
+                 next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+                 act_obs: np.ndarray | None, act_next: bool, alpha_p: float,
+                 ended: np.ndarray | None = None) -> tuple | None:
+        """One step, with the arguments and results of :meth:`OnlineStep.__call__`;
+        ``ended [B]`` (bool: the episodes that ended there, truncated ones too; None: the
+        terminated ones) restarts the traces. The chosen state features are the coded next
+        states, or the reset observations' coding where an episode restarted.
+
+        Raises:
+            ValueError: a next or reset observation holds NaN or inf (named by the coding),
+                or the update diverged (as ``loss.update`` says it).
+        """
+        policy, loss = self.policy, self.loss
+        with torch.no_grad():
+            if not (policy._fused(False) and _ngac_lambda_serves(policy.backend, loss)):
+                return None
+            policy.check_theta()
+            batch, n_s = state_idx.shape
+            s_idx = torch.from_numpy(state_idx)
+            # the update's own draws first: E_π g exact, or a' from θ before the update
+            if loss._grid_g is None:
+                policy.follow_global_rng_away_from_home()  # as policy.choose does
+                second, _, _, second_idx = policy._act(None, s_idx)
+                expected = np.zeros((batch, loss._n_a), dtype=np.float32)  # g(a'), as _g
+                rows, cols = np.nonzero(second_idx.numpy() < loss._n_a)
+                expected[rows, second_idx.numpy()[rows, cols]] = np.float32(loss._g_scale)
+                collisions = (cells.numpy() == second.numpy()).all(-1).astype(np.float64)
+            else:
+                exact, sums, _ = loss._expected_g(s_idx)
+                expected = exact.to(torch.float32).contiguous().numpy()
+                collisions = sums.to(torch.float64).contiguous().numpy()
+            next_idx = np.empty((batch, n_s), dtype=np.int64)
+            coding = policy.state_coding
+            if not _kernels.grid_indices(next_obs, *_kernels.views(
+                    coding, "low", "scale", "cells", "lower", "upper"), next_idx):
+                coding(torch.from_numpy(next_obs))  # names the NaN or inf
+            reward = reward.astype(np.float32)  # as the losses read it
+            bootstrap = np.float32(1.0) - terminated.astype(np.float32)
+            ended = terminated if ended is None else ended
+            diag, done = _ngac_lambda_kernel(
+                loss, state_idx, action_idx, next_idx, reward, bootstrap,
+                np.ascontiguousarray(ended, dtype=np.bool_), expected, collisions, alpha_p)
+            if done < batch:
+                from rrcc_torch._td_loss import check_finite_update  # it imports this module
+
+                check_finite_update(float(diag[done, 0]))
+            next_idx = torch.from_numpy(next_idx)
+            chosen = None
+            if act_next:  # as the loop's policy.choose(obs, state_idx) draws them
+                policy.follow_global_rng_away_from_home()
+                if act_obs is not None:
+                    chosen = policy._choose(torch.from_numpy(act_obs), None, False)
+                else:
+                    obs = torch.from_numpy(next_obs) if policy.needs_observation else None
+                    chosen = policy._choose(obs, next_idx, False)
+        return next_idx, diag.float(), chosen
+
+
 _NO_DRAWS = {"u_width": torch.empty(0, 1), "temperature": 1.0, "min_width": 0.0,
              "u_start": torch.empty(0, 1), "noise": torch.empty(0, 1, 1, 1)}
 _NO_CELLS = torch.empty(0, 1, dtype=torch.long)
@@ -771,6 +836,39 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarr
         parts.append(value.numpy().reshape(rows, -1))
     obs = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
     return obs if obs.shape[1] == actor.state_coding.in_dim else None
+
+
+def _ngac_lambda_serves(backend: NumbaBackend, loss: Any) -> bool:
+    """Whether ``backend``'s compiled update serves ``loss`` (an ``NGACLambdaLoss``): its
+    tensors and the policy's ``theta`` contiguous CPU tensors, no gradient to track."""
+    policy = loss.actor_network
+    tensors = (policy.theta, loss.critic_weights, loss.advantage_weights, loss.critic_trace,
+               loss.advantage_trace)  # the buffers move with them
+    return backend._compiles(policy) and all(
+        t.is_contiguous() and backend._serves(t) for t in tensors)
+
+
+def _ngac_lambda_kernel(loss: Any, state_idx: np.ndarray, action_idx: np.ndarray,
+                        next_idx: np.ndarray, reward: np.ndarray, bootstrap: np.ndarray,
+                        ended: np.ndarray, expected: np.ndarray, collisions: np.ndarray,
+                        alpha_p: float) -> tuple[torch.Tensor, int]:
+    """``_kernels.ngac_lambda_steps`` on ``B`` transitions given as NumPy arrays (rewards and
+    bootstraps float32, ``expected`` float32, ``collisions`` float64): ``(δ, Â, V(s))``
+    ``[B, 3]`` float64 and the first row whose TD error is not finite (``B`` when none)."""
+    from rrcc_torch.ngac_lambda import BETA_RANGE
+
+    target = -1.0 if loss.target_entropy is None else loss.target_entropy
+    settings = np.array([
+        loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
+        loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
+        loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE, loss._entropy_floor])
+    diag = torch.empty(state_idx.shape[0], 3, dtype=torch.float64)
+    v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
+    done = _kernels.ngac_lambda_steps(
+        state_idx, action_idx, next_idx, reward, bootstrap, ended, expected, collisions, v, w,
+        *_kernels.views(loss.actor_network, "theta"), z, big_z, age, stats, *scalars,
+        settings, loss.trace_horizon, loss.normalize_reward, loss.true_online, diag.numpy())
+    return diag, int(done)
 
 
 # NGACLambdaLoss's weights, traces and statistics, in the compiled update's order

@@ -217,6 +217,12 @@ class NGACLambdaLoss(LinearTDLoss):
         with torch.no_grad():
             actor_network.theta.zero_()
 
+    @property
+    def online_kind(self) -> str | None:
+        """``"ngac-lambda"``: the backend may fuse an online step of this loss (this class
+        itself, not a subclass); else None."""
+        return "ngac-lambda" if type(self) is NGACLambdaLoss else None
+
     # ------------------------------------------------------------------ values
     def _inside(self, idx: torch.Tensor, n: int) -> torch.Tensor:
         """The rectangles containing the input: the indices below ``n`` of one row."""

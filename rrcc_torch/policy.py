@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
@@ -113,11 +114,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             by enumeration. Defaults to ``4096``.
         theta_init: the initial value of every entry of ``theta`` (finite). Defaults to
             ``0.0``.
-        normalize_state: divide Eq. 8's sum by ``n(s) T_a``, ``n(s)`` the number of
-            rectangles containing the state (at least 1), instead of ``T_s T_a``: each state's
-            energy is then a mean over its own rectangles, whatever their number (what
-            :class:`~rrcc_torch.NGACLambdaLoss` learns; its complement rows stay zero).
-            Defaults to ``False`` (Eq. 8).
+        normalize_state: sum Eq. 8 over the ``n(s)`` rectangles containing the state only
+            (``theta``'s complement rows are not read) and divide by ``n(s) T_a`` (``n(s)`` at
+            least 1) instead of ``T_s T_a``: each state's energy is then a mean over its own
+            rectangles, whatever their number (what :class:`~rrcc_torch.NGACLambdaLoss`
+            learns). Defaults to ``False`` (Eq. 8).
         epsilon: ``ε``, the probability that a sampled action is a uniformly random cell
             instead of the Boltzmann policy's draw, in ``[0, 1]`` (an escape from states where
             the policy's likely actions all lead to the same outcome); greedy actions and the
@@ -546,7 +547,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         return self.action_coding.indices_from_cells(cells)
 
     def state_action_weights(self, state_idx: torch.Tensor) -> torch.Tensor:
-        """``u = F(s)ᵀ θ``: ``[*B, 2T_a]``, the sum of θ's rows of the active state features.
+        """``u = F(s)ᵀ θ``: ``[*B, 2T_a]``, the sum of θ's rows of the active state features
+        (with ``normalize_state``, of the rectangles containing the state only: the complement
+        rows are not read).
 
         Args:
             state_idx: active state features ``[*B, T_s]`` long, in ``[0, 2T_s)``.
@@ -556,7 +559,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 ``theta``.
         """
         flat = state_idx.reshape(-1, state_idx.shape[-1])
-        u = nn.functional.embedding_bag(flat, self.theta, mode="sum")
+        weights = None
+        if self.normalize_state:  # the complements weigh 0
+            weights = (flat < self.n_state_features).to(self.theta.dtype)
+        u = nn.functional.embedding_bag(flat, self.theta, mode="sum",
+                                        per_sample_weights=weights)
         return u.reshape(*state_idx.shape[:-1], -1)
 
     def theta_value(self, state_idx: torch.Tensor, action_idx: torch.Tensor) -> torch.Tensor:
@@ -807,20 +814,21 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         ``repeat_of`` says) has repeated the last sample's k times in a row; both draws are
         made for every row (``[B]`` then ``[B, D]`` uniforms), so the generator moves by the
         same amount whatever is picked."""
-        batch = cells.shape[0]
-        pick = torch.rand(batch, generator=self.generator) < self.epsilon
+        batch = cells.shape[0]  # the bookkeeping in NumPy: a few µs instead of torch ops
+        pick = (torch.rand(batch, generator=self.generator) < self.epsilon).numpy()
         if self.uniform_on_repeat:
-            seen = state_idx if self.repeat_of == "coding" else obs
-            run = torch.zeros(batch, dtype=torch.long)
+            seen = (state_idx if self.repeat_of == "coding" else obs).detach()
+            run = np.zeros(batch, dtype=np.int64)
             if self._repeats is not None and self._repeats[0].shape == seen.shape:
                 last, last_run = self._repeats
-                run = torch.where((last == seen).all(-1), last_run + 1, run)
-            self._repeats = (seen.clone(), run)
+                run = np.where((last.numpy() == seen.numpy()).all(-1), last_run.numpy() + 1,
+                               run)
+            self._repeats = (seen.clone(), torch.from_numpy(run))
             pick |= run >= self.uniform_on_repeat
-        pick = pick[:, None]
         uniform = self.gibbs.uniform_cells(batch, self.generator)
-        if not bool(pick.any()):
+        if not pick.any():
             return cells, action, action_idx
+        pick = torch.from_numpy(pick)[:, None]
         coding = self.action_coding
         cells = torch.where(pick, uniform, cells)
         action = torch.where(pick, coding.cell_centres(cells, check=False).to(action.dtype),

@@ -177,14 +177,18 @@ def _loop(task_name, algo, n, seed, mode="direct"):
     return loop
 
 
-@pytest.mark.parametrize("algo", ["ngac", "qlearning"])
-@pytest.mark.parametrize("task_name, n", [("Pendulum-v1", 1), ("Pendulum-v1", 3),
-                                          ("Swimmer-v5", 1)])
+@pytest.mark.parametrize("algo, task_name, n", [
+    *((algo, task, n) for algo in ("ngac", "qlearning", "ngac-lambda")
+      for task, n in (("Pendulum-v1", 1), ("Pendulum-v1", 3), ("Swimmer-v5", 1))),
+    ("ngac-lambda", "arm-8", 1), ("ngac-lambda", "arm-8", 2)])
 def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
     # Pendulum-v1's episodes end at 200 steps: the next actions then act on reset states;
-    # Swimmer-v5's observations are float64
+    # Swimmer-v5's observations are float64; ngac-lambda's E_π g is exact on the gymnasium
+    # envs' grids and drawn (a second Gibbs sample) on arm-8's, whose pinned arm repeats its
+    # observation, so that its uniform actions fire
     loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "fused", "plain")]
-    assert (loops[0]._gym is not None) == (n == 1)  # one plain GymEnv: stepped directly
+    assert (loops[0]._gym is not None) == (n == 1 and task_name != "arm-8")
+    assert loops[0]._fused is not None and loops[-1]._fused is None
     for i in range(215):
         # some steps leave the next draws to the next step, as the last one does: the
         # generators then stand where the step-by-step loop leaves them
@@ -203,6 +207,9 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
     for loop in loops[:-1]:
         _assert_same(_weights(loop.loss), _weights(plain.loss))
         assert torch.equal(loop.policy.generator.get_state(), plain.policy.generator.get_state())
+        if algo == "ngac-lambda":  # the repeat memory too
+            assert all(torch.equal(x, y) for x, y in zip(
+                loop.policy.repeats.values(), plain.policy.repeats.values(), strict=True))
     for loop in loops:
         loop.env.close()
 
@@ -226,11 +233,12 @@ def test_the_fused_step_steps_aside_for_a_policy_that_mixes_in_uniform_actions(s
 
 
 def test_a_plain_gym_env_is_stepped_directly_for_the_unfused_learner_too():
-    # ngac-lambda acts and updates in its own calls; the direct env step gives it the numbers
+    # step by step (no compiled step), the direct env step gives the learner the numbers
     # TorchRL's step_and_maybe_reset gives (an episode ends at 200 steps)
     direct, torchrl = (_loop("Pendulum-v1", "ngac-lambda", 1, 2, mode)
                        for mode in ("direct", "fused"))
-    assert direct._gym is not None and direct._fused is None and torchrl._gym is None
+    direct._fused = torchrl._fused = None
+    assert direct._gym is not None and torchrl._gym is None
     for i in range(205):
         a, b = direct.step(), torchrl.step()
         assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
@@ -303,7 +311,7 @@ class _NaNAfter:
         return TransformedEnv(GymEnv("Pendulum-v1"), Breaks())
 
 
-@pytest.mark.parametrize("algo", ["ngac", "qlearning"])
+@pytest.mark.parametrize("algo", ["ngac", "qlearning", "ngac-lambda"])
 def test_a_nan_next_state_is_named_and_a_diverged_update_refused(algo):
     from rrcc_torch.trainers.tasks import Task, register_task
 
@@ -317,10 +325,10 @@ def test_a_nan_next_state_is_named_and_a_diverged_update_refused(algo):
         loop.env.close()
         loop = _loop("Pendulum-v1", algo, 1, 0, mode)
         loop.step()
-        weights = loop.loss.critic_weights if algo == "ngac" else loop.policy.theta
+        weights = loop.policy.theta if algo == "qlearning" else loop.loss.critic_weights
         weights.data.fill_(float("inf"))  # in place: the compiled step reads it too
         # the fused step updates before it acts; step by step, Q-learning acts on θ first
-        message = "the update diverged" if fused or algo == "ngac" else "v contains NaN"
+        message = "the update diverged" if fused or algo != "qlearning" else "v contains NaN"
         with pytest.raises(ValueError, match=message):
             loop.step()
         loop.env.close()

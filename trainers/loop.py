@@ -261,7 +261,7 @@ class OnlineLoop:
         None, nothing done, where the compiled step does not serve now."""
         cells, state_idx, action_idx = self._chosen
         out = self._fused(state_idx.numpy(), action_idx.numpy(), cells, next_obs, reward,
-                          terminated, act_obs, act_next, self.alpha_p)
+                          terminated, act_obs, act_next, self.alpha_p, ended.numpy())
         if out is None:
             return None
         next_idx, diag, chosen = out
