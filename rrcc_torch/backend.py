@@ -402,33 +402,54 @@ class NumbaBackend(TorchBackend):
     def fuses(self, policy):
         return self._compiles(policy)
 
-    def act(self, policy, obs, draws, state_idx=None):
+    @staticmethod
+    def _act_tables(policy) -> tuple:
+        """``(theta, n_cells, lower, upper, inside, sensitive, low, high, action dtype)``: the
+        NumPy views :meth:`act` passes, cached on the policy and read again only when one of
+        their tensors (or a module holding them) was replaced or moved (a reload, ``.to``,
+        ``.double()``); the check reads the modules' own tables, not their attributes."""
+        own = policy.__dict__
+        modules = own["_modules"]
+        gibbs, box = modules["gibbs"], modules["action_coding"]
+        grid = gibbs._modules["coding"]
+        tensors = (own["_parameters"]["theta"], *(grid._buffers[k] for k in (
+            "cells", "lower", "upper")), gibbs._buffers["inside_bits"],
+            gibbs._buffers["sensitive_bits"], box._buffers["low"], box._buffers["high"])
+        cache = own.setdefault("_numpy_views", {})  # beside the views (not pickled)
+        hit = cache.get("act")
+        if hit is not None and hit[0] == [(t.data_ptr(), t.shape) for t in tensors] and all(
+                a is b for a, b in zip(hit[1], tensors, strict=True)):
+            return hit[2]
         policy.check_theta()
-        coding, gibbs = policy.state_coding, policy.gibbs
+        tables = (*(t.detach().numpy() for t in tensors),
+                  torch.promote_types(box.low.dtype, torch.float32))
+        cache["act"] = ([(t.data_ptr(), t.shape) for t in tensors], tensors, tables)
+        return tables
+
+    def act(self, policy, obs, draws, state_idx=None):
+        theta, n_cells, lower, upper, inside, sensitive, low, high, dtype = \
+            self._act_tables(policy)
         batch, dim = draws["u_start"].shape
-        cells = torch.empty(batch, dim, dtype=torch.long)
-        action = torch.empty(batch, dim, dtype=torch.promote_types(
-            policy.action_coding.low.dtype, torch.float32))
-        action_idx = torch.empty(batch, policy.n_action_features, dtype=torch.long)
-        (theta,) = _kernels.views(policy, "theta")
-        lower, upper, inside, sensitive, n_cells = self._tables(gibbs)
+        cells = np.empty((batch, dim), dtype=np.int64)
+        action = torch.empty(batch, dim, dtype=dtype)
+        action_idx = np.empty((batch, policy.n_action_features), dtype=np.int64)
         tail = (theta, float(policy.n_state_features * policy.n_action_features),
                 policy.normalize_state, draws["u_width"].numpy(), draws["temperature"],
                 draws["min_width"], draws["u_start"].numpy(), n_cells, lower, upper, inside,
-                sensitive, draws["noise"].numpy(), policy.sweeps,
-                *_kernels.views(policy.action_coding, "low", "high"), cells.numpy(),
-                action.numpy(), action_idx.numpy())
+                sensitive, draws["noise"].numpy(), policy.sweeps, low, high, cells,
+                action.numpy(), action_idx)
         if state_idx is not None:
             if not _kernels.act_coded(state_idx.numpy(), *tail):
                 raise IndexError(f"state feature indices must lie in [0, {theta.shape[0]})")
-            return cells, action, state_idx, action_idx
+            return torch.from_numpy(cells), action, state_idx, torch.from_numpy(action_idx)
         state_idx = torch.empty(batch, policy.n_state_features, dtype=torch.long)
         ok = _kernels.act(
-            obs.numpy(), *_kernels.views(coding, "low", "scale", "cells", "lower", "upper"),
+            obs.numpy(), *_kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
+                                         "upper"),
             *tail, state_idx.numpy())
         if not ok:  # not reached: the policy checked the observation
             raise ValueError("observation contains NaN or inf")
-        return cells, action, state_idx, action_idx
+        return torch.from_numpy(cells), action, state_idx, torch.from_numpy(action_idx)
 
     # ------------------------------------------------------------------ losses
     def pair_add(self, tr, target, coef):
@@ -841,11 +862,12 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarr
 def _ngac_lambda_serves(backend: NumbaBackend, loss: Any) -> bool:
     """Whether ``backend``'s compiled update serves ``loss`` (an ``NGACLambdaLoss``): its
     tensors and the policy's ``theta`` contiguous CPU tensors, no gradient to track."""
-    policy = loss.actor_network
-    tensors = (policy.theta, loss.critic_weights, loss.advantage_weights, loss.critic_trace,
-               loss.advantage_trace)  # the buffers move with them
-    return backend._compiles(policy) and all(
-        t.is_contiguous() and backend._serves(t) for t in tensors)
+    own, buffers = loss.__dict__["_parameters"], loss.__dict__["_buffers"]
+    theta = loss.actor_network.__dict__["_parameters"]["theta"]
+    tensors = (theta, own["critic_weights"], own["advantage_weights"], buffers["critic_trace"],
+               buffers["advantage_trace"])  # the other buffers move with them
+    return backend._no_grad(theta) and all(
+        t.is_contiguous() and t.device.type == "cpu" for t in tensors)
 
 
 def _ngac_lambda_kernel(loss: Any, state_idx: np.ndarray, action_idx: np.ndarray,

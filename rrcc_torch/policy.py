@@ -825,9 +825,10 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                                run)
             self._repeats = (seen.clone(), torch.from_numpy(run))
             pick |= run >= self.uniform_on_repeat
-        uniform = self.gibbs.uniform_cells(batch, self.generator)
+        u = torch.rand(batch, self.action_dim, generator=self.generator)  # drawn every time
         if not pick.any():
             return cells, action, action_idx
+        uniform = self.gibbs.backend.uniform_cells(self.gibbs, u)  # as gibbs.uniform_cells
         pick = torch.from_numpy(pick)[:, None]
         coding = self.action_coding
         cells = torch.where(pick, uniform, cells)
