@@ -10,7 +10,10 @@ features the policy coded when it acted, so a state is coded once.
 For the paper's NGAC and Q-learning on the compiled backend (no ``optimizer``), everything
 after the env step is one compiled call (``backend.online_step``): code the next states,
 update on the ``N`` transitions, choose the next step's actions from the states just coded
-(or from the reset states where an episode restarted). Its draws are the step-by-step path's,
+(or from the reset states where an episode restarted); for ``NGACLambdaLoss`` it is a handful
+of compiled calls in one step object (its own draw of ``a'`` first, uniform actions mixed into
+the next ones), past the checks and tensordicts of ``policy.choose`` and ``loss.update``. Its
+draws are the step-by-step path's,
 in the same order, so both give the same run to the bit; the next actions are drawn at the
 end of a step rather than at the start of the next, which :meth:`OnlineLoop.step`'s
 ``act_next`` controls (the trainer passes False before each checkpoint and each
@@ -172,10 +175,11 @@ class OnlineLoop:
     def step(self, act_next: bool = True) -> tuple[float, float, torch.Tensor]:
         """The actions, one step of every sub-env, the update on its ``N`` transitions.
 
-        Where the backend fuses the learner's step (the paper's NGAC and Q-learning on the
-        compiled backend, no ``optimizer``), coding the next states, the update and the next
-        actions are one compiled call, so the next step's actions are drawn at the end of
-        this one (``act_next``), after the update, as the step-by-step order draws them. The
+        Where the backend fuses the learner's step (the paper's NGAC, Q-learning and
+        ``NGACLambdaLoss`` on the compiled backend, no ``optimizer``), coding the next states,
+        the update and the next actions are one call, so the next step's actions are drawn at
+        the end of this one (``act_next``), after the update, as the step-by-step order draws
+        them. The
         run is the step-by-step run to the bit as long as nothing else draws from the
         policy's generator (away from home: torch's global one) between steps, and the
         policy's settings (``sweeps``, ``warm_start``, ...) stay as they are: a setting
