@@ -48,7 +48,7 @@ def diagnose(task_name: str, steps: int, window: int, seed: int, **settings) -> 
     rows, reward_sum, stays, fired, seen = [], 0.0, 0, 0, set()
     k = policy.uniform_on_repeat
     for t in range(1, steps + 1):
-        reward, _, _ = loop.step()
+        reward, _, _ = loop.step(act_next=False)  # the repeat memory: of this step's sample
         tr = loop.transition
         reward_sum += reward
         stays += bool(torch.equal(tr.state_idx, tr.next_state_idx))

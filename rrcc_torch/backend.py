@@ -358,7 +358,7 @@ class NumbaBackend(TorchBackend):
         return self._serves(policy.theta) and self._no_grad(policy.theta)
 
     def theta_value(self, policy, state_idx, action_idx):
-        if not self._compiles(policy):
+        if not self._compiles(policy) or policy.normalize_state:  # the rows read: torch's
             return super().theta_value(policy, state_idx, action_idx)
         policy.check_theta()
         if state_idx.shape[:-1] != action_idx.shape[:-1]:
@@ -406,8 +406,9 @@ class NumbaBackend(TorchBackend):
     def _act_tables(policy) -> tuple:
         """``(theta, n_cells, lower, upper, inside, sensitive, low, high, action dtype)``: the
         NumPy views :meth:`act` passes, cached on the policy and read again only when one of
-        their tensors (or a module holding them) was replaced or moved (a reload, ``.to``,
-        ``.double()``); the check reads the modules' own tables, not their attributes."""
+        their tensors (or a module holding them) was replaced, moved or reshaped (a reload,
+        ``.to``, ``.double()``); the check reads the modules' own tables, not their
+        attributes. ``theta``'s shape is checked on every call."""
         own = policy.__dict__
         modules = own["_modules"]
         gibbs, box = modules["gibbs"], modules["action_coding"]
@@ -417,13 +418,14 @@ class NumbaBackend(TorchBackend):
             gibbs._buffers["sensitive_bits"], box._buffers["low"], box._buffers["high"])
         cache = own.setdefault("_numpy_views", {})  # beside the views (not pickled)
         hit = cache.get("act")
-        if hit is not None and hit[0] == [(t.data_ptr(), t.shape) for t in tensors] and all(
+        policy.check_theta()  # against the state coding's T_s, which the key leaves out
+        layout = [(t.data_ptr(), t.shape, t.stride(), t.dtype) for t in tensors]
+        if hit is not None and hit[0] == layout and all(
                 a is b for a, b in zip(hit[1], tensors, strict=True)):
             return hit[2]
-        policy.check_theta()
         tables = (*(t.detach().numpy() for t in tensors),
                   torch.promote_types(box.low.dtype, torch.float32))
-        cache["act"] = ([(t.data_ptr(), t.shape) for t in tensors], tensors, tables)
+        cache["act"] = (layout, tensors, tables)
         return tables
 
     def act(self, policy, obs, draws, state_idx=None):
@@ -786,8 +788,8 @@ class NGACLambdaStep:
         states, or the reset observations' coding where an episode restarted.
 
         Raises:
-            ValueError: a next or reset observation holds NaN or inf (named by the coding),
-                or the update diverged (as ``loss.update`` says it).
+            ValueError: a next or reset observation holds NaN or inf, or the update diverged
+                (each as the step-by-step path says it).
         """
         policy, loss = self.policy, self.loss
         with torch.no_grad():
@@ -795,8 +797,13 @@ class NGACLambdaStep:
                 return None
             policy.check_theta()
             batch, n_s = state_idx.shape
+            next_idx = np.empty((batch, n_s), dtype=np.int64)  # s' coded, as the loop codes it
+            coding = policy.state_coding
+            if not _kernels.grid_indices(next_obs, *_kernels.views(
+                    coding, "low", "scale", "cells", "lower", "upper"), next_idx):
+                coding(torch.from_numpy(next_obs))  # names the NaN or inf
             s_idx = torch.from_numpy(state_idx)
-            # the update's own draws first: E_π g exact, or a' from θ before the update
+            # the update's own draws: E_π g exact, or a' from θ before the update
             if loss._grid_g is None:
                 policy.follow_global_rng_away_from_home()  # as policy.choose does
                 second, _, _, second_idx = policy._act(None, s_idx)
@@ -808,11 +815,6 @@ class NGACLambdaStep:
                 exact, sums, _ = loss._expected_g(s_idx)
                 expected = exact.to(torch.float32).contiguous().numpy()
                 collisions = sums.to(torch.float64).contiguous().numpy()
-            next_idx = np.empty((batch, n_s), dtype=np.int64)
-            coding = policy.state_coding
-            if not _kernels.grid_indices(next_obs, *_kernels.views(
-                    coding, "low", "scale", "cells", "lower", "upper"), next_idx):
-                coding(torch.from_numpy(next_obs))  # names the NaN or inf
             reward = reward.astype(np.float32)  # as the losses read it
             bootstrap = np.float32(1.0) - terminated.astype(np.float32)
             ended = terminated if ended is None else ended
@@ -825,13 +827,12 @@ class NGACLambdaStep:
                 check_finite_update(float(diag[done, 0]))
             next_idx = torch.from_numpy(next_idx)
             chosen = None
-            if act_next:  # as the loop's policy.choose(obs, state_idx) draws them
-                policy.follow_global_rng_away_from_home()
-                if act_obs is not None:
-                    chosen = policy._choose(torch.from_numpy(act_obs), None, False)
-                else:
-                    obs = torch.from_numpy(next_obs) if policy.needs_observation else None
-                    chosen = policy._choose(obs, next_idx, False)
+            if act_next and act_obs is not None:  # reset states: as the loop acts on them
+                chosen = policy.choose(torch.from_numpy(act_obs))
+            elif act_next:  # the coded next states, their observations finite
+                policy.follow_global_rng_away_from_home()  # as policy.choose does
+                obs = torch.from_numpy(next_obs) if policy.needs_observation else None
+                chosen = policy._choose(obs, next_idx, False)
         return next_idx, diag.float(), chosen
 
 

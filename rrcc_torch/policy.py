@@ -575,7 +575,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
         Returns:
             ``Σ θ_jk / (T_s T_a)`` over the active pairs ``(j, k)``, ``[*B]`` in ``theta``'s
-                dtype.
+                dtype (with ``normalize_state``: over the pairs whose state feature is a
+                rectangle containing the state, divided by ``n(s) T_a``).
         """
         return self.backend.theta_value(self, state_idx, action_idx)
 
@@ -588,8 +589,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
 
         Returns:
             v: ``(u_k - u_{T_a+k}) / (T_s T_a)`` with ``u = F(s)ᵀ θ``, ``[*B, T_a]`` in
-                ``theta``'s dtype: the weights of the sampler's energy.
-            c0: ``Σ_k u_{T_a+k} / (T_s T_a)``, ``[*B]``: Θ of the action inside no rectangle.
+                ``theta``'s dtype: the weights of the sampler's energy (with
+                ``normalize_state``: ``u`` over the rectangles containing the state, divided
+                by ``n(s) T_a``; :meth:`state_action_weights`).
+            c0: ``Σ_k u_{T_a+k} / (T_s T_a)``, ``[*B]``: Θ of the action inside no rectangle
+                (the same divisor).
         """
         return self.backend.energy_weights(self, state_idx)
 
@@ -821,8 +825,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             run = np.zeros(batch, dtype=np.int64)
             if self._repeats is not None and self._repeats[0].shape == seen.shape:
                 last, last_run = self._repeats
-                run = np.where((last.numpy() == seen.numpy()).all(-1), last_run.numpy() + 1,
-                               run)
+                run = np.where((_numpy(last) == _numpy(seen)).all(-1),
+                               last_run.numpy() + 1, run)
             self._repeats = (seen.clone(), torch.from_numpy(run))
             pick |= run >= self.uniform_on_repeat
         u = torch.rand(batch, self.action_dim, generator=self.generator)  # drawn every time
@@ -990,3 +994,8 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
 
 
 _FUSED = (GibbsBoltzmannPolicy, QBoltzmannPolicy)  # the classes whose steps backend.act does
+
+
+def _numpy(x: torch.Tensor) -> np.ndarray:
+    """``x`` as NumPy, bfloat16 (which NumPy lacks) widened to float32 (exact)."""
+    return (x.float() if x.dtype == torch.bfloat16 else x).numpy()

@@ -196,6 +196,36 @@ def test_cached_views_follow_a_transposed_theta(monkeypatch):
     assert torch.equal(compiled, reference)
 
 
+def test_the_one_call_action_reads_a_reloaded_moved_or_reshaped_policy_again():
+    # its tables are cached on the policy: each change must reach the next action
+    obs = torch.rand(6, 5, generator=torch.Generator().manual_seed(3))
+
+    def act(policy):
+        policy.generator.manual_seed(9)
+        with torch.no_grad():
+            return policy.choose(obs)[0]
+
+    policy, donor = _policy(), _policy(seed=1)
+    act(policy)  # fills the cache
+    policy.load_state_dict(donor.state_dict())  # copied in place, the sampler's tables rebuilt
+    assert torch.equal(act(policy), act(donor))
+    policy.double()
+    donor.double()  # new storage for theta and the boxes
+    assert torch.equal(act(policy), act(donor))
+    policy.theta.data = policy.theta.data.t()  # same storage, other strides
+    reference = _policy(seed=1).double()
+    with torch.no_grad():
+        reference.theta.copy_(policy.theta)
+    assert torch.equal(act(policy), act(reference))
+    policy.state_coding = _policy(seed=2).state_coding.double()  # the same T_s: accepted
+    smaller = GibbsBoltzmannPolicy.from_specs(Bounded(0.0, 1.0, shape=(5,)),
+                                              Bounded(-1.0, 1.0, shape=(4,)), cells=10,
+                                              seed=0, n_state_features=50)
+    policy.state_coding = smaller.state_coding.double()  # theta no longer fits it
+    with pytest.raises(ValueError, match="theta must have shape"):
+        act(policy)
+
+
 @pytest.mark.parametrize("cls", [GibbsBoltzmannPolicy, QBoltzmannPolicy])
 @pytest.mark.parametrize("batch", [(), (3,), (2, 2)])
 def test_one_call_action_equals_the_step_by_step_path(cls, batch):

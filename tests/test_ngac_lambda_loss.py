@@ -322,12 +322,13 @@ def test_a_policy_that_scales_its_own_energy_and_a_batch_without_sequential_are_
 
 def test_a_state_normalised_policy_is_the_same_on_both_backends():
     """``normalize_state``: Θ a mean over each state's own rectangles, in the compiled kernels
-    and in torch ops alike (energy, Θ of the taken action, and the fused draw)."""
+    and in torch ops alike (energy, Θ of the taken action, and the fused draw); the
+    complement rows of ``theta`` are not read, whatever they hold."""
     compiled, plain = _policy(seed=4), _policy(seed=4)
     for p in (compiled, plain):
         p.normalize_state = True
         with torch.no_grad():
-            p.theta[:N_S, :N_A] = torch.randn(N_S, N_A, generator=torch.Generator().manual_seed(1))
+            p.theta.copy_(torch.randn(p.theta.shape, generator=torch.Generator().manual_seed(1)))
     plain.use_backend("torch")
     obs = torch.rand(16, 2, generator=torch.Generator().manual_seed(2))
     state_idx = compiled.state_coding(obs)
@@ -335,11 +336,16 @@ def test_a_state_normalised_policy_is_the_same_on_both_backends():
     v_c, c0_c = compiled.energy_weights(state_idx)
     v_p, c0_p = plain.energy_weights(state_idx)
     torch.testing.assert_close(v_c, v_p)
-    expected = compiled.theta[state_idx][..., :N_A].sum(1) / (inside[:, None] * N_A)
+    rows = compiled.theta[state_idx] * (state_idx < N_S)[..., None]  # the complements: out
+    expected = (rows[..., :N_A] - rows[..., N_A:]).sum(1) / (inside[:, None] * N_A)
     torch.testing.assert_close(v_c, expected.detach())
+    torch.testing.assert_close(c0_c, c0_p)
+    torch.testing.assert_close(c0_c, (rows[..., N_A:].sum((1, 2)) / (inside * N_A)).detach())
     cells, _, _, action_idx = compiled.choose(obs)
-    torch.testing.assert_close(compiled.theta_value(state_idx, action_idx),
-                               plain.theta_value(state_idx, action_idx))
+    value = compiled.theta_value(state_idx, action_idx)
+    torch.testing.assert_close(value, plain.theta_value(state_idx, action_idx))
+    g = torch.zeros(16, 2 * N_A).scatter_(1, action_idx, 1.0)
+    torch.testing.assert_close(value, ((v_c * g[:, :N_A]).sum(-1) + c0_c).detach())
     twin_cells, *_ = plain.choose(obs)
     assert torch.equal(cells, twin_cells)  # the same draws from the same generator state
 

@@ -12,10 +12,10 @@ after the env step is one compiled call (``backend.online_step``): code the next
 update on the ``N`` transitions, choose the next step's actions from the states just coded
 (or from the reset states where an episode restarted); for ``NGACLambdaLoss`` it is a handful
 of compiled calls in one step object (its own draw of ``a'`` first, uniform actions mixed into
-the next ones), past the checks and tensordicts of ``policy.choose`` and ``loss.update``. Its
-draws are the step-by-step path's,
-in the same order, so both give the same run to the bit; the next actions are drawn at the
-end of a step rather than at the start of the next, which :meth:`OnlineLoop.step`'s
+the next ones), past the checks and tensordicts of ``policy.choose`` and ``loss.update``.
+Its draws are the step-by-step path's, in the same order, so both give the same run to the
+bit; the next actions are drawn at the end of a step rather than at the start of the next,
+which :meth:`OnlineLoop.step`'s
 ``act_next`` controls (the trainer passes False before each checkpoint and each
 ``on_window`` call). One plain gymnasium env under TorchRL's ``GymEnv`` (batch size ``[]``, no
 transforms, frame skip or info readers) is then stepped directly, without the tensordicts of
@@ -52,7 +52,8 @@ class OnlineLoop:
             ``GymWrapper``, ``ArmBatchEnv``, ...), whose observation entries are the policy's
             ``in_keys``.
         policy: the actor: its ``choose`` acts on a flat batch.
-        loss: the learner (``NGACLoss`` or ``QLearningLoss``) on ``policy``.
+        loss: the learner (``NGACLoss``, ``NGACLambdaLoss`` or ``QLearningLoss``) on
+            ``policy``.
         alpha_p: the actor's step ``α_p`` (NGAC's :meth:`~rrcc_torch.NGACLoss.update`).
         optimizer: None, or a torch optimizer over ``loss``'s parameters: each step then
             takes one optimizer step on the summed ``loss_*`` of the ``N`` transitions (their
@@ -179,9 +180,8 @@ class OnlineLoop:
         ``NGACLambdaLoss`` on the compiled backend, no ``optimizer``), coding the next states,
         the update and the next actions are one call, so the next step's actions are drawn at
         the end of this one (``act_next``), after the update, as the step-by-step order draws
-        them. The
-        run is the step-by-step run to the bit as long as nothing else draws from the
-        policy's generator (away from home: torch's global one) between steps, and the
+        them. The run is the step-by-step run to the bit as long as nothing else draws from
+        the policy's generator (away from home: torch's global one) between steps, and the
         policy's settings (``sweeps``, ``warm_start``, ...) stay as they are: a setting
         changed between steps applies from the next action drawn, one step later than step by
         step.
