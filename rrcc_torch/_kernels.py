@@ -824,3 +824,86 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
                 for k in range(n_a):
                     row[k] += coef * wi[k]
     return batch
+
+
+@_jit
+def ngac_lambda_online(next_obs, s_low, s_scale, s_cells, s_lower, s_upper, state_idx,
+                       action_idx, cells, reward, bootstrap, ended, expected, same,
+                       draw_second, theta, norm, per_state, u_start_a, noise_a, u_start_n,
+                       noise_n,
+                       n_cells, a_lower, a_upper, inside_bits, sensitive_bits, sweeps, a_low,
+                       a_high, v, w, z, big_z, age, reward_stats, collision, beta,
+                       average_reward, previous_value, updates, settings, horizon,
+                       normalize_reward, true_online, u_pick, epsilon, u_unif, repeat_k, seen,
+                       last_seen, has_last, next_idx, diag, second, second_action,
+                       second_idx, raw_cells, out_cells, out_action, out_action_idx,
+                       run):  # pragma: no cover - compiled
+    """One online step of ``NGACLambdaLoss`` on ``B`` transitions in one call, with the draws
+    made before it: ``s'`` coded into ``next_idx`` (``grid_indices``); with ``draw_second``, the
+    update's draw ``a'`` of each state from ``θ`` before the update (``act_coded`` on
+    ``u_start_a``, ``noise_a``) and from it ``expected`` (``g(a')``, ``settings[8]`` on its
+    rectangles) and ``same`` (whether ``a'`` is the action taken), else both as given; the
+    update (``ngac_lambda_steps``); the next actions from the coded next states (``act_coded``
+    on ``u_start_n``, ``noise_n``; the sample's cells in ``raw_cells``), then each row's cells
+    replaced by the uniform cells of ``u_unif`` where ``u_pick < epsilon`` (float32) or, with
+    ``repeat_k > 0``, where ``seen`` repeats ``last_seen`` (``has_last``) for the ``repeat_k``-th
+    time in a row (``run``, the new run lengths), with their centres and features. Returns the
+    first row whose TD error is not finite (``B`` when none), or -1 (nothing done) when an
+    observation is NaN or inf."""
+    batch = state_idx.shape[0]
+    if not grid_indices(next_obs, s_low, s_scale, s_cells, s_lower, s_upper, next_idx):
+        return -1
+    no_width = np.empty((0, cells.shape[1]), dtype=np.float32)
+    n_a = w.shape[1]
+    if draw_second:  # the policy's own sample, never mixed: E_π g and the collision drawn
+        act_coded(state_idx, theta, norm, per_state, no_width, 1.0, 0.0, u_start_a, n_cells,
+                  a_lower, a_upper, inside_bits, sensitive_bits, noise_a, sweeps, a_low, a_high,
+                  second, second_action, second_idx)
+        g = np.float32(settings[8])
+        for b in range(batch):
+            expected[b, :] = 0.0
+            for k in range(second_idx.shape[1]):
+                if second_idx[b, k] < n_a:
+                    expected[b, second_idx[b, k]] = g
+            same[b] = 1.0
+            for i in range(cells.shape[1]):
+                if cells[b, i] != second[b, i]:
+                    same[b] = 0.0
+    done = ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
+                             expected, same, v, w, theta, z, big_z, age, reward_stats,
+                             collision, beta, average_reward, previous_value, updates, settings,
+                             horizon, normalize_reward, true_online, diag)
+    if done < batch:
+        return done
+    act_coded(next_idx, theta, norm, per_state, no_width, 1.0, 0.0, u_start_n, n_cells,
+              a_lower, a_upper, inside_bits, sensitive_bits, noise_n, sweeps, a_low, a_high,
+              raw_cells, out_action, out_action_idx)
+    out_cells[:] = raw_cells
+    if u_pick.shape[0] == 0:  # no uniform actions
+        return batch
+    pick = np.empty(batch, dtype=np.bool_)
+    for b in range(batch):
+        pick[b] = u_pick[b] < np.float32(epsilon)
+        if repeat_k > 0:
+            repeated = has_last
+            if has_last:
+                for i in range(seen.shape[1]):
+                    if last_seen[b, i] != seen[b, i]:
+                        repeated = False
+                        break
+            run[b] = run[b] + 1 if repeated else 0
+            if run[b] >= repeat_k:
+                pick[b] = True
+    if pick.any():
+        uniform = np.empty(out_cells.shape, dtype=np.int64)
+        uniform_cells(u_unif, n_cells, uniform)
+        centres = np.empty(out_action.shape, dtype=out_action.dtype)
+        cell_centres(uniform, a_low, a_high, n_cells, centres)
+        idx = np.empty(out_action_idx.shape, dtype=np.int64)
+        cell_indices(uniform, a_lower, a_upper, idx)
+        for b in range(batch):
+            if pick[b]:
+                out_cells[b, :] = uniform[b]
+                out_action[b, :] = centres[b]
+                out_action_idx[b, :] = idx[b]
+    return batch

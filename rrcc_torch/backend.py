@@ -796,6 +796,9 @@ class NGACLambdaStep:
             if not (policy._fused(False) and _ngac_lambda_serves(policy.backend, loss)):
                 return None
             policy.check_theta()
+            if act_next and act_obs is None:  # the usual step: one compiled call
+                return self._one_call(state_idx, action_idx, cells, next_obs, reward,
+                                      terminated, alpha_p, ended)
             batch, n_s = state_idx.shape
             next_idx = np.empty((batch, n_s), dtype=np.int64)  # s' coded, as the loop codes it
             coding = policy.state_coding
@@ -835,7 +838,82 @@ class NGACLambdaStep:
                 chosen = policy._choose(obs, next_idx, False)
         return next_idx, diag.float(), chosen
 
+    def _one_call(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
+                  next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+                  alpha_p: float, ended: np.ndarray | None) -> tuple:
+        """The step whose next actions act on the coded next states, in one compiled call
+        (``_kernels.ngac_lambda_online``) after the draws, made first in the step-by-step
+        order: ``a'``'s (drawn ``E_π g``), the next actions', their uniform actions'."""
+        policy, loss = self.policy, self.loss
+        batch, n_s = state_idx.shape
+        dim, n_a = policy.action_dim, policy.n_action_features
+        if not np.isfinite(next_obs).all():  # named before any draw, as step by step
+            policy.state_coding(torch.from_numpy(next_obs))
+        theta, n_cells, lower, upper, inside, sensitive, low, high, dtype = \
+            NumbaBackend._act_tables(policy)
+        draw_second = loss._grid_g is None
+        if draw_second:  # the update's draws come first, as in loss.update
+            policy.follow_global_rng_away_from_home()
+            first = policy._draws(batch)
+            u_start_a, noise_a = first["u_start"].numpy(), first["noise"].numpy()
+            expected = np.empty((batch, loss._n_a), dtype=np.float32)
+            same = np.empty(batch, dtype=np.float64)
+        else:
+            exact, sums, _ = loss._expected_g(torch.from_numpy(state_idx))
+            expected = exact.to(torch.float32).contiguous().numpy()
+            same = sums.to(torch.float64).contiguous().numpy()
+            u_start_a = np.empty((0, dim), dtype=np.float32)
+            noise_a = np.empty((0, 0, 0, 0), dtype=np.float32)
+        policy.follow_global_rng_away_from_home()  # as policy.choose does
+        draws = policy._draws(batch)
+        next_idx = np.empty((batch, n_s), dtype=np.int64)
+        k = policy.uniform_on_repeat
+        seen = next_obs if policy.repeat_of == "observation" else next_idx  # coded in the call
+        last, has_last, run = seen, False, np.zeros(batch, dtype=np.int64)
+        if policy.mixes_uniform:  # _mix_uniform's draws, every time
+            u_pick = torch.rand(batch, generator=policy.generator).numpy()
+            u_unif = torch.rand(batch, dim, generator=policy.generator).numpy()
+            memory = policy._repeats
+            if k and memory is not None and tuple(memory[0].shape) == seen.shape:
+                last, has_last, run = _numpy(memory[0]), True, memory[1].numpy().copy()
+        else:
+            u_pick, u_unif, k = _NO_PICK, np.empty((0, dim), dtype=np.float32), 0
+        diag = torch.empty(batch, 3, dtype=torch.float64)
+        out_cells, raw_cells = (np.empty((batch, dim), dtype=np.int64) for _ in range(2))
+        action = torch.empty(batch, dim, dtype=dtype)
+        out_action, out_idx = action.numpy(), np.empty((batch, n_a), dtype=np.int64)
+        rows = batch if draw_second else 0
+        done = _kernels.ngac_lambda_online(
+            next_obs, *_kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
+                                      "upper"),
+            state_idx, action_idx, cells.numpy(), reward.astype(np.float32),
+            np.float32(1.0) - terminated.astype(np.float32),
+            np.ascontiguousarray(terminated if ended is None else ended, dtype=np.bool_),
+            expected, same, draw_second, theta,
+            float(policy.n_state_features * n_a), policy.normalize_state, u_start_a, noise_a,
+            draws["u_start"].numpy(), draws["noise"].numpy(), n_cells, lower, upper, inside,
+            sensitive, policy.sweeps, low, high, *_ngac_lambda_args(loss, alpha_p),
+            u_pick, policy.epsilon, u_unif, k, seen, last, has_last, next_idx, diag.numpy(),
+            np.empty((rows, dim), dtype=np.int64), np.empty((rows, dim), dtype=out_action.dtype),
+            np.empty((rows, n_a), dtype=np.int64), raw_cells, out_cells, out_action, out_idx,
+            run)
+        if done < 0:  # not reached: the observations are finite
+            policy.state_coding(torch.from_numpy(next_obs))
+        if done < batch:
+            from rrcc_torch._td_loss import check_finite_update  # it imports this module
 
+            check_finite_update(float(diag[done, 0]))
+        if k:  # the repeat memory, as _mix_uniform keeps it
+            policy._repeats = (torch.from_numpy(seen.copy()), torch.from_numpy(run))
+        policy._last_cells = torch.from_numpy(raw_cells)  # the sample's, before any mixing
+        if policy.action_dtype is not None and action.dtype != policy.action_dtype:
+            action = action.to(policy.action_dtype)
+        coded = torch.from_numpy(next_idx)
+        return coded, diag.float(), (torch.from_numpy(out_cells), action, coded,
+                                     torch.from_numpy(out_idx))
+
+
+_NO_PICK = np.empty(0, dtype=np.float32)
 _NO_DRAWS = {"u_width": torch.empty(0, 1), "temperature": 1.0, "min_width": 0.0,
              "u_start": torch.empty(0, 1), "noise": torch.empty(0, 1, 1, 1)}
 _NO_CELLS = torch.empty(0, 1, dtype=torch.long)
@@ -878,6 +956,18 @@ def _ngac_lambda_kernel(loss: Any, state_idx: np.ndarray, action_idx: np.ndarray
     """``_kernels.ngac_lambda_steps`` on ``B`` transitions given as NumPy arrays (rewards and
     bootstraps float32, ``expected`` float32, ``collisions`` float64): ``(δ, Â, V(s))``
     ``[B, 3]`` float64 and the first row whose TD error is not finite (``B`` when none)."""
+    diag = torch.empty(state_idx.shape[0], 3, dtype=torch.float64)
+    v, w, *rest = _ngac_lambda_args(loss, alpha_p)
+    done = _kernels.ngac_lambda_steps(
+        state_idx, action_idx, next_idx, reward, bootstrap, ended, expected, collisions, v, w,
+        *_kernels.views(loss.actor_network, "theta"), *rest, diag.numpy())
+    return diag, int(done)
+
+
+def _ngac_lambda_args(loss: Any, alpha_p: float) -> tuple:
+    """The compiled update's state and settings, in its order: ``v, w`` (θ goes between them
+    and the traces in ``ngac_lambda_steps``), the traces and statistics, then ``settings,
+    horizon, normalize_reward, true_online``."""
     from rrcc_torch.ngac_lambda import BETA_RANGE
 
     target = -1.0 if loss.target_entropy is None else loss.target_entropy
@@ -885,13 +975,13 @@ def _ngac_lambda_kernel(loss: Any, state_idx: np.ndarray, action_idx: np.ndarray
         loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
         loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
         loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE, loss._entropy_floor])
-    diag = torch.empty(state_idx.shape[0], 3, dtype=torch.float64)
-    v, w, z, big_z, age, stats, *scalars = _kernels.views(loss, *_NGAC_LAMBDA_STATE)
-    done = _kernels.ngac_lambda_steps(
-        state_idx, action_idx, next_idx, reward, bootstrap, ended, expected, collisions, v, w,
-        *_kernels.views(loss.actor_network, "theta"), z, big_z, age, stats, *scalars,
-        settings, loss.trace_horizon, loss.normalize_reward, loss.true_online, diag.numpy())
-    return diag, int(done)
+    return (*_kernels.views(loss, *_NGAC_LAMBDA_STATE), settings, loss.trace_horizon,
+            loss.normalize_reward, loss.true_online)
+
+
+def _numpy(x: torch.Tensor) -> np.ndarray:
+    """``x`` as NumPy, bfloat16 (which NumPy lacks) widened to float32 (exact)."""
+    return (x.float() if x.dtype == torch.bfloat16 else x).numpy()
 
 
 # NGACLambdaLoss's weights, traces and statistics, in the compiled update's order

@@ -23,7 +23,7 @@ from rrcc_torch._rng import OwnGenerator
 
 if TYPE_CHECKING:
     from torchrl.envs import EnvBase
-from rrcc_torch.backend import TorchBackend, get_backend
+from rrcc_torch.backend import TorchBackend, _numpy, get_backend
 from rrcc_torch.checks import (
     as_cells,
     as_flag,
@@ -994,8 +994,3 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
 
 
 _FUSED = (GibbsBoltzmannPolicy, QBoltzmannPolicy)  # the classes whose steps backend.act does
-
-
-def _numpy(x: torch.Tensor) -> np.ndarray:
-    """``x`` as NumPy, bfloat16 (which NumPy lacks) widened to float32 (exact)."""
-    return (x.float() if x.dtype == torch.bfloat16 else x).numpy()

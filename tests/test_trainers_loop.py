@@ -214,6 +214,29 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
         loop.env.close()
 
 
+@pytest.mark.parametrize("settings", [{"repeat_of": "coding"}, {"uniform_on_repeat": 3},
+                                      {"epsilon": 0.3, "uniform_on_repeat": 0}])
+def test_the_fused_ngac_lambda_step_mixes_uniform_actions_as_the_step_by_step_loop(settings):
+    # the compiled step compares the coded states or the observations, counts the repeats and
+    # mixes in ε's uniform actions as policy.choose does, drawing the same uniforms
+    loops = [_loop("arm-8", "ngac-lambda", 2, 6, mode) for mode in ("fused", "plain")]
+    for loop in loops:
+        for key, value in settings.items():
+            setattr(loop.policy, key, value)
+    for i in range(120):
+        a, b = (loop.step(act_next=i < 119) for loop in loops)  # the last leaves no draw
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+    assert torch.equal(loops[0].policy.generator.get_state(),
+                       loops[1].policy.generator.get_state())
+    memories = [loop.policy.repeats for loop in loops]
+    assert (memories[0] is None) == (memories[1] is None)
+    if memories[0] is not None:
+        assert all(torch.equal(memories[0][k], memories[1][k]) for k in ("state", "run"))
+    _assert_same(_weights(loops[0].loss), _weights(loops[1].loss))
+    for loop in loops:
+        loop.env.close()
+
+
 @pytest.mark.parametrize("setting", [("epsilon", 0.3), ("uniform_on_repeat", True)])
 def test_the_fused_step_steps_aside_for_a_policy_that_mixes_in_uniform_actions(setting):
     # the compiled step draws the Boltzmann sample only: with uniform actions the loop goes
