@@ -762,13 +762,16 @@ class OnlineStep:
 
 
 class NGACLambdaStep:
-    """One online step of :class:`~rrcc_torch.NGACLambdaLoss` in a handful of compiled calls,
-    without the tensordicts, transitions and checks of the step-by-step path: the update's
-    draw of ``a'`` (or its exact ``E_π g``), the next observations coded, the update on the
-    ``B`` transitions in batch order, then the next actions (with the policy's uniform
-    actions mixed in). The draws and the numbers are the step-by-step path's, in its order
-    (``loss.update``'s, then ``policy.choose``'s), so a run is the same run to the bit. Built
-    by :meth:`NumbaBackend.online_step`; each call first checks that it still serves.
+    """One online step of :class:`~rrcc_torch.NGACLambdaLoss` without the tensordicts,
+    transitions and checks of the step-by-step path: the next observations coded, the
+    update's draw of ``a'`` (or its exact ``E_π g``), the update on the ``B`` transitions in
+    batch order, then the next actions (with the policy's uniform actions mixed in). Where the
+    next actions act on the coded next states (every step but those that act on a reset state
+    or draw no next actions) that is one compiled call (``_kernels.ngac_lambda_online``) after
+    the draws; else a handful of calls. The draws and the numbers are the step-by-step path's,
+    in its order (``loss.update``'s, then ``policy.choose``'s), so a run is the same run to the
+    bit. Built by :meth:`NumbaBackend.online_step`; each call first checks that it still
+    serves.
 
     Args:
         policy: the actor (its compiled action path serves: ``policy._fused(False)``).

@@ -10,9 +10,10 @@ features the policy coded when it acted, so a state is coded once.
 For the paper's NGAC and Q-learning on the compiled backend (no ``optimizer``), everything
 after the env step is one compiled call (``backend.online_step``): code the next states,
 update on the ``N`` transitions, choose the next step's actions from the states just coded
-(or from the reset states where an episode restarted); for ``NGACLambdaLoss`` it is a handful
-of compiled calls in one step object (its own draw of ``a'`` first, uniform actions mixed into
-the next ones), past the checks and tensordicts of ``policy.choose`` and ``loss.update``.
+(or from the reset states where an episode restarted); for ``NGACLambdaLoss`` too, with its
+own draw of ``a'`` and the uniform actions mixed into the next ones (``NGACLambdaStep``; a
+handful of calls on a step that acts on reset states), past the checks and tensordicts of
+``policy.choose`` and ``loss.update``.
 Its draws are the step-by-step path's, in the same order, so both give the same run to the
 bit; the next actions are drawn at the end of a step rather than at the start of the next,
 which :meth:`OnlineLoop.step`'s
