@@ -7,11 +7,14 @@ calls: the env (``step_and_maybe_reset``), the Gumbel noise of the two Gibbs sam
 (``GibbsSampler.gumbel_noise``, drawn in torch: the update's draw ``a'`` and the next action),
 the compiled step (``ngac_lambda_online``: ``s'`` coded, ``a'``'s scans, the update, the next
 action's scans and its uniform actions) and the compiled calls of the steps that go another
-way (a reset state acted on, a learner on an exact ``E_π g``: ``act_coded``,
+way (a reset state acted on, ``act_next=False``: ``act``, ``act_coded``,
 ``ngac_lambda_steps``, ``grid_indices``); *the rest* is the step's time minus those, the
-Python around the calls and the other draws. The parts are timed where they run, after the env
-has stepped (so with its caches cold), not in a warm loop of their own. The clocks add ~1 µs
-per timed call.
+Python around the calls and the other draws (on a grid small enough for an exact ``E_π g``,
+its torch ops too). The parts are timed where they run, after the env has stepped (so with
+its caches cold), not in a warm loop of their own. The clocks add ~1 µs per timed call. Meant
+for the paper's tasks (TorchRL envs): a plain gymnasium env is stepped past
+``step_and_maybe_reset``, so its time would land in *the rest*; and ``--warmup`` should pass
+the first episode end, or the first reset's compilation is timed.
 
 Usage: ``python benchmarks/bench_ngac_lambda_step.py [--tasks crawler-2 crawler-4 arm-8]
 [--steps 5000] [--warmup 2000] [--csv results/ngac_lambda_step.csv]``. One torch thread; no
@@ -32,7 +35,7 @@ from rrcc_torch.trainers import TrainConfig, get_task, make_agent
 from rrcc_torch.trainers.loop import OnlineLoop
 
 PARTS = {"env": None, "Gumbel noise": None, "compiled step": "ngac_lambda_online",
-         "other compiled calls": ("act_coded", "ngac_lambda_steps", "grid_indices")}
+         "other compiled calls": ("act", "act_coded", "ngac_lambda_steps", "grid_indices")}
 
 
 def _clocked(fn, spent: dict, name: str):

@@ -846,7 +846,9 @@ class NGACLambdaStep:
                   alpha_p: float, ended: np.ndarray | None) -> tuple:
         """The step whose next actions act on the coded next states, in one compiled call
         (``_kernels.ngac_lambda_online``) after the draws, made first in the step-by-step
-        order: ``a'``'s (drawn ``E_π g``), the next actions', their uniform actions'."""
+        order: ``a'``'s (drawn ``E_π g``), the next actions', their uniform actions'. (So
+        after an update that diverges, which ends the run, the generator has also made the
+        next actions' draws, which the step-by-step path never reaches.)"""
         policy, loss = self.policy, self.loss
         batch, n_s = state_idx.shape
         dim, n_a = policy.action_dim, policy.n_action_features
@@ -983,8 +985,9 @@ def _ngac_lambda_args(loss: Any, alpha_p: float) -> tuple:
 
 
 def _numpy(x: torch.Tensor) -> np.ndarray:
-    """``x`` as NumPy, bfloat16 (which NumPy lacks) widened to float32 (exact)."""
-    return (x.float() if x.dtype == torch.bfloat16 else x).numpy()
+    """``x`` as NumPy, bfloat16 and float16 (which NumPy or numba lack) widened to float32
+    (exact: the same values compare equal)."""
+    return (x.float() if x.dtype in (torch.bfloat16, torch.float16) else x).numpy()
 
 
 # NGACLambdaLoss's weights, traces and statistics, in the compiled update's order

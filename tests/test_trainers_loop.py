@@ -237,6 +237,34 @@ def test_the_fused_ngac_lambda_step_mixes_uniform_actions_as_the_step_by_step_lo
         loop.env.close()
 
 
+def _half_pendulum(seed=None):
+    from torchrl.envs import DTypeCastTransform, GymEnv, TransformedEnv
+
+    env = TransformedEnv(GymEnv("Pendulum-v1"), DTypeCastTransform(
+        torch.float32, torch.float16, in_keys=["observation"]))
+    if seed is not None:
+        env.set_seed(seed)
+    return env
+
+
+def test_the_fused_ngac_lambda_step_compares_float16_observations_as_step_by_step():
+    # the repeat memory of a float16 observation (written step by step by the set-up sample)
+    # is widened for the compiled comparison: the same run, across an episode end
+    from rrcc_torch.trainers.tasks import Task, register_task
+
+    register_task(Task("env:half-pendulum", _half_pendulum, (20,), renders=False))
+    loops = [_loop("env:half-pendulum", "ngac-lambda", 1, 3, mode)
+             for mode in ("fused", "plain")]
+    for i in range(230):
+        a, b = (loop.step(act_next=i < 229) for loop in loops)
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+    assert torch.equal(loops[0].policy.generator.get_state(),
+                       loops[1].policy.generator.get_state())
+    _assert_same(_weights(loops[0].loss), _weights(loops[1].loss))
+    for loop in loops:
+        loop.env.close()
+
+
 @pytest.mark.parametrize("setting", [("epsilon", 0.3), ("uniform_on_repeat", True)])
 def test_the_fused_step_steps_aside_for_a_policy_that_mixes_in_uniform_actions(setting):
     # the compiled step draws the Boltzmann sample only: with uniform actions the loop goes
