@@ -6,8 +6,8 @@ defaults in the trainer's loop (:class:`rrcc_torch.trainers.loop.OnlineLoop`, on
 calls: the env (``step_and_maybe_reset``), the Gumbel noise of the two Gibbs samples per step
 (``GibbsSampler.gumbel_noise``, drawn in torch: the update's draw ``a'`` and the next action),
 the compiled step (``ngac_lambda_online``: ``s'`` coded, ``a'``'s scans, the update, the next
-action's scans and its uniform actions) and the compiled calls of the steps that go another
-way (a reset state acted on, ``act_next=False``: ``act``, ``act_coded``,
+action's scans and its uniform actions) and the compiled calls of the steps that go step by
+step (a reset state acted on, ``act_next=False``: ``act``, ``act_coded``,
 ``ngac_lambda_steps``, ``grid_indices``); *the rest* is the step's time minus those, the
 Python around the calls and the other draws (on a grid small enough for an exact ``E_π g``,
 its torch ops too). The parts are timed where they run, after the env has stepped (so with

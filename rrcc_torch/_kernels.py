@@ -828,7 +828,7 @@ def ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
 
 @_jit
 def ngac_lambda_online(next_obs, s_low, s_scale, s_cells, s_lower, s_upper, state_idx,
-                       action_idx, cells, reward, bootstrap, ended, expected, same,
+                       action_idx, cells, reward, terminated, ended, expected, same,
                        draw_second, theta, norm, per_state, u_start_a, noise_a, u_start_n,
                        noise_n,
                        n_cells, a_lower, a_upper, inside_bits, sensitive_bits, sweeps, a_low,
@@ -839,7 +839,8 @@ def ngac_lambda_online(next_obs, s_low, s_scale, s_cells, s_lower, s_upper, stat
                        second_idx, raw_cells, out_cells, out_action, out_action_idx,
                        run):  # pragma: no cover - compiled
     """One online step of ``NGACLambdaLoss`` on ``B`` transitions in one call, with the draws
-    made before it: ``s'`` coded into ``next_idx`` (``grid_indices``); with ``draw_second``, the
+    made before it: ``s'`` coded into ``next_idx`` (``grid_indices``); the rewards and
+    bootstraps read as the losses read them (``_rewards``); with ``draw_second``, the
     update's draw ``a'`` of each state from ``θ`` before the update (``act_coded`` on
     ``u_start_a``, ``noise_a``) and from it ``expected`` (``g(a')``, ``settings[8]`` on its
     rectangles) and ``same`` (whether ``a'`` is the action taken), else both as given; the
@@ -869,7 +870,8 @@ def ngac_lambda_online(next_obs, s_low, s_scale, s_cells, s_lower, s_upper, stat
             for i in range(cells.shape[1]):
                 if cells[b, i] != second[b, i]:
                     same[b] = 0.0
-    done = ngac_lambda_steps(state_idx, action_idx, next_idx, reward, bootstrap, ended,
+    rewards, bootstrap = _rewards(reward, terminated, np.float32)
+    done = ngac_lambda_steps(state_idx, action_idx, next_idx, rewards, bootstrap, ended,
                              expected, same, v, w, theta, z, big_z, age, reward_stats,
                              collision, beta, average_reward, previous_value, updates, settings,
                              horizon, normalize_reward, true_online, diag)

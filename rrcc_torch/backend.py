@@ -529,12 +529,16 @@ class NumbaBackend(TorchBackend):
         if not _ngac_lambda_serves(self, loss):
             return None
         policy.check_theta()
-        return _ngac_lambda_kernel(
-            loss, tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
+        diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
+        v, w, *rest = _ngac_lambda_args(loss, alpha_p)
+        done = _kernels.ngac_lambda_steps(
+            tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
             tr.next_state_idx.contiguous().numpy(), tr.reward.numpy(), tr.bootstrap.numpy(),
             ended.to(torch.bool).contiguous().numpy(),
             expected.to(torch.float32).contiguous().numpy(),
-            collisions.to(torch.float64).contiguous().numpy(), alpha_p)
+            collisions.to(torch.float64).contiguous().numpy(), v, w,
+            *_kernels.views(policy, "theta"), *rest, diag.numpy())
+        return diag, int(done)
 
     def in_range(self, idx, size):
         return bool(_kernels.in_range(idx.contiguous().numpy(), size))
@@ -762,16 +766,16 @@ class OnlineStep:
 
 
 class NGACLambdaStep:
-    """One online step of :class:`~rrcc_torch.NGACLambdaLoss` without the tensordicts,
-    transitions and checks of the step-by-step path: the next observations coded, the
-    update's draw of ``a'`` (or its exact ``E_π g``), the update on the ``B`` transitions in
-    batch order, then the next actions (with the policy's uniform actions mixed in). Where the
-    next actions act on the coded next states (every step but those that act on a reset state
-    or draw no next actions) that is one compiled call (``_kernels.ngac_lambda_online``) after
-    the draws; else a handful of calls. The draws and the numbers are the step-by-step path's,
-    in its order (``loss.update``'s, then ``policy.choose``'s), so a run is the same run to the
-    bit. Built by :meth:`NumbaBackend.online_step`; each call first checks that it still
-    serves.
+    """One online step of :class:`~rrcc_torch.NGACLambdaLoss` in one compiled call
+    (``_kernels.ngac_lambda_online``), without the tensordicts, transitions and checks of the
+    step-by-step path: the next observations coded, the update's draw of ``a'`` (or its exact
+    ``E_π g``), the update on the ``B`` transitions in batch order, then the next actions from
+    the coded next states (with the policy's uniform actions mixed in). The draws are made
+    first, in torch, in the step-by-step order (``loss.update``'s, then ``policy.choose``'s),
+    and the numbers are the step-by-step path's, so a run is the same run to the bit. A step
+    whose next actions act on reset states, or are not drawn now (``act_next=False``), is left
+    to the step-by-step path (the call returns None). Built by
+    :meth:`NumbaBackend.online_step`; each call first checks that it still serves.
 
     Args:
         policy: the actor (its compiled action path serves: ``policy._fused(False)``).
@@ -781,75 +785,27 @@ class NGACLambdaStep:
     def __init__(self, policy: GibbsBoltzmannPolicy, loss: Any):
         self.policy, self.loss = policy, loss
 
+    @torch.no_grad()
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
                  next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
                  act_obs: np.ndarray | None, act_next: bool, alpha_p: float,
                  ended: np.ndarray | None = None) -> tuple | None:
         """One step, with the arguments and results of :meth:`OnlineStep.__call__`;
         ``ended [B]`` (bool: the episodes that ended there, truncated ones too; None: the
-        terminated ones) restarts the traces. The chosen state features are the coded next
-        states, or the reset observations' coding where an episode restarted.
+        terminated ones) restarts the traces. None, nothing drawn or done, where the
+        compiled step does not serve now or the next actions act on reset states
+        (``act_obs``) or are not drawn (``act_next=False``). The draws all come before the
+        call, so after an update that diverges, which ends the run, the generator has also
+        made the next actions' draws, which the step-by-step path never reaches.
 
         Raises:
-            ValueError: a next or reset observation holds NaN or inf, or the update diverged
-                (each as the step-by-step path says it).
+            ValueError: a next observation holds NaN or inf, or the update diverged (each as
+                the step-by-step path says it).
         """
         policy, loss = self.policy, self.loss
-        with torch.no_grad():
-            if not (policy._fused(False) and _ngac_lambda_serves(policy.backend, loss)):
-                return None
-            policy.check_theta()
-            if act_next and act_obs is None:  # the usual step: one compiled call
-                return self._one_call(state_idx, action_idx, cells, next_obs, reward,
-                                      terminated, alpha_p, ended)
-            batch, n_s = state_idx.shape
-            next_idx = np.empty((batch, n_s), dtype=np.int64)  # s' coded, as the loop codes it
-            coding = policy.state_coding
-            if not _kernels.grid_indices(next_obs, *_kernels.views(
-                    coding, "low", "scale", "cells", "lower", "upper"), next_idx):
-                coding(torch.from_numpy(next_obs))  # names the NaN or inf
-            s_idx = torch.from_numpy(state_idx)
-            # the update's own draws: E_π g exact, or a' from θ before the update
-            if loss._grid_g is None:
-                policy.follow_global_rng_away_from_home()  # as policy.choose does
-                second, _, _, second_idx = policy._act(None, s_idx)
-                expected = np.zeros((batch, loss._n_a), dtype=np.float32)  # g(a'), as _g
-                rows, cols = np.nonzero(second_idx.numpy() < loss._n_a)
-                expected[rows, second_idx.numpy()[rows, cols]] = np.float32(loss._g_scale)
-                collisions = (cells.numpy() == second.numpy()).all(-1).astype(np.float64)
-            else:
-                exact, sums, _ = loss._expected_g(s_idx)
-                expected = exact.to(torch.float32).contiguous().numpy()
-                collisions = sums.to(torch.float64).contiguous().numpy()
-            reward = reward.astype(np.float32)  # as the losses read it
-            bootstrap = np.float32(1.0) - terminated.astype(np.float32)
-            ended = terminated if ended is None else ended
-            diag, done = _ngac_lambda_kernel(
-                loss, state_idx, action_idx, next_idx, reward, bootstrap,
-                np.ascontiguousarray(ended, dtype=np.bool_), expected, collisions, alpha_p)
-            if done < batch:
-                from rrcc_torch._td_loss import check_finite_update  # it imports this module
-
-                check_finite_update(float(diag[done, 0]))
-            next_idx = torch.from_numpy(next_idx)
-            chosen = None
-            if act_next and act_obs is not None:  # reset states: as the loop acts on them
-                chosen = policy.choose(torch.from_numpy(act_obs))
-            elif act_next:  # the coded next states, their observations finite
-                policy.follow_global_rng_away_from_home()  # as policy.choose does
-                obs = torch.from_numpy(next_obs) if policy.needs_observation else None
-                chosen = policy._choose(obs, next_idx, False)
-        return next_idx, diag.float(), chosen
-
-    def _one_call(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
-                  next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
-                  alpha_p: float, ended: np.ndarray | None) -> tuple:
-        """The step whose next actions act on the coded next states, in one compiled call
-        (``_kernels.ngac_lambda_online``) after the draws, made first in the step-by-step
-        order: ``a'``'s (drawn ``E_π g``), the next actions', their uniform actions'. (So
-        after an update that diverges, which ends the run, the generator has also made the
-        next actions' draws, which the step-by-step path never reaches.)"""
-        policy, loss = self.policy, self.loss
+        if not (act_next and act_obs is None and policy._fused(False)
+                and _ngac_lambda_serves(policy.backend, loss)):
+            return None
         batch, n_s = state_idx.shape
         dim, n_a = policy.action_dim, policy.n_action_features
         if not np.isfinite(next_obs).all():  # named before any draw, as step by step
@@ -891,8 +847,7 @@ class NGACLambdaStep:
         done = _kernels.ngac_lambda_online(
             next_obs, *_kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
                                       "upper"),
-            state_idx, action_idx, cells.numpy(), reward.astype(np.float32),
-            np.float32(1.0) - terminated.astype(np.float32),
+            state_idx, action_idx, cells.numpy(), reward, terminated,
             np.ascontiguousarray(terminated if ended is None else ended, dtype=np.bool_),
             expected, same, draw_second, theta,
             float(policy.n_state_features * n_a), policy.normalize_state, u_start_a, noise_a,
@@ -952,21 +907,6 @@ def _ngac_lambda_serves(backend: NumbaBackend, loss: Any) -> bool:
                buffers["advantage_trace"])  # the other buffers move with them
     return backend._no_grad(theta) and all(
         t.is_contiguous() and t.device.type == "cpu" for t in tensors)
-
-
-def _ngac_lambda_kernel(loss: Any, state_idx: np.ndarray, action_idx: np.ndarray,
-                        next_idx: np.ndarray, reward: np.ndarray, bootstrap: np.ndarray,
-                        ended: np.ndarray, expected: np.ndarray, collisions: np.ndarray,
-                        alpha_p: float) -> tuple[torch.Tensor, int]:
-    """``_kernels.ngac_lambda_steps`` on ``B`` transitions given as NumPy arrays (rewards and
-    bootstraps float32, ``expected`` float32, ``collisions`` float64): ``(δ, Â, V(s))``
-    ``[B, 3]`` float64 and the first row whose TD error is not finite (``B`` when none)."""
-    diag = torch.empty(state_idx.shape[0], 3, dtype=torch.float64)
-    v, w, *rest = _ngac_lambda_args(loss, alpha_p)
-    done = _kernels.ngac_lambda_steps(
-        state_idx, action_idx, next_idx, reward, bootstrap, ended, expected, collisions, v, w,
-        *_kernels.views(loss.actor_network, "theta"), *rest, diag.numpy())
-    return diag, int(done)
 
 
 def _ngac_lambda_args(loss: Any, alpha_p: float) -> tuple:

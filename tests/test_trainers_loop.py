@@ -189,14 +189,16 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
     loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "fused", "plain")]
     assert (loops[0]._gym is not None) == (n == 1 and task_name != "arm-8")
     assert loops[0]._fused is not None and loops[-1]._fused is None
+    fused_steps = [0, 0]  # the steps the compiled step took (it drew the next actions)
     for i in range(215):
         # some steps leave the next draws to the next step, as the last one does: the
         # generators then stand where the step-by-step loop leaves them
         act_next = i % 7 != 3 and i < 214
         plain = loops[-1]
         b = plain.step(act_next)
-        for loop in loops[:-1]:
+        for j, loop in enumerate(loops[:-1]):
             a = loop.step(act_next)
+            fused_steps[j] += loop._pending
             assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
             assert torch.equal(loop.diagnostics, plain.diagnostics), i
             assert torch.equal(loop.ended, plain.ended)
@@ -204,6 +206,7 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
                           "reward", "bootstrap"):
                 x, y = getattr(loop.transition, field), getattr(plain.transition, field)
                 assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+    assert min(fused_steps) > 150  # all but the steps without act_next and the resets
     for loop in loops[:-1]:
         _assert_same(_weights(loop.loss), _weights(plain.loss))
         assert torch.equal(loop.policy.generator.get_state(), plain.policy.generator.get_state())

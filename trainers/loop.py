@@ -12,8 +12,8 @@ after the env step is one compiled call (``backend.online_step``): code the next
 update on the ``N`` transitions, choose the next step's actions from the states just coded
 (or from the reset states where an episode restarted); for ``NGACLambdaLoss`` too, with its
 own draw of ``a'`` and the uniform actions mixed into the next ones (``NGACLambdaStep``; a
-handful of calls on a step that acts on reset states), past the checks and tensordicts of
-``policy.choose`` and ``loss.update``.
+step whose next actions act on reset states goes step by step), past the checks and
+tensordicts of ``policy.choose`` and ``loss.update``.
 Its draws are the step-by-step path's, in the same order, so both give the same run to the
 bit; the next actions are drawn at the end of a step rather than at the start of the next,
 which :meth:`OnlineLoop.step`'s
