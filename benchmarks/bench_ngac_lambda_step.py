@@ -3,18 +3,18 @@
 For each task (default crawler-2, crawler-4 and arm-8) this trains ``ngac-lambda`` with its
 defaults in the trainer's loop (:class:`rrcc_torch.trainers.loop.OnlineLoop`, one env, seed
 0) for ``--warmup`` steps, then times ``--steps`` more with a clock around each part the step
-calls: the env (``step_and_maybe_reset``), the Gumbel noise of the two Gibbs samples per step
-(``GibbsSampler.gumbel_noise``, drawn in torch: the update's draw ``a'`` and the next action),
-the compiled step (``ngac_lambda_online``: ``s'`` coded, ``a'``'s scans, the update, the next
-action's scans and its uniform actions) and the compiled calls of the steps that go step by
-step (a reset state acted on, ``act_next=False``: ``act``, ``act_coded``,
-``ngac_lambda_steps``, ``grid_indices``); *the rest* is the step's time minus those, the
-Python around the calls and the other draws (on a grid small enough for an exact ``E_π g``,
-its torch ops too). The parts are timed where they run, after the env has stepped (so with
-its caches cold), not in a warm loop of their own. The clocks add ~1 µs per timed call. Meant
-for the paper's tasks (TorchRL envs): a plain gymnasium env is stepped past
-``step_and_maybe_reset``, so its time would land in *the rest*; and ``--warmup`` should pass
-the first episode end, or the first reset's compilation is timed.
+calls: the env (``step_and_maybe_reset``), the random draws, made in torch (``torch.rand``,
+and ``gumbel_``, which turns the uniforms of the two Gibbs samples per step into Gumbel noise:
+the update's draw ``a'`` and the next action), the compiled step (``ngac_lambda_online``:
+``s'`` coded, ``a'``'s scans, the update, the next action's scans and its uniform actions)
+and the compiled calls of the steps that go step by step (a reset state acted on,
+``act_next=False``: ``act``, ``act_coded``, ``ngac_lambda_steps``, ``grid_indices``); *the
+rest* is the step's time minus those: the Python around the calls (on a grid small enough
+for an exact ``E_π g``, its torch ops too). The parts are timed where they run, after the env
+has stepped (so with its caches cold), not in a warm loop of their own. The clocks add ~1 µs
+per timed call. Meant for the paper's tasks (TorchRL envs): a plain gymnasium env is stepped
+past ``step_and_maybe_reset``, so its time would land in *the rest*; and ``--warmup`` should
+pass the first episode end, or the first reset's compilation is timed.
 
 Usage: ``python benchmarks/bench_ngac_lambda_step.py [--tasks crawler-2 crawler-4 arm-8]
 [--steps 5000] [--warmup 2000] [--csv results/ngac_lambda_step.csv]``. One torch thread; no
@@ -30,11 +30,11 @@ from pathlib import Path
 import torch
 from _timing import machine, write_rows  # benchmarks/_timing.py
 
-from rrcc_torch import _kernels
+from rrcc_torch import _kernels, gibbs
 from rrcc_torch.trainers import TrainConfig, get_task, make_agent
 from rrcc_torch.trainers.loop import OnlineLoop
 
-PARTS = {"env": None, "Gumbel noise": None, "compiled step": "ngac_lambda_online",
+PARTS = {"env": None, "draws (torch)": None, "compiled step": "ngac_lambda_online",
          "other compiled calls": ("act", "act_coded", "ngac_lambda_steps", "grid_indices")}
 
 
@@ -65,7 +65,10 @@ def measure(task_name: str, steps: int, warmup: int) -> dict:
                for name in ((names,) if isinstance(names, str) else names)}
     saved = {name: getattr(_kernels, name) for name in kernels}
     env.step_and_maybe_reset = _clocked(env.step_and_maybe_reset, spent, "env")
-    policy.gibbs.gumbel_noise = _clocked(policy.gibbs.gumbel_noise, spent, "Gumbel noise")
+    rand, gumbel = torch.rand, gibbs.gumbel_
+    torch.rand = _clocked(rand, spent, "draws (torch)")
+    gibbs.gumbel_ = _clocked(gumbel, spent, "draws (torch)")  # as the step-by-step path calls it
+    loop._fused._gumbel = gibbs.gumbel_  # as the compiled step calls it
     for name, part in kernels.items():
         setattr(_kernels, name, _clocked(saved[name], spent, part))
     try:
@@ -76,6 +79,7 @@ def measure(task_name: str, steps: int, warmup: int) -> dict:
     finally:
         for name, fn in saved.items():
             setattr(_kernels, name, fn)
+        torch.rand, gibbs.gumbel_ = rand, gumbel
         env.close()
     row = {"task": task_name, "step": 1e6 * total / steps}
     row.update({part: 1e6 * spent[part] / steps for part in PARTS})

@@ -530,7 +530,8 @@ class NumbaBackend(TorchBackend):
             return None
         policy.check_theta()
         diag = torch.empty(tr.state_idx.shape[0], 3, dtype=torch.float64)
-        v, w, *rest = _ngac_lambda_args(loss, alpha_p)
+        v, w, *rest = (*_kernels.views(loss, *_NGAC_LAMBDA_STATE),
+                       *_ngac_lambda_settings(loss, alpha_p))
         done = _kernels.ngac_lambda_steps(
             tr.state_idx.contiguous().numpy(), tr.action_idx.contiguous().numpy(),
             tr.next_state_idx.contiguous().numpy(), tr.reward.numpy(), tr.bootstrap.numpy(),
@@ -771,11 +772,13 @@ class NGACLambdaStep:
     step-by-step path: the next observations coded, the update's draw of ``a'`` (or its exact
     ``E_π g``), the update on the ``B`` transitions in batch order, then the next actions from
     the coded next states (with the policy's uniform actions mixed in). The draws are made
-    first, in torch, in the step-by-step order (``loss.update``'s, then ``policy.choose``'s),
-    and the numbers are the step-by-step path's, so a run is the same run to the bit. A step
-    whose next actions act on reset states, or are not drawn now (``act_next=False``), is left
-    to the step-by-step path (the call returns None). Built by
-    :meth:`NumbaBackend.online_step`; each call first checks that it still serves.
+    first, in torch, in the step-by-step order (``loss.update``'s, then ``policy.choose``'s;
+    each group in one ``torch.rand``, which gives the numbers of its separate draws), and the
+    numbers are the step-by-step path's, so a run is the same run to the bit. A step whose
+    next actions act on reset states, or are not drawn now (``act_next=False``), is left to
+    the step-by-step path (the call returns None). Built by :meth:`NumbaBackend.online_step`;
+    each call first checks that it still serves, reading the kernel's tables again only when
+    a tensor or setting changed.
 
     Args:
         policy: the actor (its compiled action path serves: ``policy._fused(False)``).
@@ -783,9 +786,60 @@ class NGACLambdaStep:
     """
 
     def __init__(self, policy: GibbsBoltzmannPolicy, loss: Any):
-        self.policy, self.loss = policy, loss
+        from rrcc_torch.gibbs import gumbel_  # it imports this module
 
-    @torch.no_grad()
+        self.policy, self.loss, self._gumbel = policy, loss, gumbel_
+        self._bound: tuple = ()  # (sources, the weights' layout, tables, settings, ids)
+
+    def _sources(self) -> tuple[torch.Tensor, ...]:
+        """Every tensor the kernel reads: the weights (``theta``, ``V``'s and ``w``), the
+        loss's traces and statistics, then the codings' and the sampler's tables, from the
+        modules' own tables (a reload, ``.to`` or ``.double()`` replaces entries)."""
+        policy, loss = self.policy, self.loss
+        modules = policy.__dict__["_modules"]
+        state, box, gibbs = modules["state_coding"], modules["action_coding"], modules["gibbs"]
+        grid, own, buffers = gibbs._modules["coding"], loss.__dict__, loss.__dict__["_buffers"]
+        return (policy.__dict__["_parameters"]["theta"], own["_parameters"]["critic_weights"],
+                own["_parameters"]["advantage_weights"],
+                *(buffers[k] for k in _NGAC_LAMBDA_STATE[2:]),
+                *(state._buffers[k] for k in ("low", "scale", "cells", "lower", "upper")),
+                *(grid._buffers[k] for k in ("cells", "lower", "upper")),
+                gibbs._buffers["inside_bits"], gibbs._buffers["sensitive_bits"],
+                gibbs._buffers["outside_table"], box._buffers["low"], box._buffers["high"])
+
+    def _tables(self) -> dict[str, Any] | None:
+        """The kernel's fixed arguments, or None where the compiled step does not serve now
+        (the policy no longer acts in one compiled call, or a weight or trace is not a
+        contiguous CPU tensor). Read again only when one of their tensors was replaced, a
+        weight's storage, shape, strides or dtype changed (``.to`` keeps a parameter and
+        replaces its data) or a setting that decides it changed."""
+        policy = self.policy
+        sources = self._sources()
+        settings = (policy.sampler, policy.warm_start, policy.backend, type(policy))
+        bound = self._bound
+        layout = [(t.data_ptr(), t.shape, t.stride(), t.dtype) for t in sources[:3]]
+        ids = [*map(id, sources)]  # bound holds the tensors: their ids stay theirs
+        if bound and bound[3] == settings and bound[1] == layout and bound[4] == ids:
+            return bound[2]
+        tables = None
+        with torch.no_grad():  # the step updates in place, tracking no gradient
+            serves = policy._fused(False) and _ngac_lambda_serves(policy.backend, self.loss)
+        if serves:
+            policy.check_theta()
+            theta, n_cells, lower, upper, inside, sensitive, low, high, dtype = \
+                NumbaBackend._act_tables(policy)
+            tables = {
+                "coding": _kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
+                                         "upper"),
+                "state": _kernels.views(self.loss, *_NGAC_LAMBDA_STATE),
+                "theta": theta, "grid": (n_cells, lower, upper, inside, sensitive),
+                "box": (low, high), "action": dtype,
+                "norm": float(policy.n_state_features * policy.n_action_features),
+                "max_cells": policy.gibbs.outside_table.shape[1],
+            }
+        self._bound = (sources, layout, tables, settings, ids)
+        return tables
+
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
                  next_obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
                  act_obs: np.ndarray | None, act_next: bool, alpha_p: float,
@@ -802,61 +856,68 @@ class NGACLambdaStep:
             ValueError: a next observation holds NaN or inf, or the update diverged (each as
                 the step-by-step path says it).
         """
-        policy, loss = self.policy, self.loss
-        if not (act_next and act_obs is None and policy._fused(False)
-                and _ngac_lambda_serves(policy.backend, loss)):
+        if not act_next or act_obs is not None:
             return None
-        batch, n_s = state_idx.shape
-        dim, n_a = policy.action_dim, policy.n_action_features
+        tables = self._tables()
+        if tables is None:
+            return None
+        policy, loss = self.policy, self.loss
         if not np.isfinite(next_obs).all():  # named before any draw, as step by step
             policy.state_coding(torch.from_numpy(next_obs))
-        theta, n_cells, lower, upper, inside, sensitive, low, high, dtype = \
-            NumbaBackend._act_tables(policy)
+        batch, n_s = state_idx.shape
+        dim, n_a = cells.shape[1], action_idx.shape[1]
+        sweeps, generator = policy.sweeps, policy.generator
+        head, size = batch * dim, sweeps * dim * batch * tables["max_cells"]
+        shape = (sweeps, dim, batch, tables["max_cells"])
         draw_second = loss._grid_g is None
         if draw_second:  # the update's draws come first, as in loss.update
             policy.follow_global_rng_away_from_home()
-            first = policy._draws(batch)
-            u_start_a, noise_a = first["u_start"].numpy(), first["noise"].numpy()
+            first = torch.rand(head + size, generator=generator)  # u_start, then the noise
+            u_start_a = first[:head].numpy().reshape(batch, dim)
+            noise_a = self._gumbel(first[head:]).numpy().reshape(shape)
             expected = np.empty((batch, loss._n_a), dtype=np.float32)
             same = np.empty(batch, dtype=np.float64)
         else:
-            exact, sums, _ = loss._expected_g(torch.from_numpy(state_idx))
+            with torch.no_grad():
+                exact, sums, _ = loss._expected_g(torch.from_numpy(state_idx))
             expected = exact.to(torch.float32).contiguous().numpy()
             same = sums.to(torch.float64).contiguous().numpy()
-            u_start_a = np.empty((0, dim), dtype=np.float32)
-            noise_a = np.empty((0, 0, 0, 0), dtype=np.float32)
+            u_start_a, noise_a = _NO_START, _NO_NOISE
         policy.follow_global_rng_away_from_home()  # as policy.choose does
-        draws = policy._draws(batch)
+        k, mixes = policy.uniform_on_repeat, policy.mixes_uniform
+        # the action's u_start and noise, then (mixing) _mix_uniform's u_pick and u_unif
+        second = torch.rand(head + size + (batch + head if mixes else 0), generator=generator)
+        u_start_n = second[:head].numpy().reshape(batch, dim)
+        noise_n = self._gumbel(second[head:head + size]).numpy().reshape(shape)
         next_idx = np.empty((batch, n_s), dtype=np.int64)
-        k = policy.uniform_on_repeat
         seen = next_obs if policy.repeat_of == "observation" else next_idx  # coded in the call
         last, has_last, run = seen, False, np.zeros(batch, dtype=np.int64)
-        if policy.mixes_uniform:  # _mix_uniform's draws, every time
-            u_pick = torch.rand(batch, generator=policy.generator).numpy()
-            u_unif = torch.rand(batch, dim, generator=policy.generator).numpy()
+        if mixes:
+            u_pick = second[head + size:head + size + batch].numpy()
+            u_unif = second[head + size + batch:].numpy().reshape(batch, dim)
             memory = policy._repeats
             if k and memory is not None and tuple(memory[0].shape) == seen.shape:
                 last, has_last, run = _numpy(memory[0]), True, memory[1].numpy().copy()
         else:
             u_pick, u_unif, k = _NO_PICK, np.empty((0, dim), dtype=np.float32), 0
         diag = torch.empty(batch, 3, dtype=torch.float64)
-        out_cells, raw_cells = (np.empty((batch, dim), dtype=np.int64) for _ in range(2))
-        action = torch.empty(batch, dim, dtype=dtype)
+        out_cells, raw_cells = np.empty((batch, dim), dtype=np.int64), np.empty(
+            (batch, dim), dtype=np.int64)
+        action = torch.empty(batch, dim, dtype=tables["action"])
         out_action, out_idx = action.numpy(), np.empty((batch, n_a), dtype=np.int64)
         rows = batch if draw_second else 0
+        n_cells, lower, upper, inside, sensitive = tables["grid"]
         done = _kernels.ngac_lambda_online(
-            next_obs, *_kernels.views(policy.state_coding, "low", "scale", "cells", "lower",
-                                      "upper"),
-            state_idx, action_idx, cells.numpy(), reward, terminated,
-            np.ascontiguousarray(terminated if ended is None else ended, dtype=np.bool_),
-            expected, same, draw_second, theta,
-            float(policy.n_state_features * n_a), policy.normalize_state, u_start_a, noise_a,
-            draws["u_start"].numpy(), draws["noise"].numpy(), n_cells, lower, upper, inside,
-            sensitive, policy.sweeps, low, high, *_ngac_lambda_args(loss, alpha_p),
-            u_pick, policy.epsilon, u_unif, k, seen, last, has_last, next_idx, diag.numpy(),
-            np.empty((rows, dim), dtype=np.int64), np.empty((rows, dim), dtype=out_action.dtype),
-            np.empty((rows, n_a), dtype=np.int64), raw_cells, out_cells, out_action, out_idx,
-            run)
+            next_obs, *tables["coding"], state_idx, action_idx, cells.numpy(), reward,
+            terminated, np.ascontiguousarray(terminated if ended is None else ended,
+                                             dtype=np.bool_),
+            expected, same, draw_second, tables["theta"], tables["norm"],
+            policy.normalize_state, u_start_a, noise_a, u_start_n, noise_n, n_cells, lower,
+            upper, inside, sensitive, sweeps, *tables["box"], *tables["state"],
+            *_ngac_lambda_settings(loss, alpha_p), u_pick, policy.epsilon, u_unif, k, seen,
+            last, has_last, next_idx, diag.numpy(), np.empty((rows, dim), dtype=np.int64),
+            np.empty((rows, dim), dtype=out_action.dtype), np.empty((rows, n_a), dtype=np.int64),
+            raw_cells, out_cells, out_action, out_idx, run)
         if done < 0:  # not reached: the observations are finite
             policy.state_coding(torch.from_numpy(next_obs))
         if done < batch:
@@ -873,6 +934,8 @@ class NGACLambdaStep:
                                      torch.from_numpy(out_idx))
 
 
+_NO_START = np.empty((0, 1), dtype=np.float32)
+_NO_NOISE = np.empty((0, 0, 0, 0), dtype=np.float32)
 _NO_PICK = np.empty(0, dtype=np.float32)
 _NO_DRAWS = {"u_width": torch.empty(0, 1), "temperature": 1.0, "min_width": 0.0,
              "u_start": torch.empty(0, 1), "noise": torch.empty(0, 1, 1, 1)}
@@ -909,10 +972,10 @@ def _ngac_lambda_serves(backend: NumbaBackend, loss: Any) -> bool:
         t.is_contiguous() and t.device.type == "cpu" for t in tensors)
 
 
-def _ngac_lambda_args(loss: Any, alpha_p: float) -> tuple:
-    """The compiled update's state and settings, in its order: ``v, w`` (θ goes between them
-    and the traces in ``ngac_lambda_steps``), the traces and statistics, then ``settings,
-    horizon, normalize_reward, true_online``."""
+def _ngac_lambda_settings(loss: Any, alpha_p: float) -> tuple:
+    """The compiled update's settings, in its order: ``settings, horizon, normalize_reward,
+    true_online`` (read from ``loss`` on every call: a setting changed between steps applies
+    from the next update, as step by step)."""
     from rrcc_torch.ngac_lambda import BETA_RANGE
 
     target = -1.0 if loss.target_entropy is None else loss.target_entropy
@@ -920,8 +983,7 @@ def _ngac_lambda_args(loss: Any, alpha_p: float) -> tuple:
         loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
         loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
         loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE, loss._entropy_floor])
-    return (*_kernels.views(loss, *_NGAC_LAMBDA_STATE), settings, loss.trace_horizon,
-            loss.normalize_reward, loss.true_online)
+    return settings, loss.trace_horizon, loss.normalize_reward, loss.true_online
 
 
 def _numpy(x: torch.Tensor) -> np.ndarray:

@@ -46,6 +46,21 @@ def _refuse_non_finite(t: torch.Tensor, name: str) -> None:
     raise ValueError(f"{name} contains {bad} values; {name} must be finite")
 
 
+@single_thread()
+def gumbel_(u: torch.Tensor) -> torch.Tensor:
+    """Standard Gumbel noise ``-log(-log(u))`` from uniforms ``u`` in ``[0, 1)``, in place
+    (``u`` clamped to ``[1e-20, 1 - 1e-7]`` first), on one intra-op thread. A contiguous
+    slice of a larger draw gets the same values as a tensor of its own.
+
+    Args:
+        u: float uniforms, changed in place.
+
+    Returns:
+        ``u``, now holding the noise.
+    """
+    return u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
+
+
 class GibbsSampler(nn.Module):
     """Systematic-scan Gibbs sampler, coordinate ascent and an exact flat sampler.
 
@@ -303,7 +318,7 @@ class GibbsSampler(nn.Module):
         """
         u = torch.rand(sweeps, self.action_dim, batch, self.outside_table.shape[1],
                        generator=generator)
-        return u.clamp_(1e-20, 1.0 - 1e-7).log_().neg_().log_().neg_()
+        return gumbel_(u)
 
     @single_thread()
     def _scan(

@@ -183,6 +183,7 @@ class NGACLambdaLoss(LinearTDLoss):
         self.entropy_anneal = float(as_real(entropy_anneal, "entropy_anneal", at_least=0.0))
         n_s, n_a = actor_network.n_state_features, actor_network.n_action_features
         self._n_s, self._n_a = n_s, n_a
+        self._rho_s = actor_network.state_coding.activation
         coding = actor_network.action_coding
         self._rho = coding.activation
         self._g_scale = 1.0 / (n_a * self._rho)
@@ -258,7 +259,7 @@ class NGACLambdaLoss(LinearTDLoss):
     def _online_step(self) -> float:
         """The true-online critic's step ``a = α T_s ρ_s``: V moves by about ``α δ``, as with
         the replacing trace."""
-        return self.alpha * self._n_s * self.actor_network.state_coding.activation
+        return self.alpha * self._n_s * self._rho_s
 
     @property
     def trace_horizon(self) -> int:

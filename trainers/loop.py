@@ -40,6 +40,7 @@ from torchrl.envs import EnvBase
 
 from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss, NGACLoss, QLearningLoss
 from rrcc_torch._td_loss import Transition
+from rrcc_torch.backend import _observation_numpy
 from rrcc_torch.checks import as_real
 
 __all__ = ["OnlineLoop"]
@@ -228,15 +229,17 @@ class OnlineLoop:
             act_obs = None
             if restarted and act_next:  # the next actions act on the reset observations
                 act_obs = _numpy_obs(self._obs(root))
-            read = reward if reward.dtype in (torch.float32, torch.float64) else \
-                reward.to(torch.float32)  # as the losses read it
-            out = self._fused_update(_numpy_obs(self._obs(nxt)), read.numpy(),
-                                     terminated.numpy(), ended, restarted, act_obs, act_next)
+            real = reward.dtype in (torch.float32, torch.float64)
+            read = (reward if real else reward.to(torch.float32)).numpy()  # as losses read it
+            next_obs = _observation_numpy(self.policy, nxt)  # a view, where one entry holds it
+            out = self._fused_update(
+                _numpy_obs(self._obs(nxt)) if next_obs is None else next_obs, read,
+                terminated.numpy(), ended, restarted, act_obs, act_next)
             if out is not None:
                 self._td = root
                 if self._pending:
                     self._write(root, self._chosen[0], self._action)
-                return float(reward.sum()), out, cells
+                return (float(read[0]) if n == 1 and real else float(reward.sum())), out, cells
         td_sum = self._update(self._obs(nxt), reward, terminated, ended, restarted)
         self._td = root  # where no episode restarted, it holds the next states just coded
         return float(reward.sum()), td_sum, cells
