@@ -873,8 +873,9 @@ class NGACLambdaStep:
         if draw_second:  # the update's draws come first, as in loss.update
             policy.follow_global_rng_away_from_home()
             first = torch.rand(head + size, generator=generator)  # u_start, then the noise
-            u_start_a = first[:head].numpy().reshape(batch, dim)
-            noise_a = self._gumbel(first[head:]).numpy().reshape(shape)
+            self._gumbel(first[head:])
+            first = first.numpy()
+            u_start_a, noise_a = first[:head].reshape(batch, dim), first[head:].reshape(shape)
             expected = np.empty((batch, loss._n_a), dtype=np.float32)
             same = np.empty(batch, dtype=np.float64)
         else:
@@ -887,14 +888,16 @@ class NGACLambdaStep:
         k, mixes = policy.uniform_on_repeat, policy.mixes_uniform
         # the action's u_start and noise, then (mixing) _mix_uniform's u_pick and u_unif
         second = torch.rand(head + size + (batch + head if mixes else 0), generator=generator)
-        u_start_n = second[:head].numpy().reshape(batch, dim)
-        noise_n = self._gumbel(second[head:head + size]).numpy().reshape(shape)
+        self._gumbel(second[head:head + size])
+        second = second.numpy()
+        u_start_n = second[:head].reshape(batch, dim)
+        noise_n = second[head:head + size].reshape(shape)
         next_idx = np.empty((batch, n_s), dtype=np.int64)
         seen = next_obs if policy.repeat_of == "observation" else next_idx  # coded in the call
         last, has_last, run = seen, False, np.zeros(batch, dtype=np.int64)
         if mixes:
-            u_pick = second[head + size:head + size + batch].numpy()
-            u_unif = second[head + size + batch:].numpy().reshape(batch, dim)
+            u_pick = second[head + size:head + size + batch]
+            u_unif = second[head + size + batch:].reshape(batch, dim)
             memory = policy._repeats
             if k and memory is not None and tuple(memory[0].shape) == seen.shape:
                 last, has_last, run = _numpy(memory[0]), True, memory[1].numpy().copy()
@@ -924,9 +927,10 @@ class NGACLambdaStep:
             from rrcc_torch._td_loss import check_finite_update  # it imports this module
 
             check_finite_update(float(diag[done, 0]))
+        own = policy.__dict__  # plain attributes (Module.__setattr__ would only look them up)
         if k:  # the repeat memory, as _mix_uniform keeps it
-            policy._repeats = (torch.from_numpy(seen.copy()), torch.from_numpy(run))
-        policy._last_cells = torch.from_numpy(raw_cells)  # the sample's, before any mixing
+            own["_repeats"] = (torch.from_numpy(seen.copy()), torch.from_numpy(run))
+        own["_last_cells"] = torch.from_numpy(raw_cells)  # the sample's, before any mixing
         if policy.action_dtype is not None and action.dtype != policy.action_dtype:
             action = action.to(policy.action_dtype)
         coded = torch.from_numpy(next_idx)
@@ -953,7 +957,7 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarr
     parts = []
     for key in actor.in_keys:
         value = tensordict.get(key, None)
-        if value is None or value.dtype != torch.float32 or value.device.type != "cpu" \
+        if value is None or value.dtype != torch.float32 or not value.is_cpu \
                 or value.requires_grad:
             return None
         parts.append(value.numpy().reshape(rows, -1))
@@ -976,13 +980,11 @@ def _ngac_lambda_settings(loss: Any, alpha_p: float) -> tuple:
     """The compiled update's settings, in its order: ``settings, horizon, normalize_reward,
     true_online`` (read from ``loss`` on every call: a setting changed between steps applies
     from the next update, as step by step)."""
-    from rrcc_torch.ngac_lambda import BETA_RANGE
-
     target = -1.0 if loss.target_entropy is None else loss.target_entropy
     settings = np.array([
         loss.gamma, loss.gamma * loss.lmbda, loss.alpha, alpha_p, loss.entropy_rate, target,
         loss._log_cells, loss._rho, loss._g_scale, loss._online_step,
-        loss.average_reward_step, loss.entropy_anneal, *BETA_RANGE, loss._entropy_floor])
+        loss.average_reward_step, loss.entropy_anneal, *loss._beta_range, loss._entropy_floor])
     return settings, loss.trace_horizon, loss.normalize_reward, loss.true_online
 
 

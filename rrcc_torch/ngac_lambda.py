@@ -145,6 +145,7 @@ class NGACLambdaLoss(LinearTDLoss):
     """
 
     out_keys = ["loss_critic", "loss_advantage", "loss_actor"]
+    _beta_range = BETA_RANGE  # where the compiled update reads it
 
     def __init__(
         self,
