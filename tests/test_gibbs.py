@@ -8,7 +8,7 @@ import torch
 
 from rrcc_torch import RectangularCoarseCoding, _kernels
 from rrcc_torch.backend import get_backend
-from rrcc_torch.gibbs import GibbsSampler
+from rrcc_torch.gibbs import GibbsSampler, gumbel_
 
 
 def _sampler(dim: int, cells: int, seed: int = 1) -> GibbsSampler:
@@ -29,6 +29,23 @@ def _tv_to_exact(sampler: GibbsSampler, v: torch.Tensor, sweeps: int, n: int, se
     cells_per_axis = int(sampler.coding.cells[0])
     counts = torch.bincount(_flat(cells, cells_per_axis), minlength=exact.numel()).float()
     return 0.5 * (exact - counts / n).abs().sum().item()
+
+
+@pytest.mark.parametrize("batch, sweeps", [(1, 40), (3, 7)])
+def test_one_draw_sliced_gives_the_start_and_noise_of_separate_draws(batch, sweeps):
+    # the compiled ngac-lambda step draws a sample's start cells and noise in one torch.rand
+    # and turns the noise's slice into Gumbel noise in place: the numbers, and the
+    # generator's state after them, of the separate draws the step-by-step path makes
+    sampler = _sampler(3, 7)
+    separate, whole = torch.Generator().manual_seed(2), torch.Generator().manual_seed(2)
+    start = torch.rand(batch, 3, generator=separate)
+    noise = sampler.gumbel_noise(sweeps, batch, separate)
+    one = torch.rand(start.numel() + noise.numel(), generator=whole)
+    gumbel_(one[start.numel():])
+    assert torch.equal(one[:start.numel()].reshape(start.shape), start)
+    assert torch.equal(one[start.numel():].reshape(noise.shape), noise)
+    assert torch.equal(separate.get_state(), whole.get_state())
+    assert noise.isfinite().all() and (noise.std() > 0.5)  # Gumbel noise, not the uniforms
 
 
 @pytest.mark.parametrize("dim, cells", [(2, 10), (3, 6)])

@@ -240,6 +240,31 @@ def test_the_fused_ngac_lambda_step_mixes_uniform_actions_as_the_step_by_step_lo
         loop.env.close()
 
 
+def test_the_fused_ngac_lambda_step_writes_to_tensors_replaced_between_steps():
+    # a parameter replaced, a trace buffer replaced and a weight given new storage (.data):
+    # the compiled step reads its tables again and updates the new tensors, as step by step
+    # (Pendulum-v1: every step's TD error moves the weights)
+    loops = [_loop("Pendulum-v1", "ngac-lambda", 1, 5, mode) for mode in ("fused", "plain")]
+    served = 0
+    for i in range(90):
+        if i in (30, 60):
+            for loop in loops:
+                policy, loss = loop.policy, loop.loss
+                if i == 30:
+                    policy.theta = torch.nn.Parameter(policy.theta.detach().clone())
+                    loss.critic_trace = loss.critic_trace.clone()
+                else:
+                    loss.advantage_weights.data = loss.advantage_weights.data.clone()
+        a, b = (loop.step(act_next=i not in (29, 59, 89)) for loop in loops)
+        served += loops[0]._pending
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+    assert served > 80
+    _assert_same(_weights(loops[0].loss), _weights(loops[1].loss))
+    assert torch.equal(loops[0].policy.theta, loops[1].policy.theta)
+    for loop in loops:
+        loop.env.close()
+
+
 def _half_pendulum(seed=None):
     from torchrl.envs import DTypeCastTransform, GymEnv, TransformedEnv
 
