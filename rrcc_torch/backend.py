@@ -611,7 +611,8 @@ class OnlineStep:
     restarted. The draws are those of the step-by-step path, in its order: the update's
     (Q-learning's ascent starts), then the actions' (``policy.choose``), so a run is the same
     run to the bit. Built by :meth:`NumbaBackend.online_step`; each call first checks that it
-    still serves, reading the kernel's tables again only when a tensor or setting changed.
+    still serves, reading the kernel's tables again only when one of their tensors was
+    replaced or moved or a setting changed.
 
     Args:
         policy: the actor (its compiled action path serves: ``policy._fused(False)``).
@@ -626,7 +627,7 @@ class OnlineStep:
         self._tensors = (policy._parameters, loss._parameters, policy.state_coding._buffers,
                          policy.action_coding._buffers, policy.gibbs._buffers)
         self._n_weights = 3 if kind == "ngac" else 1  # theta (and NGAC's critic and w)
-        self._bound: tuple = ()  # (sources, the weights' storage, tables, settings, serves)
+        self._bound: tuple = ()  # (sources, their layout, tables, settings, serves)
 
     def _sources(self) -> tuple[torch.Tensor, ...]:
         """Every tensor the kernel reads: the weights, then the codings' and the sampler's
@@ -644,16 +645,14 @@ class OnlineStep:
         (the policy's settings no longer let it act in one compiled call, or a weight is not
         a contiguous CPU tensor: the loop then steps through ``policy.choose`` and
         ``loss.update``, with the same numbers). Read again only when one of their tensors
-        was replaced, a weight's storage moved or a setting that decides it changed."""
+        was replaced or moved (:func:`_layout`) or a setting that decides it changed."""
         policy = self.policy
         sources = self._sources()
         weights = sources[:self._n_weights]
         settings = (policy.sampler, policy.warm_start, policy.backend, type(policy),
                     policy.mixes_uniform)
-        bound = self._bound
-        if bound and bound[3] == settings and all(
-                a is b for a, b in zip(sources, bound[0], strict=True)) and all(
-                a.data_ptr() == p for a, p in zip(weights, bound[1], strict=True)):
+        bound, layout = self._bound, _layout(sources, self._n_weights)
+        if bound and bound[3] == settings and bound[1] == layout:
             return bound[2] if bound[4] else None
         with torch.no_grad():
             serves = policy._fused(False) and not policy.mixes_uniform and all(
@@ -671,7 +670,7 @@ class OnlineStep:
                 "box": _kernels.views(policy.action_coding, "low", "high"),
                 "action": torch.promote_types(policy.action_coding.low.dtype, torch.float32),
             }
-        self._bound = (sources, [t.data_ptr() for t in weights], tables, settings, serves)
+        self._bound = (sources, layout, tables, settings, serves)
         return tables
 
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
@@ -778,7 +777,7 @@ class NGACLambdaStep:
     next actions act on reset states, or are not drawn now (``act_next=False``), is left to
     the step-by-step path (the call returns None). Built by :meth:`NumbaBackend.online_step`;
     each call first checks that it still serves, reading the kernel's tables again only when
-    a tensor or setting changed.
+    one of their tensors was replaced or moved or a setting changed.
 
     Args:
         policy: the actor (its compiled action path serves: ``policy._fused(False)``).
@@ -789,7 +788,7 @@ class NGACLambdaStep:
         from rrcc_torch.gibbs import gumbel_  # it imports this module
 
         self.policy, self.loss, self._gumbel = policy, loss, gumbel_
-        self._bound: tuple = ()  # (sources, the weights' layout, tables, settings, ids)
+        self._bound: tuple = ()  # (sources, their layout, tables, settings)
 
     def _sources(self) -> tuple[torch.Tensor, ...]:
         """Every tensor the kernel reads: the weights (``theta``, ``V``'s and ``w``), the
@@ -810,16 +809,13 @@ class NGACLambdaStep:
     def _tables(self) -> dict[str, Any] | None:
         """The kernel's fixed arguments, or None where the compiled step does not serve now
         (the policy no longer acts in one compiled call, or a weight or trace is not a
-        contiguous CPU tensor). Read again only when one of their tensors was replaced, a
-        weight's storage, shape, strides or dtype changed (``.to`` keeps a parameter and
-        replaces its data) or a setting that decides it changed."""
+        contiguous CPU tensor). Read again only when one of their tensors was replaced or
+        moved (:func:`_layout`) or a setting that decides it changed."""
         policy = self.policy
         sources = self._sources()
         settings = (policy.sampler, policy.warm_start, policy.backend, type(policy))
-        bound = self._bound
-        layout = [(t.data_ptr(), t.shape, t.stride(), t.dtype) for t in sources[:3]]
-        ids = [*map(id, sources)]  # bound holds the tensors: their ids stay theirs
-        if bound and bound[3] == settings and bound[1] == layout and bound[4] == ids:
+        bound, layout = self._bound, _layout(sources, 3)
+        if bound and bound[3] == settings and bound[1] == layout:
             return bound[2]
         tables = None
         with torch.no_grad():  # the step updates in place, tracking no gradient
@@ -837,7 +833,7 @@ class NGACLambdaStep:
                 "norm": float(policy.n_state_features * policy.n_action_features),
                 "max_cells": policy.gibbs.outside_table.shape[1],
             }
-        self._bound = (sources, layout, tables, settings, ids)
+        self._bound = (sources, layout, tables, settings)
         return tables
 
     def __call__(self, state_idx: np.ndarray, action_idx: np.ndarray, cells: torch.Tensor,
@@ -948,6 +944,16 @@ _NO_STARTS = np.empty((0, 1, 1), dtype=np.int64)
 _NO_ACTION = torch.empty(0, 1)
 
 
+def _layout(sources: tuple[torch.Tensor, ...], n_weights: int) -> list:
+    """What a compiled step's cached NumPy views of ``sources`` depend on: each tensor's
+    identity (the step holds the tensors, so their ids stay theirs) and storage (``.data =``,
+    ``set_``, ``share_memory_`` move it under the same tensor), and for the first
+    ``n_weights``, the parameters, their shape, strides and dtype too (``.to`` keeps a
+    parameter and replaces its data)."""
+    return [*map(id, sources), *(t.data_ptr() for t in sources),
+            *((t.shape, t.stride(), t.dtype) for t in sources[:n_weights])]
+
+
 def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarray | None:
     """The policy's observation as float32 ``[B, d_s]`` NumPy (a view for one entry), or None
     where the torch reading must read it (an entry missing, off the CPU, not float32, ...)."""
@@ -962,7 +968,8 @@ def _observation_numpy(actor: GibbsBoltzmannPolicy, tensordict: Any) -> np.ndarr
             return None
         parts.append(value.numpy().reshape(rows, -1))
     obs = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-    return obs if obs.shape[1] == actor.state_coding.in_dim else None
+    # a contiguous array, as the kernels are compiled for (a strided one would compile anew)
+    return np.ascontiguousarray(obs) if obs.shape[1] == actor.state_coding.in_dim else None
 
 
 def _ngac_lambda_serves(backend: NumbaBackend, loss: Any) -> bool:

@@ -240,22 +240,29 @@ def test_the_fused_ngac_lambda_step_mixes_uniform_actions_as_the_step_by_step_lo
         loop.env.close()
 
 
-def test_the_fused_ngac_lambda_step_writes_to_tensors_replaced_between_steps():
-    # a parameter replaced, a trace buffer replaced and a weight given new storage (.data):
-    # the compiled step reads its tables again and updates the new tensors, as step by step
+@pytest.mark.parametrize("algo", ["ngac", "ngac-lambda"])
+def test_the_fused_step_writes_to_tensors_replaced_or_moved_between_steps(algo):
+    # a parameter replaced, a trace buffer replaced, a weight given new storage (.data) and
+    # buffers moved to shared memory (as for a multi-process collector): the compiled step
+    # reads its tables again and reads and updates the new tensors, as step by step
     # (Pendulum-v1: every step's TD error moves the weights)
-    loops = [_loop("Pendulum-v1", "ngac-lambda", 1, 5, mode) for mode in ("fused", "plain")]
+    loops = [_loop("Pendulum-v1", algo, 1, 5, mode) for mode in ("fused", "plain")]
     served = 0
     for i in range(90):
-        if i in (30, 60):
+        if i in (30, 45, 60):
             for loop in loops:
                 policy, loss = loop.policy, loop.loss
                 if i == 30:
                     policy.theta = torch.nn.Parameter(policy.theta.detach().clone())
-                    loss.critic_trace = loss.critic_trace.clone()
+                    if algo == "ngac-lambda":
+                        loss.critic_trace = loss.critic_trace.clone()
+                elif i == 45:  # the weights stay where they are
+                    policy.state_coding.share_memory()
+                    if algo == "ngac-lambda":
+                        loss.reward_stats.share_memory_()
                 else:
                     loss.advantage_weights.data = loss.advantage_weights.data.clone()
-        a, b = (loop.step(act_next=i not in (29, 59, 89)) for loop in loops)
+        a, b = (loop.step(act_next=i not in (29, 44, 59, 89)) for loop in loops)
         served += loops[0]._pending
         assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
     assert served > 80
