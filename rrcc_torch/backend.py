@@ -746,7 +746,7 @@ class OnlineStep:
         if act_next:
             if policy.action_dtype is not None and action.dtype != policy.action_dtype:
                 action = action.to(policy.action_dtype)
-            policy._last_cells = out_cells
+            policy.__dict__["_last_cells"] = out_cells  # a plain attribute
             chosen = (out_cells, action, act_state, out_idx)
         return next_idx, diag, chosen
 
