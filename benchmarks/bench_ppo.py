@@ -14,7 +14,10 @@ tasks) on the same PyBullet cores through their gymnasium ids (``rrcc/Crawler-v0
 step being ~10x the others'; ``random`` steps the env alone under uniformly random actions (its
 seconds are the env's own cost). Reported per run: wall seconds per 1000 decision steps (acting +
 learning on one thread) and the average reward per step over the last 5000 steps and over the
-whole run.
+whole run, and the time its own env took per call (``env_clocks``: the env as the learner's
+loop calls it, and the PyBullet core's step inside it). The env's cost depends on the motions
+a run makes (an arm moved far interpolates over more substeps, a gait makes more contacts
+than random flailing), so each learner's cost beyond the env is its time less its own env's.
 
 Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
 [--first-seed 0] [--learners ngac ngac-lambda ppo sb3-ppo sb3-sac] [--json results/bench_ppo.json]``
@@ -148,6 +151,46 @@ def sb3_run(algo: str, budget: int | None = None):
     return run
 
 
+class env_clocks:  # noqa: N801 - used like a function: ``with env_clocks() as clocks:``
+    """Clock, while the block runs, the env as each learner's loop calls it (TorchRL's
+    ``EnvBase.step_and_maybe_reset``, which our trainer and TorchRL's collector call, or the
+    gymnasium env's ``step``, which SB3 calls) and, inside it, the PyBullet core's ``step``
+    (``CrawlerSim.step``, ``ArmSim.step``): ``clocks[name] = [seconds, calls]``."""
+
+    def __enter__(self) -> dict[str, list]:
+        from torchrl.envs import EnvBase
+
+        from rrcc_torch.envs.arm import ArmSim
+        from rrcc_torch.envs.crawler import CrawlerSim
+        from rrcc_torch.envs.gym_api import _BulletGym
+
+        self.clocks = {"env": [0.0, 0], "physics": [0.0, 0]}
+        self._saved = [(cls, name, getattr(cls, name)) for cls, name in (
+            (EnvBase, "step_and_maybe_reset"), (_BulletGym, "step"), (ArmSim, "step"),
+            (CrawlerSim, "step"))]
+        depth = [0]  # an env call inside another is not clocked twice
+        for cls, name, fn in self._saved:
+            clock = self.clocks["env" if name != "step" or cls is _BulletGym else "physics"]
+
+            def timed(obj, *args, _fn=fn, _clock=clock, _outer=clock is self.clocks["env"]):
+                if _outer and depth[0]:
+                    return _fn(obj, *args)
+                depth[0] += _outer
+                start = time.perf_counter()
+                try:
+                    return _fn(obj, *args)
+                finally:
+                    _clock[0] += time.perf_counter() - start
+                    _clock[1] += 1
+                    depth[0] -= _outer
+            setattr(cls, name, timed)
+        return self.clocks
+
+    def __exit__(self, *exc: object) -> None:
+        for cls, name, fn in self._saved:
+            setattr(cls, name, fn)
+
+
 def ours(algo: str, **settings):
     """A run of one of this library's learners (``settings`` over its defaults): window
     averages and wall seconds."""
@@ -210,20 +253,26 @@ def main() -> None:
             if key not in args.learners or any(
                     r["learner"] == name and r["seed"] == seed for r in rows):
                 continue
-            curve, seconds = run(args.task, args.steps, seed)
+            with env_clocks() as clocks:
+                curve, seconds = run(args.task, args.steps, seed)
             rows.append({"learner": name, "seed": seed, "machine": machine(),
                          "steps": BATCH * len(curve), "seconds": seconds,
                          "tail": statistics.fmean(curve[-TAIL:]), "mean": statistics.fmean(curve),
+                         **{f"{part}_{unit}": value for part, clock in clocks.items()
+                            for unit, value in zip(("seconds", "calls"), clock, strict=True)},
                          "curve": curve})
             print(f"done {name} seed {seed}", flush=True)
             if args.json:
                 save(Path(args.json), args.task, args.steps, rows[-1])
     print(f"\n{machine()}\n{args.task}, {args.steps:,} decision steps per run\n")
-    print("| learner | seed | s per 1000 steps | reward/step, last 5000 steps | whole run |")
-    print("| --- | ---: | ---: | ---: | ---: |")
+    print("| learner | seed | s per 1000 steps | of it, the env | of that, the physics | "
+          "reward/step, last 5000 steps | whole run |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in rows:
+        parts = [f"{1000 * r[f'{k}_seconds'] / r[f'{k}_calls']:.2f}" if r.get(f"{k}_calls")
+                 else "" for k in ("env", "physics")]  # per call: one call a decision step
         print(f"| {r['learner']} | {r['seed']} | "
-              f"{1000 * r['seconds'] / r.get('steps', args.steps):.2f} | "
+              f"{1000 * r['seconds'] / r.get('steps', args.steps):.2f} | {' | '.join(parts)} | "
               f"{r['tail']:.3f} | {r['mean']:.3f} |")
 
 
