@@ -12,7 +12,7 @@ for this task), and SB3's PPO and SAC with their defaults (RL Zoo has no entry f
 tasks) on the same PyBullet cores through their gymnasium ids (``rrcc/Crawler-v0``,
 ``rrcc/Arm-v0``, observations flattened); SAC runs ``--sac-steps`` (20,000) steps, its cost per
 step being ~10x the others'; ``random`` steps the env alone under uniformly random actions (its
-seconds are the env's own cost). Reported per run: wall seconds per 1000 decision steps (acting +
+seconds are the env's cost and the draws of the actions). Reported per run: wall seconds per 1000 decision steps (acting +
 learning on one thread) and the average reward per step over the last 5000 steps and over the
 whole run, and the time its own env took per call (``env_clocks``: the env as the learner's
 loop calls it, and the PyBullet core's step inside it). The env's cost depends on the motions
