@@ -15,8 +15,7 @@ step being ~10x the others'; ``random`` steps the env alone under uniformly rand
 seconds are the env's cost and the draws of the actions). Reported per run: wall seconds per
 1000 decision steps (acting + learning on one thread), the average reward per step over the
 last 5000 steps and over the whole run, and the time its own env took per call
-(``env_clocks``: the env as the learner's loop calls it, and the PyBullet core's step inside
-it). The env's cost depends on the motions a run makes (an arm moved far interpolates over
+(``env_clocks``: the env the learner's loop steps, and the PyBullet core's step inside it). The env's cost depends on the motions a run makes (an arm moved far interpolates over
 more substeps, a gait makes more contacts than random flailing), so each learner's cost beyond
 the env is its time less its own env's.
 
@@ -153,10 +152,12 @@ def sb3_run(algo: str, budget: int | None = None):
 
 
 class env_clocks:  # noqa: N801 - used like a function: ``with env_clocks() as clocks:``
-    """Clock, while the block runs, the env as each learner's loop calls it (TorchRL's
-    ``EnvBase.step_and_maybe_reset``, which our trainer and TorchRL's collector call, or the
-    gymnasium env's ``step``, which SB3 calls) and, inside it, the PyBullet core's ``step``
-    (``CrawlerSim.step``, ``ArmSim.step``): ``clocks[name] = [seconds, calls]``."""
+    """Clock, while the block runs, each learner's env (TorchRL's
+    ``EnvBase.step_and_maybe_reset``, which our trainer and TorchRL's collector call; under
+    SB3, the task's gymnasium env's own ``step``, inside the wrappers SB3 adds, which count as
+    SB3's) and, inside it, the PyBullet core's ``step`` (``CrawlerSim.step``,
+    ``ArmSim.step``): ``clocks[name] = [seconds, calls]``, one call a decision step (an SB3
+    run's calls run to the end of its last rollout, past ``steps``: read them per call)."""
 
     def __enter__(self) -> dict[str, list]:
         from torchrl.envs import EnvBase

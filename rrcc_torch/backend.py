@@ -623,22 +623,17 @@ class OnlineStep:
 
     def __init__(self, policy: GibbsBoltzmannPolicy, loss: Any, kind: str):
         self.policy, self.loss, self.kind = policy, loss, kind
-        # the modules' own tensor tables (live dicts: a reload or .double() replaces entries)
-        self._tensors = (policy._parameters, loss._parameters, policy.state_coding._buffers,
-                         policy.action_coding._buffers, policy.gibbs._buffers)
         self._n_weights = 3 if kind == "ngac" else 1  # theta (and NGAC's critic and w)
         self._bound: tuple = ()  # (sources, their layout, tables, settings, serves)
 
     def _sources(self) -> tuple[torch.Tensor, ...]:
         """Every tensor the kernel reads: the weights, then the codings' and the sampler's
-        tables (a reload or a dtype change replaces some of them)."""
-        params, own, state, action, bits = self._tensors
-        weights = ((params["theta"], own["critic_weights"], own["advantage_weights"])
-                   if self.kind == "ngac" else (params["theta"],))
-        return (*weights,
-                *(state[k] for k in ("low", "scale", "cells", "lower", "upper")),
-                *(action[k] for k in ("low", "high", "cells", "lower", "upper")),
-                bits["inside_bits"], bits["sensitive_bits"])
+        tables (:func:`_coding_sources`)."""
+        theta = self.policy.__dict__["_parameters"]["theta"]
+        own = self.loss.__dict__["_parameters"]
+        weights = ((theta, own["critic_weights"], own["advantage_weights"])
+                   if self.kind == "ngac" else (theta,))
+        return (*weights, *_coding_sources(self.policy))
 
     def _tables(self) -> dict[str, Any] | None:
         """The kernel's fixed arguments, or None where the compiled step does not serve now
@@ -792,19 +787,14 @@ class NGACLambdaStep:
 
     def _sources(self) -> tuple[torch.Tensor, ...]:
         """Every tensor the kernel reads: the weights (``theta``, ``V``'s and ``w``), the
-        loss's traces and statistics, then the codings' and the sampler's tables, from the
-        modules' own tables (a reload, ``.to`` or ``.double()`` replaces entries)."""
-        policy, loss = self.policy, self.loss
-        modules = policy.__dict__["_modules"]
-        state, box, gibbs = modules["state_coding"], modules["action_coding"], modules["gibbs"]
-        grid, own, buffers = gibbs._modules["coding"], loss.__dict__, loss.__dict__["_buffers"]
-        return (policy.__dict__["_parameters"]["theta"], own["_parameters"]["critic_weights"],
-                own["_parameters"]["advantage_weights"],
-                *(buffers[k] for k in _NGAC_LAMBDA_STATE[2:]),
-                *(state._buffers[k] for k in ("low", "scale", "cells", "lower", "upper")),
-                *(grid._buffers[k] for k in ("cells", "lower", "upper")),
-                gibbs._buffers["inside_bits"], gibbs._buffers["sensitive_bits"],
-                gibbs._buffers["outside_table"], box._buffers["low"], box._buffers["high"])
+        loss's traces and statistics, then the codings' and the sampler's tables
+        (:func:`_coding_sources`)."""
+        own = self.loss.__dict__
+        return (self.policy.__dict__["_parameters"]["theta"],
+                own["_parameters"]["critic_weights"], own["_parameters"]["advantage_weights"],
+                *(own["_buffers"][k] for k in _NGAC_LAMBDA_STATE[2:]),
+                *_coding_sources(self.policy),
+                self.policy.__dict__["_modules"]["gibbs"]._buffers["outside_table"])
 
     def _tables(self) -> dict[str, Any] | None:
         """The kernel's fixed arguments, or None where the compiled step does not serve now
@@ -942,6 +932,19 @@ _NO_DRAWS = {"u_width": torch.empty(0, 1), "temperature": 1.0, "min_width": 0.0,
 _NO_CELLS = torch.empty(0, 1, dtype=torch.long)
 _NO_STARTS = np.empty((0, 1, 1), dtype=np.int64)
 _NO_ACTION = torch.empty(0, 1)
+
+
+def _coding_sources(policy: GibbsBoltzmannPolicy) -> tuple[torch.Tensor, ...]:
+    """The tables a compiled step reads from ``policy``'s modules as they are now (one replaced
+    is read anew; a reload, ``.to`` or ``.double()`` replaces entries): the state coding's
+    ``low, scale, cells, lower, upper``, the sampler's grid (its coding's ``cells, lower,
+    upper``, its ``inside_bits, sensitive_bits``) and the action box's ``low, high``."""
+    modules = policy.__dict__["_modules"]
+    state, box, gibbs = modules["state_coding"], modules["action_coding"], modules["gibbs"]
+    grid = gibbs._modules["coding"]._buffers
+    return (*(state._buffers[k] for k in ("low", "scale", "cells", "lower", "upper")),
+            *(grid[k] for k in ("cells", "lower", "upper")), gibbs._buffers["inside_bits"],
+            gibbs._buffers["sensitive_bits"], box._buffers["low"], box._buffers["high"])
 
 
 def _layout(sources: tuple[torch.Tensor, ...], n_weights: int) -> list:

@@ -2,6 +2,8 @@
 give the documented order (act on all, step all, update on each in turn), batched runs resume
 exactly, and bad num_envs are refused."""
 
+import copy
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -242,10 +244,11 @@ def test_the_fused_ngac_lambda_step_mixes_uniform_actions_as_the_step_by_step_lo
 
 @pytest.mark.parametrize("algo", ["ngac", "ngac-lambda"])
 def test_the_fused_step_writes_to_tensors_replaced_or_moved_between_steps(algo):
-    # a parameter replaced, a trace buffer replaced, a weight given new storage (.data) and
-    # buffers moved to shared memory (as for a multi-process collector): the compiled step
-    # reads its tables again and reads and updates the new tensors, as step by step
-    # (Pendulum-v1: every step's TD error moves the weights)
+    # a parameter replaced, the state coding replaced (by a copy with other bounds), a trace
+    # buffer replaced, a weight given new storage (.data) and buffers moved to shared memory
+    # (as for a multi-process collector): the compiled step reads its tables again and reads
+    # and updates the new tensors, as step by step (Pendulum-v1: every step's TD error moves
+    # the weights)
     loops = [_loop("Pendulum-v1", algo, 1, 5, mode) for mode in ("fused", "plain")]
     served = 0
     for i in range(90):
@@ -254,6 +257,8 @@ def test_the_fused_step_writes_to_tensors_replaced_or_moved_between_steps(algo):
                 policy, loss = loop.policy, loop.loss
                 if i == 30:
                     policy.theta = torch.nn.Parameter(policy.theta.detach().clone())
+                    policy.state_coding = copy.deepcopy(policy.state_coding)
+                    policy.state_coding.low.sub_(0.5)
                     if algo == "ngac-lambda":
                         loss.critic_trace = loss.critic_trace.clone()
                 elif i == 45:  # the weights stay where they are
