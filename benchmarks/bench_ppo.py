@@ -15,9 +15,10 @@ step being ~10x the others'; ``random`` steps the env alone under uniformly rand
 seconds are the env's cost and the draws of the actions). Reported per run: wall seconds per
 1000 decision steps (acting + learning on one thread), the average reward per step over the
 last 5000 steps and over the whole run, and the time its own env took per call
-(``env_clocks``: the env the learner's loop steps, and the PyBullet core's step inside it). The env's cost depends on the motions a run makes (an arm moved far interpolates over
-more substeps, a gait makes more contacts than random flailing), so each learner's cost beyond
-the env is its time less its own env's.
+(``env_clocks``: the env the learner's loop steps, and the PyBullet core's step inside it).
+The env's cost depends on the motions a run makes (an arm moved far interpolates over more
+substeps, a gait makes more contacts than random flailing), so each learner's cost beyond the
+env is its time less its own env's.
 
 Usage: ``python benchmarks/bench_ppo.py [--task crawler-2] [--steps 50000] [--seeds 2]
 [--first-seed 0] [--learners ngac ngac-lambda ppo sb3-ppo sb3-sac] [--json results/bench_ppo.json]``
