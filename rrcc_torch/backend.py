@@ -810,8 +810,7 @@ class NGACLambdaStep:
         tables = None
         with torch.no_grad():  # the step updates in place, tracking no gradient
             serves = policy._fused(False) and _ngac_lambda_serves(policy.backend, self.loss)
-        if serves:
-            policy.check_theta()
+        if serves:  # _act_tables checks theta's shape
             theta, n_cells, lower, upper, inside, sensitive, low, high, dtype = \
                 NumbaBackend._act_tables(policy)
             tables = {
