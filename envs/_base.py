@@ -227,18 +227,31 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
         return self.__dict__.get("is_closed", False) or self.sim.client.id < 0
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        self._restart()
+        return TensorDict(self._pack(0, False, False, False), batch_size=(), device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        reward, info, truncated = self._advance(tensordict.get("action"))
+        out = self._pack(info.substeps, info.event, info.terminated, truncated)
+        out["reward"] = torch.tensor([reward], dtype=torch.float32, device=self.device)
+        return TensorDict(out, batch_size=(), device=self.device)
+
+    def _restart(self) -> None:
+        """Start a new episode (or, held, keep the current state: :meth:`hold_next_reset`):
+        what ``reset`` does to the sim, without its tensordict."""
         if self._closed():
             raise closed_error(type(self).__name__)
         if self.__dict__.get("_hold", False):
             self._hold = False
-            return TensorDict(self._pack(0, False, False, False), batch_size=(),
-                              device=self.device)
+            return
         self._reset_sim()
         self._count = 0
-        return TensorDict(self._pack(0, False, False, False), batch_size=(), device=self.device)
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        targets = check_action(tensordict.get("action"), self._dim)
+    def _advance(self, action: Any) -> tuple[float, StepInfo, bool]:
+        """One decision step on ``action`` (checked, then clipped to the joint limits): what
+        ``step`` does to the sim, without its tensordicts. Returns ``(reward, info,
+        truncated)``."""
+        targets = check_action(action, self._dim)
         targets = np.clip(targets, self.sim.low, self.sim.high)  # documented: clip to limits
         try:
             reward, info = self.sim.step(targets)
@@ -247,10 +260,7 @@ class BulletEnvBase(ClosesOnCollection, EnvBase):
                 raise closed_error(type(self).__name__) from None
             raise
         self._count += 1
-        truncated = self.max_steps is not None and self._count >= self.max_steps
-        out = self._pack(info.substeps, info.event, info.terminated, truncated)
-        out["reward"] = torch.tensor([reward], dtype=torch.float32, device=self.device)
-        return TensorDict(out, batch_size=(), device=self.device)
+        return reward, info, self.max_steps is not None and self._count >= self.max_steps
 
     def _set_seed(self, seed: int | None) -> None:
         seed = check_seed(seed)

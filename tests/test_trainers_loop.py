@@ -172,7 +172,7 @@ def _loop(task_name, algo, n, seed, mode="direct"):
     policy, loss = make_agent(task, algo, env, seed)
     loop = OnlineLoop(env, policy, loss, ALPHA_P)
     if mode != "direct":
-        loop._gym = None
+        loop._direct = None
     if mode == "plain":
         loop._fused = None
     loop.start()
@@ -189,7 +189,7 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
     # envs' grids and drawn (a second Gibbs sample) on arm-8's, whose pinned arm repeats its
     # observation, so that its uniform actions fire
     loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "fused", "plain")]
-    assert (loops[0]._gym is not None) == (n == 1 and task_name != "arm-8")
+    assert (loops[0]._direct is not None) == (n == 1)
     assert loops[0]._fused is not None and loops[-1]._fused is None
     fused_steps = [0, 0]  # the steps the compiled step took (it drew the next actions)
     for i in range(215):
@@ -329,7 +329,7 @@ def test_a_plain_gym_env_is_stepped_directly_for_the_unfused_learner_too():
     direct, torchrl = (_loop("Pendulum-v1", "ngac-lambda", 1, 2, mode)
                        for mode in ("direct", "fused"))
     direct._fused = torchrl._fused = None
-    assert direct._gym is not None and torchrl._gym is None
+    assert direct._direct is not None and torchrl._direct is None
     for i in range(205):
         a, b = direct.step(), torchrl.step()
         assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
@@ -338,6 +338,64 @@ def test_a_plain_gym_env_is_stepped_directly_for_the_unfused_learner_too():
     _assert_same(_weights(direct.loss), _weights(torchrl.loss))
     for loop in (direct, torchrl):
         loop.env.close()
+
+
+@pytest.mark.parametrize("algo, fused", [("ngac", True), ("qlearning", False),
+                                         ("ngac-lambda", True), ("ngac-lambda", False)])
+def test_a_pybullet_env_is_stepped_directly_with_the_numbers_of_step_and_maybe_reset(algo,
+                                                                                      fused):
+    # a crawler whose episodes are cut at 25 steps: truncated, bootstrapped, reset (with the
+    # env's own noisy restart), each with the compiled step and without it
+    from rrcc_torch.envs import CrawlerEnv
+
+    loops = []
+    for direct in (True, False):
+        torch.manual_seed(6)
+        env = CrawlerEnv(legs=2, seed=6, max_steps=25, init_noise=0.05)
+        policy, loss = make_agent(get_task("crawler-2"), algo, env, 6)
+        loop = OnlineLoop(env, policy, loss, ALPHA_P)
+        assert loop._direct is not None
+        if not direct:
+            loop._direct = None
+        if not fused:
+            loop._fused = None
+        loop.start()
+        loops.append(loop)
+    ends = 0
+    for i in range(80):
+        act_next = i % 9 != 4
+        a, b = (loop.step(act_next) for loop in loops)
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+        assert torch.equal(loops[0].diagnostics, loops[1].diagnostics), i
+        assert torch.equal(loops[0].ended, loops[1].ended), i
+        ends += int(loops[0].ended.sum())
+        for field in ("next_state_idx", "reward", "bootstrap"):
+            x, y = (getattr(loop.transition, field) for loop in loops)
+            assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+    assert ends == 3
+    _assert_same(_weights(loops[0].loss), _weights(loops[1].loss))
+    assert torch.equal(loops[0].policy.generator.get_state(), loops[1].policy.generator.get_state())
+    assert (loops[0].env.sim.q == loops[1].env.sim.q).all()
+    for loop in loops:
+        loop.env.close()
+
+
+def test_a_pybullet_env_with_its_own_step_or_a_transform_goes_through_torchrl():
+    from torchrl.envs import TransformedEnv
+    from torchrl.envs.transforms import RewardScaling
+
+    from rrcc_torch.envs import CrawlerEnv
+
+    class Stepped(CrawlerEnv):
+        def _step(self, tensordict):
+            return super()._step(tensordict)
+
+    for build in (lambda: Stepped(legs=2, seed=0),
+                  lambda: TransformedEnv(CrawlerEnv(legs=2, seed=0), RewardScaling(0.0, 2.0))):
+        env = build()
+        policy, loss = make_agent(get_task("crawler-2"), "ngac", env, 0)
+        assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is None
+        env.close()
 
 
 @pytest.mark.parametrize("algo", ["ngac", "qlearning"])
@@ -365,14 +423,14 @@ def test_a_gym_env_is_stepped_directly_only_where_its_numbers_are_the_losss():
     from torchrl.envs import GymEnv
 
     loop = _loop("Pendulum-v1", "ngac", 1, 0)
-    assert loop._gym is not None
+    assert loop._direct is not None
     loop.env.close()
     for build, keys in ((lambda: GymEnv("Pendulum-v1"), {"terminated": "done"}),
                         (lambda: GymEnv("Pendulum-v1", convert_actions_to_numpy=False), {})):
         env = build()
         policy, loss = make_agent(get_task("Pendulum-v1"), "ngac", env, 0)
         loss.set_keys(**keys)
-        assert OnlineLoop(env, policy, loss, ALPHA_P)._gym is None
+        assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is None
         env.close()
     with pytest.raises(ValueError, match="alpha_p must be a finite number >= 0, got nan"):
         OnlineLoop(env, policy, loss, float("nan"))

@@ -19,7 +19,8 @@ bit; the next actions are drawn at the end of a step rather than at the start of
 which :meth:`OnlineLoop.step`'s
 ``act_next`` controls (the trainer passes False before each checkpoint and each
 ``on_window`` call). One plain gymnasium env under TorchRL's ``GymEnv`` (batch size ``[]``, no
-transforms, frame skip or info readers) is then stepped directly, without the tensordicts of
+transforms, frame skip or info readers), or one of this library's PyBullet envs as built (the
+crawler, the arm), is then stepped directly, without the tensordicts of
 ``step_and_maybe_reset``: the same observations (in the spec's dtype), rewards (rounded to
 float32), done flags and resets, so again the same run to the bit, without the wrapper's cost
 per step (for every learner without an ``optimizer``).
@@ -42,6 +43,7 @@ from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss, NGACLoss, QLearning
 from rrcc_torch._td_loss import Transition
 from rrcc_torch.backend import _observation_numpy
 from rrcc_torch.checks import as_real
+from rrcc_torch.envs._base import BulletEnvBase
 
 __all__ = ["OnlineLoop"]
 
@@ -103,10 +105,11 @@ class OnlineLoop:
         self._chosen: tuple[torch.Tensor, ...] = ()  # cells, state and action features
         self._pending = False  # the root holds the actions _chosen (drawn by the last step)
         self._action: torch.Tensor | None = None  # the actions _chosen, as written
-        # a plain gymnasium env under TorchRL's GymEnv: stepped directly (the same numbers)
-        self._gym = (_DirectGym.of(env, policy) if optimizer is None and (
+        # a plain gymnasium env under TorchRL's GymEnv or one of this library's PyBullet envs,
+        # stepped directly (the same numbers)
+        self._direct = (_direct_stepper(env, policy) if optimizer is None and (
             self._reward_key, self._ended_key) == ("reward", "terminated") else None)
-        self._gym_obs: np.ndarray | None = None  # its observation the root does not hold yet
+        self._direct_obs: np.ndarray | None = None  # its observation the root lacks yet
         self._transition: Transition | None = None  # the last step's N transitions (coded)
         self._raw: tuple | None = None  # or its parts, read into one on first access
         self.diagnostics: torch.Tensor | None = None  # its update's per-transition terms
@@ -162,7 +165,7 @@ class OnlineLoop:
                 the RNG states before the first :meth:`step`).
         """
         td = self.env.reset()
-        self._next_idx, self._pending, self._gym_obs = None, False, None
+        self._next_idx, self._pending, self._direct_obs = None, False, None
         if replay is None:
             self._act(td)  # as the collector's set-up did: that action is dropped
             return
@@ -204,7 +207,7 @@ class OnlineLoop:
             ValueError: if an update diverged (a TD error is NaN or inf), or a next state holds
                 NaN or inf (a reset state: when the step draws the actions for it).
         """
-        if self._gym is not None:
+        if self._direct is not None:
             return self._direct_step(act_next)
         if not self._pending:
             self._act(self._td, self._next_idx)
@@ -285,18 +288,18 @@ class OnlineLoop:
         return float(diag[:, 0].to(torch.float32).double().sum())
 
     def _direct_step(self, act_next: bool) -> tuple[float, float, torch.Tensor]:
-        """:meth:`step` on a plain gymnasium env, stepped without TorchRL's tensordicts."""
-        gym = self._gym
+        """:meth:`step` on an env stepped directly, without TorchRL's tensordicts."""
+        direct = self._direct
         if not self._pending:
-            if self._gym_obs is not None:  # the root learns the observation it acts on
-                self._td.set(gym.obs_key, torch.from_numpy(self._gym_obs[0]))
-                self._gym_obs = None
+            if self._direct_obs is not None:  # the root learns the observation it acts on
+                direct.write(self._td, self._direct_obs)
+                self._direct_obs = None
             self._act(self._td, self._next_idx)
         self._pending = False
         cells = self._chosen[0]
-        next_obs, reward, terminated, restarted = gym.step(self._action.reshape(-1).numpy())
-        act_obs = gym.reset() if restarted else None
-        self._gym_obs = act_obs if restarted else next_obs
+        next_obs, reward, terminated, restarted = direct.step(self._action.reshape(-1))
+        act_obs = direct.reset() if restarted else None
+        self._direct_obs = act_obs if restarted else next_obs
         ended = torch.tensor([restarted])
         td_sum = None
         if self._fused is not None:
@@ -347,9 +350,10 @@ class _DirectGym:
     def _obs(self, obs: Any) -> np.ndarray:
         return np.asarray(obs, dtype=self.obs_dtype).reshape(1, -1)
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)``."""
-        obs, reward, terminated, truncated, _ = self.env.step(action)
+    def step(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)`` after
+        ``action [D]``."""
+        obs, reward, terminated, truncated, _ = self.env.step(action.numpy())
         done = bool(terminated) or bool(truncated)
         return (self._obs(obs), np.asarray(reward, dtype=np.float32).reshape(1),
                 np.array([bool(terminated)]), done)
@@ -358,6 +362,66 @@ class _DirectGym:
         """The first observation of a new episode, ``[1, d_s]``."""
         obs, _ = self.env.reset()
         return self._obs(obs)
+
+    def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
+        """Write the observation ``obs [1, d_s]`` into the root ``td``."""
+        td.set(self.obs_key, torch.from_numpy(obs[0]))
+
+
+class _DirectBullet:
+    """One of this library's PyBullet envs (a ``BulletEnvBase``: the crawler or the arm, batch
+    size ``[]``, its own step and reset), stepped directly: the sim's step and reset that
+    ``step_and_maybe_reset`` makes (``_advance``, ``_restart``), the observation entries the
+    policy reads as the env writes them (``_observation``), the reward rounded to float32, done
+    = terminated or truncated, without the tensordicts."""
+
+    def __init__(self, env: BulletEnvBase, keys: list[str], shapes: list[torch.Size]):
+        self.env, self.keys, self.shapes = env, keys, shapes
+        self._ends = np.cumsum([s.numel() for s in shapes])[:-1]
+
+    @classmethod
+    def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectBullet | None:
+        """The direct stepper of ``env``, or None where it is not such an env."""
+        kind = type(env)
+        if not (isinstance(env, BulletEnvBase) and kind._step is BulletEnvBase._step
+                and kind._reset is BulletEnvBase._reset and env.batch_size == torch.Size([])
+                and env.action_keys == ["action"] and policy.out_keys[0] == "action"
+                and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))):
+            return None
+        spec, keys = env.observation_spec, list(policy.in_keys)
+        if not all(isinstance(k, str) and k in spec.keys() and spec[k].dtype == torch.float32
+                   for k in keys):
+            return None
+        return cls(env, keys, [spec[k].shape for k in keys])
+
+    def _obs(self) -> np.ndarray:
+        values = self.env._observation()
+        parts = [values[k].numpy().reshape(1, -1) for k in self.keys]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+    def step(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)`` after
+        ``action [D]``."""
+        reward, info, truncated = self.env._advance(action)
+        return (self._obs(), np.array([reward], dtype=np.float32), np.array([info.terminated]),
+                info.terminated or truncated)
+
+    def reset(self) -> np.ndarray:
+        """The first observation of a new episode, ``[1, d_s]``."""
+        self.env._restart()
+        return self._obs()
+
+    def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
+        """Write the observation ``obs [1, d_s]`` into the root ``td``, entry by entry."""
+        for key, shape, part in zip(self.keys, self.shapes, np.split(obs[0], self._ends),
+                                    strict=True):
+            td.set(key, torch.from_numpy(part).reshape(shape))
+
+
+def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
+                    ) -> _DirectGym | _DirectBullet | None:
+    """How the loop steps ``env`` past ``step_and_maybe_reset``, or None where it does not."""
+    return _DirectGym.of(env, policy) or _DirectBullet.of(env, policy)
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
