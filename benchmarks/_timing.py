@@ -1,5 +1,6 @@
-"""What the benchmarks share: a one-line machine description, a per-call timer and a CSV
-writer for their tables."""
+"""What the benchmarks share: a one-line machine description, a per-call timer, a CSV
+writer for their tables and the env alone under random actions, stepped as the trainer steps
+it."""
 
 from __future__ import annotations
 
@@ -67,3 +68,31 @@ def fmt_time(seconds: float) -> str:
     if seconds >= 1e-3:
         return f"{seconds * 1e3:.3g} ms"
     return f"{seconds * 1e6:.3g} µs"
+
+
+def random_steps(env) -> Callable[[], float]:
+    """One step of ``env`` (reset first) under uniformly random actions
+    (``action_spec.rand()``), stepped as the trainer's loop steps it: one of this library's
+    PyBullet envs directly (``_DirectBullet``, its observation entries read), any other
+    through ``step_and_maybe_reset``. The returned call takes one step and gives the sum of
+    its rewards."""
+    from rrcc_torch.trainers.loop import _DirectBullet
+
+    spec = env.observation_spec
+    keys = [k for k in spec.keys() if k != "info"]
+    direct = _DirectBullet.of(env, keys)
+    state = {"td": env.reset()}
+    if direct is not None:
+        def step() -> float:
+            _, reward, _, done = direct.step(env.action_spec.rand())
+            if done:
+                direct.reset()
+            return float(reward[0])
+        return step
+
+    def step_td() -> float:
+        td = state["td"]
+        td["action"] = env.action_spec.rand()
+        full, state["td"] = env.step_and_maybe_reset(td)
+        return float(full["next", "reward"].sum())
+    return step_td

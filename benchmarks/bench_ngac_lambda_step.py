@@ -1,20 +1,20 @@
 """Where ngac-lambda's time per transition goes, measured inside the trainer's loop.
 
 For each task (default crawler-2, crawler-4 and arm-8) this trains ``ngac-lambda`` with its
-defaults in the trainer's loop (:class:`rrcc_torch.trainers.loop.OnlineLoop`, one env, seed
-0) for ``--warmup`` steps, then times ``--steps`` more with a clock around each part the step
-calls: the env (``step_and_maybe_reset``), the random draws, made in torch (``torch.rand``,
-and ``gumbel_``, which turns the uniforms of the two Gibbs samples per step into Gumbel noise:
-the update's draw ``a'`` and the next action), the compiled step (``ngac_lambda_online``:
-``s'`` coded, ``a'``'s scans, the update, the next action's scans and its uniform actions)
-and the compiled calls of the steps that go step by step (a reset state acted on,
-``act_next=False``: ``act``, ``act_coded``, ``ngac_lambda_steps``, ``grid_indices``); *the
-rest* is the step's time minus those: the Python around the calls (on a grid small enough
+defaults in the trainer's loop (:class:`rrcc_torch.trainers.loop.OnlineLoop`, one env, seed 0)
+for ``--warmup`` steps, then times ``--steps`` more with a clock around each part the step
+calls: the env (the loop's direct step of it and, where an episode ends, its restart; for an
+env the loop does not step directly, ``step_and_maybe_reset``), the random draws, made in torch
+(``torch.rand``, and ``gumbel_``, which turns the uniforms of the two Gibbs samples per step
+into Gumbel noise: the update's draw ``a'`` and the next action), the compiled step
+(``ngac_lambda_online``: ``s'`` coded, ``a'``'s scans, the update, the next action's scans and
+its uniform actions) and the compiled calls of the steps that go step by step (a reset state
+acted on, ``act_next=False``: ``act``, ``act_coded``, ``ngac_lambda_steps``, ``grid_indices``);
+*the rest* is the step's time minus those: the Python around the calls (on a grid small enough
 for an exact ``E_π g``, its torch ops too). The parts are timed where they run, after the env
 has stepped (so with its caches cold), not in a warm loop of their own. The clocks add ~1 µs
-per timed call. Meant for the paper's tasks (TorchRL envs): a plain gymnasium env is stepped
-past ``step_and_maybe_reset``, so its time would land in *the rest*; and ``--warmup`` should
-pass the first episode end, or the first reset's compilation is timed.
+per timed call. ``--warmup`` should pass the first episode end, or the first reset's
+compilation is timed.
 
 Usage: ``python benchmarks/bench_ngac_lambda_step.py [--tasks crawler-2 crawler-4 arm-8]
 [--steps 5000] [--warmup 2000] [--csv results/ngac_lambda_step.csv]``. One torch thread; no
@@ -64,7 +64,11 @@ def measure(task_name: str, steps: int, warmup: int) -> dict:
     kernels = {name: part for part, names in PARTS.items() if names
                for name in ((names,) if isinstance(names, str) else names)}
     saved = {name: getattr(_kernels, name) for name in kernels}
-    env.step_and_maybe_reset = _clocked(env.step_and_maybe_reset, spent, "env")
+    if loop._direct is not None:  # the paper's envs: stepped directly, a restart where one ends
+        for name in ("step", "reset"):
+            setattr(loop._direct, name, _clocked(getattr(loop._direct, name), spent, "env"))
+    else:
+        env.step_and_maybe_reset = _clocked(env.step_and_maybe_reset, spent, "env")
     rand, gumbel = torch.rand, gibbs.gumbel_
     torch.rand = _clocked(rand, spent, "draws (torch)")
     gibbs.gumbel_ = _clocked(gumbel, spent, "draws (torch)")  # as the step-by-step path calls it

@@ -6,7 +6,8 @@ For each task (default crawler-4 and arm-8) and each number of envs ``N`` (defau
 process,
 
 * the env under uniformly random actions, stepped as the trainer steps it
-  (``action_spec.rand()`` and ``step_and_maybe_reset``: the env's own speed), and
+  (``action_spec.rand()``; one env directly, past TorchRL's tensordicts, ``N`` through
+  ``step_and_maybe_reset``: the env's own speed; ``_timing.random_steps``), and
 * the env under the paper's agent (NGAC and Q-learning) in the trainer's loop
   (:class:`rrcc_torch.trainers.loop.OnlineLoop`: act, step, update on each transition),
 
@@ -35,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from _timing import random_steps  # benchmarks/_timing.py
 
 from rrcc_torch import _kernels
 from rrcc_torch.jit import njit
@@ -74,14 +76,7 @@ class Variant:
 
 def random_variant(task_name: str, n: int, seed: int) -> Variant:
     env = get_task(task_name).envs(seed, n)
-    state = {"td": env.reset()}
-
-    def step() -> None:
-        td = state["td"]
-        td["action"] = env.action_spec.rand()
-        _, state["td"] = env.step_and_maybe_reset(td)
-
-    return Variant("random", n, step, env.close)
+    return Variant("random", n, random_steps(env), env.close)
 
 
 def train_variant(task_name: str, algo: str, n: int, seed: int) -> Variant:
@@ -123,7 +118,7 @@ def floor_loop(steps, states, actions, critic, w, theta, lower, upper, inside, s
             critic[s[0, j]] += rate * delta
         coef[0] = rate * (delta - adv[0] / (n_s * n_a))
         pair_add(s, a, coef, w)  # step 4: the T_s T_a pairs of w
-        energy_weights(s, theta, n_a, float(n_s * n_a), v, c0)  # Eq. 8 folded
+        energy_weights(s, theta, n_a, float(n_s * n_a), False, v, c0)  # Eq. 8 folded
         for q in range(sweeps):  # the scans' Gumbel noise
             for i in range(dim):
                 for c in range(n_max):

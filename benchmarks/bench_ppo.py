@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 import torch
-from _timing import machine  # benchmarks/_timing.py
+from _timing import machine, random_steps  # benchmarks/_timing.py
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.collectors import Collector
@@ -93,16 +93,12 @@ def ppo_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
 
 def random_run(task_name: str, steps: int, seed: int) -> tuple[list[float], float]:
     """The env alone: uniformly random actions stepped as the trainer steps it
-    (``action_spec.rand()`` + ``step_and_maybe_reset``); window averages and wall seconds."""
+    (``random_steps``); window averages and wall seconds."""
     torch.manual_seed(seed)
     env = get_task(task_name).env(seed)
-    td = env.reset()
-    rewards = []
+    step = random_steps(env)
     start = time.perf_counter()
-    for _ in range(steps):
-        td.set("action", env.action_spec.rand())
-        full, td = env.step_and_maybe_reset(td)
-        rewards.append(float(full["next", "reward"]))
+    rewards = [step() for _ in range(steps)]
     seconds = time.perf_counter() - start
     env.close()
     curve = [statistics.fmean(rewards[i:i + BATCH]) for i in range(0, steps, BATCH)]
@@ -154,11 +150,13 @@ def sb3_run(algo: str, budget: int | None = None):
 
 class env_clocks:  # noqa: N801 - used like a function: ``with env_clocks() as clocks:``
     """Clock, while the block runs, each learner's env (TorchRL's
-    ``EnvBase.step_and_maybe_reset``, which our trainer and TorchRL's collector call; under
-    SB3, the task's gymnasium env's own ``step``, inside the wrappers SB3 adds, which count as
-    SB3's) and, inside it, the PyBullet core's ``step`` (``CrawlerSim.step``,
-    ``ArmSim.step``): ``clocks[name] = [seconds, calls]``, one call a decision step (an SB3
-    run's calls run to the end of its last rollout, past ``steps``: read them per call)."""
+    ``EnvBase.step_and_maybe_reset``, which TorchRL's collector calls; our trainer's direct
+    step of one PyBullet env, its sim's step and, where an episode ends, its restart,
+    ``_DirectBullet.step`` and ``.reset``; under SB3, the task's gymnasium env's own
+    ``step``, inside the wrappers SB3 adds, which count as SB3's) and, inside it, the PyBullet
+    core's ``step`` (``CrawlerSim.step``, ``ArmSim.step``): ``clocks[name] = [seconds,
+    calls]``, one call a decision step (a restart adds its time, not a call; an SB3 run's
+    calls run to the end of its last rollout, past ``steps``: read them per call)."""
 
     def __enter__(self) -> dict[str, list]:
         from torchrl.envs import EnvBase
@@ -166,16 +164,17 @@ class env_clocks:  # noqa: N801 - used like a function: ``with env_clocks() as c
         from rrcc_torch.envs.arm import ArmSim
         from rrcc_torch.envs.crawler import CrawlerSim
         from rrcc_torch.envs.gym_api import _BulletGym
+        from rrcc_torch.trainers.loop import _DirectBullet
 
         self.clocks = {"env": [0.0, 0], "physics": [0.0, 0]}
-        self._saved = [(cls, name, getattr(cls, name)) for cls, name in (
-            (EnvBase, "step_and_maybe_reset"), (_BulletGym, "step"), (ArmSim, "step"),
-            (CrawlerSim, "step"))]
+        clocked = ((EnvBase, "step_and_maybe_reset", "env"), (_BulletGym, "step", "env"),
+                   (_DirectBullet, "step", "env"), (_DirectBullet, "reset", "env"),
+                   (ArmSim, "step", "physics"), (CrawlerSim, "step", "physics"))
+        self._saved = [(cls, name, getattr(cls, name)) for cls, name, _ in clocked]
         depth = [0]  # an env call inside another is not clocked twice
-        for cls, name, fn in self._saved:
-            clock = self.clocks["env" if name != "step" or cls is _BulletGym else "physics"]
-
-            def timed(obj, *args, _fn=fn, _clock=clock, _outer=clock is self.clocks["env"]):
+        for (cls, name, fn), (_, _, part) in zip(self._saved, clocked, strict=True):
+            def timed(obj, *args, _fn=fn, _clock=self.clocks[part], _outer=part == "env",
+                      _count=name != "reset"):
                 if _outer and depth[0]:
                     return _fn(obj, *args)
                 depth[0] += _outer
@@ -184,7 +183,7 @@ class env_clocks:  # noqa: N801 - used like a function: ``with env_clocks() as c
                     return _fn(obj, *args)
                 finally:
                     _clock[0] += time.perf_counter() - start
-                    _clock[1] += 1
+                    _clock[1] += _count
                     depth[0] -= _outer
             setattr(cls, name, timed)
         return self.clocks

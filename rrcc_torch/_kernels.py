@@ -265,6 +265,16 @@ def _indicator(idx, size):  # pragma: no cover - compiled
 
 
 @_jit
+def all_finite(x):  # pragma: no cover - compiled
+    """Whether every entry of the 2-D float array ``x`` is finite (no NaN, no inf)."""
+    for b in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            if not np.isfinite(x[b, k]):
+                return False
+    return True
+
+
+@_jit
 def in_range(idx, size):  # pragma: no cover - compiled
     """Whether every entry of the 2-D index array ``idx`` lies in ``[0, size)``."""
     for b in range(idx.shape[0]):

@@ -847,7 +847,7 @@ class NGACLambdaStep:
         if tables is None:
             return None
         policy, loss = self.policy, self.loss
-        if not np.isfinite(next_obs).all():  # named before any draw, as step by step
+        if not _kernels.all_finite(next_obs):  # named before any draw, as step by step
             policy.state_coding(torch.from_numpy(next_obs))
         batch, n_s = state_idx.shape
         dim, n_a = cells.shape[1], action_idx.shape[1]
@@ -952,7 +952,7 @@ def _layout(sources: tuple[torch.Tensor, ...], n_weights: int) -> list:
     ``set_``, ``share_memory_`` move it under the same tensor), and for the first
     ``n_weights``, the parameters, their shape, strides and dtype too (``.to`` keeps a
     parameter and replaces its data)."""
-    return [*map(id, sources), *(t.data_ptr() for t in sources),
+    return [*map(id, sources), *map(torch.Tensor.data_ptr, sources),
             *((t.shape, t.stride(), t.dtype) for t in sources[:n_weights])]
 
 

@@ -32,6 +32,7 @@ action too (and drops it).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -300,7 +301,7 @@ class OnlineLoop:
         next_obs, reward, terminated, restarted = direct.step(self._action.reshape(-1))
         act_obs = direct.reset() if restarted else None
         self._direct_obs = act_obs if restarted else next_obs
-        ended = torch.tensor([restarted])
+        ended = torch.from_numpy(np.array([restarted]))
         td_sum = None
         if self._fused is not None:
             td_sum = self._fused_update(next_obs, reward, terminated, ended, restarted,
@@ -380,15 +381,16 @@ class _DirectBullet:
         self._ends = np.cumsum([s.numel() for s in shapes])[:-1]
 
     @classmethod
-    def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectBullet | None:
-        """The direct stepper of ``env``, or None where it is not such an env."""
+    def of(cls, env: EnvBase, keys: Sequence[Any]) -> _DirectBullet | None:
+        """The direct stepper of ``env`` reading its float32 observation entries ``keys``, or
+        None where it is not such an env."""
         kind = type(env)
         if not (isinstance(env, BulletEnvBase) and kind._step is BulletEnvBase._step
                 and kind._reset is BulletEnvBase._reset and env.batch_size == torch.Size([])
-                and env.action_keys == ["action"] and policy.out_keys[0] == "action"
-                and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))):
+                and env.action_keys == ["action"] and env.reward_keys == ["reward"]
+                and env.device in (None, torch.device("cpu"))):
             return None
-        spec, keys = env.observation_spec, list(policy.in_keys)
+        spec, keys = env.observation_spec, list(keys)
         if not all(isinstance(k, str) and k in spec.keys() and spec[k].dtype == torch.float32
                    for k in keys):
             return None
@@ -421,7 +423,8 @@ class _DirectBullet:
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
                     ) -> _DirectGym | _DirectBullet | None:
     """How the loop steps ``env`` past ``step_and_maybe_reset``, or None where it does not."""
-    return _DirectGym.of(env, policy) or _DirectBullet.of(env, policy)
+    return _DirectGym.of(env, policy) or (_DirectBullet.of(env, policy.in_keys)
+                                          if policy.out_keys[0] == "action" else None)
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
