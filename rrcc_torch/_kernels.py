@@ -125,32 +125,33 @@ def outside_counts(cells, lower, upper, out):  # pragma: no cover - compiled
 
 
 @_jit
-def _free_bits(cell, n, q, inside_bits, sensitive_bits):  # pragma: no cover - compiled
-    """Word ``q`` of the rectangles that touch axis ``n`` and contain ``cell`` on every other
-    axis: those that shape axis ``n``'s conditional (Eq. 9)."""
-    x = sensitive_bits[n, q]
-    for i in range(cell.shape[0]):
-        if i != n:
-            x &= inside_bits[i, cell[i], q]
-    return x
-
-
-@_jit
 def _chain(cell, v_scaled, lower, upper, inside_bits, sensitive_bits, n_cells, noise, b,
            sweeps, greedy, logits):  # pragma: no cover - compiled
-    """``sweeps`` systematic scans of one chain, ``cell`` updated in place. A conditional adds
-    the weight of each rectangle in its ``_free_bits`` (ascending index) on the rectangle's
-    interval of the axis, through a difference array over the axis's cells."""
+    """``sweeps`` systematic scans of one chain, ``cell`` updated in place. The conditional of
+    axis ``n`` (Eq. 9) adds the weight of each rectangle that touches the axis
+    (``sensitive_bits[n]``) and contains the cell on every other axis (ascending index) on the
+    rectangle's interval of the axis, through a difference array over the axis's cells. Those
+    rectangles are the bits of ``sensitive_bits[n]``, of the rectangles containing the cells of
+    the axes before ``n`` (as this scan set them, folded in as it goes) and of those after it
+    (as the scan found them, folded once per scan)."""
     dim = cell.shape[0]
     words = sensitive_bits.shape[1]
+    after = np.empty((dim, words), dtype=inside_bits.dtype)  # the axes after n, per word
+    before = np.empty(words, dtype=inside_bits.dtype)  # the axes before n, per word
     for sweep in range(sweeps):
         changed = False
+        for q in range(words):
+            fold = inside_bits.dtype.type(-1)  # every bit set
+            for n in range(dim - 1, -1, -1):
+                after[n, q] = fold
+                fold &= inside_bits[n, cell[n], q]
+            before[q] = inside_bits.dtype.type(-1)
         for n in range(dim):
             n_c = n_cells[n]
             for d in range(n_c + 1):
                 logits[d] = 0.0
             for q in range(words):
-                x = _free_bits(cell, n, q, inside_bits, sensitive_bits)
+                x = sensitive_bits[n, q] & before[q] & after[n, q]
                 while x != 0:
                     k = q * 64 + trailing_zeros(x)
                     w = v_scaled[k]
@@ -171,6 +172,8 @@ def _chain(cell, v_scaled, lower, upper, inside_bits, sensitive_bits, n_cells, n
             if arg != cell[n]:
                 changed = True
                 cell[n] = arg
+            for q in range(words):
+                before[q] &= inside_bits[n, cell[n], q]
         if greedy and not changed:
             break
 
