@@ -380,17 +380,27 @@ def test_a_pybullet_env_is_stepped_directly_with_the_numbers_of_step_and_maybe_r
         loop.env.close()
 
 
-def test_a_pybullet_env_with_its_own_step_or_a_transform_goes_through_torchrl():
+def test_a_pybullet_env_changed_by_a_subclass_a_patch_or_a_transform_goes_through_torchrl():
+    # the direct step reads the crawler's own hooks: a subclass may change what a step returns
+    # through any of them (here the packed observation), a patch on the instance likewise
     from torchrl.envs import TransformedEnv
     from torchrl.envs.transforms import RewardScaling
 
     from rrcc_torch.envs import CrawlerEnv
 
-    class Stepped(CrawlerEnv):
-        def _step(self, tensordict):
-            return super()._step(tensordict)
+    class Halved(CrawlerEnv):
+        def _pack(self, *args):
+            out = super()._pack(*args)
+            out["joint_angles"] = out["joint_angles"] / 2
+            return out
 
-    for build in (lambda: Stepped(legs=2, seed=0),
+    def patched():
+        env = CrawlerEnv(legs=2, seed=0)
+        step = env.step_and_maybe_reset
+        env.step_and_maybe_reset = lambda td: step(td)
+        return env
+
+    for build in (lambda: Halved(legs=2, seed=0), patched,
                   lambda: TransformedEnv(CrawlerEnv(legs=2, seed=0), RewardScaling(0.0, 2.0))):
         env = build()
         policy, loss = make_agent(get_task("crawler-2"), "ngac", env, 0)

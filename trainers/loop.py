@@ -44,7 +44,6 @@ from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss, NGACLoss, QLearning
 from rrcc_torch._td_loss import Transition
 from rrcc_torch.backend import _observation_numpy
 from rrcc_torch.checks import as_real
-from rrcc_torch.envs._base import BulletEnvBase
 
 __all__ = ["OnlineLoop"]
 
@@ -370,25 +369,27 @@ class _DirectGym:
 
 
 class _DirectBullet:
-    """One of this library's PyBullet envs (a ``BulletEnvBase``: the crawler or the arm, batch
-    size ``[]``, its own step and reset), stepped directly: the sim's step and reset that
+    """One of this library's PyBullet envs as the tasks build it (a ``CrawlerEnv`` or
+    ``ArmEnv`` itself, batch size ``[]``), stepped directly: the sim's step and reset that
     ``step_and_maybe_reset`` makes (``_advance``, ``_restart``), the observation entries the
     policy reads as the env writes them (``_observation``), the reward rounded to float32, done
     = terminated or truncated, without the tensordicts."""
 
-    def __init__(self, env: BulletEnvBase, keys: list[str], shapes: list[torch.Size]):
+    def __init__(self, env: EnvBase, keys: list[str], shapes: list[torch.Size]):
         self.env, self.keys, self.shapes = env, keys, shapes
         self._ends = np.cumsum([s.numel() for s in shapes])[:-1]
 
     @classmethod
     def of(cls, env: EnvBase, keys: Sequence[Any]) -> _DirectBullet | None:
         """The direct stepper of ``env`` reading its float32 observation entries ``keys``, or
-        None where it is not such an env."""
-        kind = type(env)
-        if not (isinstance(env, BulletEnvBase) and kind._step is BulletEnvBase._step
-                and kind._reset is BulletEnvBase._reset and env.batch_size == torch.Size([])
-                and env.action_keys == ["action"] and env.reward_keys == ["reward"]
-                and env.device in (None, torch.device("cpu"))):
+        None where it is not such an env: a ``CrawlerEnv`` or ``ArmEnv`` itself (a subclass
+        may change what a step returns through any of its hooks), none of its step methods
+        replaced on the instance."""
+        from rrcc_torch.envs import ArmEnv, CrawlerEnv
+
+        if not (type(env) in (CrawlerEnv, ArmEnv) and not _REPLACEABLE & env.__dict__.keys()
+                and env.batch_size == torch.Size([]) and env.action_keys == ["action"]
+                and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))):
             return None
         spec, keys = env.observation_spec, list(keys)
         if not all(isinstance(k, str) and k in spec.keys() and spec[k].dtype == torch.float32
@@ -418,6 +419,12 @@ class _DirectBullet:
         for key, shape, part in zip(self.keys, self.shapes, np.split(obs[0], self._ends),
                                     strict=True):
             td.set(key, torch.from_numpy(part).reshape(shape))
+
+
+# what step_and_maybe_reset runs on a PyBullet env: one of them set on the instance keeps it there
+_REPLACEABLE = {"step_and_maybe_reset", "step", "reset", "maybe_reset", "_step", "_reset",
+                "_step_proc_data", "_reset_proc_data", "_pack", "_observation", "_advance",
+                "_restart", "_reset_sim"}
 
 
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
