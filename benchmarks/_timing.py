@@ -81,7 +81,7 @@ def random_steps(env) -> Callable[[], float]:
     spec = env.observation_spec
     keys = [k for k in spec.keys() if k != "info"]
     direct = _DirectBullet.of(env, keys)
-    state = {"td": env.reset()}
+    state = {"td": env.reset()}  # the root the TorchRL step acts on
     if direct is not None:
         def step() -> float:
             _, reward, _, done = direct.step(env.action_spec.rand())

@@ -643,12 +643,12 @@ class OnlineStep:
         was replaced or moved (:func:`_layout`) or a setting that decides it changed."""
         policy = self.policy
         sources = self._sources()
-        weights = sources[:self._n_weights]
         settings = (policy.sampler, policy.warm_start, policy.backend, type(policy),
                     policy.mixes_uniform)
         bound, layout = self._bound, _layout(sources, self._n_weights)
         if bound and bound[3] == settings and bound[1] == layout:
             return bound[2] if bound[4] else None
+        weights = sources[:self._n_weights]
         with torch.no_grad():
             serves = policy._fused(False) and not policy.mixes_uniform and all(
                 t.is_contiguous() and t.device.type == "cpu" for t in weights)

@@ -435,8 +435,15 @@ def test_a_gym_env_is_stepped_directly_only_where_its_numbers_are_the_losss():
     loop = _loop("Pendulum-v1", "ngac", 1, 0)
     assert loop._direct is not None
     loop.env.close()
+    def patched():  # a step replaced on the instance: the loop must call it
+        env = GymEnv("Pendulum-v1")
+        step = env.step_and_maybe_reset
+        env.step_and_maybe_reset = lambda td: step(td)
+        return env
+
     for build, keys in ((lambda: GymEnv("Pendulum-v1"), {"terminated": "done"}),
-                        (lambda: GymEnv("Pendulum-v1", convert_actions_to_numpy=False), {})):
+                        (lambda: GymEnv("Pendulum-v1", convert_actions_to_numpy=False), {}),
+                        (patched, {})):
         env = build()
         policy, loss = make_agent(get_task("Pendulum-v1"), "ngac", env, 0)
         loss.set_keys(**keys)

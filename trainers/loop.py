@@ -331,16 +331,14 @@ class _DirectGym:
         import gymnasium
 
         keys = list(env.observation_spec.keys(True, True)) if type(env) is GymEnv else []
-        if not (keys == ["observation"] and policy.in_keys == keys
+        if not (keys == ["observation"] and policy.in_keys == keys and _plain(env)
                 and isinstance(getattr(env._env, "observation_space", None),
                                gymnasium.spaces.Box)
                 and getattr(env, "_convert_actions_to_numpy", False)
-                and env.batch_size == torch.Size([]) and env.wrapper_frame_skip == 1
-                and not env.info_dict_reader and not env.from_pixels
-                and env.action_keys == ["action"] and policy.out_keys[0] == "action"
-                and env.reward_keys == ["reward"] and env.reward_spec.dtype == torch.float32
-                and env.reward_spec.shape == torch.Size([1])
-                and env.device in (None, torch.device("cpu"))):
+                and env.wrapper_frame_skip == 1 and not env.info_dict_reader
+                and not env.from_pixels and policy.out_keys[0] == "action"
+                and env.reward_spec.dtype == torch.float32
+                and env.reward_spec.shape == torch.Size([1])):
             return None
         dtype = env.observation_spec["observation"].dtype
         if dtype not in (torch.float32, torch.float64):
@@ -387,9 +385,7 @@ class _DirectBullet:
         replaced on the instance."""
         from rrcc_torch.envs import ArmEnv, CrawlerEnv
 
-        if not (type(env) in (CrawlerEnv, ArmEnv) and not _REPLACEABLE & env.__dict__.keys()
-                and env.batch_size == torch.Size([]) and env.action_keys == ["action"]
-                and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))):
+        if not (type(env) in (CrawlerEnv, ArmEnv) and _plain(env)):
             return None
         spec, keys = env.observation_spec, list(keys)
         if not all(isinstance(k, str) and k in spec.keys() and spec[k].dtype == torch.float32
@@ -421,10 +417,20 @@ class _DirectBullet:
             td.set(key, torch.from_numpy(part).reshape(shape))
 
 
-# what step_and_maybe_reset runs on a PyBullet env: one of them set on the instance keeps it there
+# what step_and_maybe_reset runs on an env (a PyBullet one's hooks too): one of them set on
+# the instance keeps the env on it
 _REPLACEABLE = {"step_and_maybe_reset", "step", "reset", "maybe_reset", "_step", "_reset",
                 "_step_proc_data", "_reset_proc_data", "_pack", "_observation", "_advance",
                 "_restart", "_reset_sim"}
+
+
+def _plain(env: EnvBase) -> bool:
+    """Whether a direct stepper may stand in for ``env``'s ``step_and_maybe_reset``: one env
+    (batch size ``[]``) on the CPU, its only action entry ``"action"`` and reward entry
+    ``"reward"``, none of the methods that step runs replaced on the instance."""
+    return (env.batch_size == torch.Size([]) and env.action_keys == ["action"]
+            and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))
+            and not _REPLACEABLE & env.__dict__.keys())
 
 
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
