@@ -23,7 +23,8 @@ uniform action where the coded state repeats), ``patience`` (the uniform action 
 ``k`` repeats in a row, ranked beside the explore grid's ``epsilon=0.02`` and the repeat
 grid's ``uniform_on_repeat=True``, read from their folders) and ``stall`` (as ``patience``,
 with the repeat judged on the observation itself, ``repeat_of="observation"``; ranked beside
-the same two and the patience grid's winner).
+the same two and the patience grid's winner); ``optimism-escape``, V's initial value again
+from the stall grid's winner (the defaults), ranked beside that winner's own runs.
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
 [--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
@@ -63,6 +64,9 @@ GRIDS = {
     # the eighth, as the sixth and seventh, with the repeat judged on the observation itself
     # (a step after which nothing moved) instead of its coding
     "stall": {"uniform_on_repeat": [1, 4]},
+    # the ninth, from the stall grid's winner (the defaults): optimism again, now beside the
+    # uniform action after a step that moved nothing
+    "optimism-escape": {"v_init": [5.0, 20.0]},
 }
 # what each grid held fixed when it ran, so that a rerun reproduces it: epsilon 0 but in its
 # own grid, no uniform action on repeats but in the three grids of it, judged on the coding
@@ -72,10 +76,12 @@ FIXED["explore"] = {"uniform_on_repeat": 0}
 FIXED["repeat"] = {"epsilon": 0.0, "repeat_of": "coding"}
 FIXED["patience"] = dict(FIXED["repeat"])
 FIXED["stall"] = {"epsilon": 0.0, "repeat_of": "observation"}
+FIXED["optimism-escape"] = {"epsilon": 0.0, "repeat_of": "observation", "uniform_on_repeat": 1}
 # points of earlier grids (same seeds and steps) ranked beside a grid's own: the
 # patience grid is judged against the defaults it would replace and the repeat it refines
 RIVALS = {"patience": {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}}
 RIVALS["stall"] = {**RIVALS["patience"], "patience": ["uniform_on_repeat=64"]}
+RIVALS["optimism-escape"] = {"stall": ["uniform_on_repeat=1"]}  # V starting at 0
 
 
 def random_reward(env: str, seed: int, steps: int) -> float:
