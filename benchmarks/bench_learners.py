@@ -18,6 +18,9 @@ Learners (no tuning here; the same settings on every env):
   (``uniform_on_repeat=0``), or with 2 % of them instead (``epsilon=0.02``,
   ``uniform_on_repeat=0``): its defaults before the searches that chose the uniform action
   after a step that moved nothing.
+* ``ngac-lambda-v20``: ``ngac-lambda`` with V starting at 20 (in scaled reward units,
+  ``v_init=20``): optimism, which the search ranked below V starting at 0 on Pendulum-v1 and
+  arm-8; not a default.
 * ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
   true-online critic (``true_online=True``), or in the average-reward setting (``gamma=1``,
   ``average_reward_step=0.01``); options, not searched, both with no uniform actions
@@ -54,7 +57,7 @@ import numpy as np
 import torch
 
 LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-e0", "ngac-lambda-e2",
-            "ngac-lambda-online",
+            "ngac-lambda-v20", "ngac-lambda-online",
             "ngac-lambda-differential",
             "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
 EVAL_SEED = 10_000  # evaluation episodes are seeded 10_000, 10_001, ...
@@ -124,6 +127,8 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
                 "ngac-lambda-e0": {"algo": "ngac-lambda", "uniform_on_repeat": 0},
                 "ngac-lambda-e2": {"algo": "ngac-lambda", "epsilon": 0.02,
                                    "uniform_on_repeat": 0},
+                # optimism, which lost its search on Pendulum-v1 and arm-8: V starts at 20
+                "ngac-lambda-v20": {"algo": "ngac-lambda", "v_init": 20.0},
                 # the two options measured before the searches of uniform actions, without them
                 "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True,
                                        "uniform_on_repeat": 0},
