@@ -6,8 +6,9 @@ after a warm-up:
 
 * **raw env**: gymnasium itself under uniformly random actions (``gymnasium.make`` for one env,
   ``gymnasium.make_vec(..., vectorization_mode="sync")`` for more): the env's own speed;
-* **TorchRL env, random**: the trainer's env (``Task.envs``) under random actions, stepped as
-  the loop steps it: its cost excluding the env is TorchRL's wrapper;
+* **TorchRL env, random**: the trainer's env (``Task.envs``) under random actions, stepped
+  through TorchRL's ``step_and_maybe_reset``: its cost excluding the env is TorchRL's
+  wrapper, which the loop skips (it steps the gymnasium env or vector env inside directly);
 * **NGAC / Q-learning**: the trainer's loop (``rrcc_torch.trainers.loop.OnlineLoop`` on
   ``Task.envs``: TorchRL's ``GymEnv`` or ``GymWrapper`` of the same vector env), paper
   settings on the gymnasium grid (20 cells per axis), one update per transition;
@@ -64,8 +65,8 @@ def raw_env(env_id: str, n: int, seed: int) -> Runner:
 
 def torchrl_env(env_id: str, n: int, seed: int) -> Runner:
     """``run(transitions)`` of the trainer's env (``Task.envs``) under random actions, stepped
-    as the loop steps it (``step_and_maybe_reset``), and ``close``: what TorchRL's wrapper
-    adds to the raw env."""
+    through TorchRL (``step_and_maybe_reset``), and ``close``: what TorchRL's wrapper adds
+    to the raw env (the loop steps the gymnasium env inside it directly)."""
     env = get_task(env_id).envs(seed, n)
     state = {"td": env.reset()}
 

@@ -182,14 +182,15 @@ def _loop(task_name, algo, n, seed, mode="direct"):
 @pytest.mark.parametrize("algo, task_name, n", [
     *((algo, task, n) for algo in ("ngac", "qlearning", "ngac-lambda")
       for task, n in (("Pendulum-v1", 1), ("Pendulum-v1", 3), ("Swimmer-v5", 1))),
-    ("ngac-lambda", "arm-8", 1), ("ngac-lambda", "arm-8", 2)])
+    ("ngac-lambda", "Swimmer-v5", 2), ("ngac-lambda", "arm-8", 1), ("ngac-lambda", "arm-8", 2)])
 def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
     # Pendulum-v1's episodes end at 200 steps: the next actions then act on reset states;
     # Swimmer-v5's observations are float64; ngac-lambda's E_π g is exact on the gymnasium
     # envs' grids and drawn (a second Gibbs sample) on arm-8's, whose pinned arm repeats its
     # observation, so that its uniform actions fire
     loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "fused", "plain")]
-    assert (loops[0]._direct is not None) == (n == 1)
+    # one env, or gymnasium's vector env, is stepped directly; ArmBatchEnv through TorchRL
+    assert (loops[0]._direct is not None) == (n == 1 or task_name != "arm-8")
     assert loops[0]._fused is not None and loops[-1]._fused is None
     fused_steps = [0, 0]  # the steps the compiled step took (it drew the next actions)
     for i in range(215):
@@ -429,6 +430,60 @@ def test_the_fused_step_follows_a_reload_of_other_rectangles_between_steps(algo)
         loop.env.close()
 
 
+def _staggered(limits, seed):
+    """gymnasium's vector env of Pendulum-v1s whose episodes end every ``limits[i]`` steps,
+    as the gymnasium tasks wrap theirs (same-step autoreset)."""
+    import gymnasium
+    from torchrl.envs import GymWrapper
+
+    vec = gymnasium.vector.SyncVectorEnv(
+        [lambda k=k: gymnasium.make("Pendulum-v1", max_episode_steps=k) for k in limits],
+        autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
+    env = GymWrapper(vec)
+    env.set_seed(seed)
+    return env
+
+
+@pytest.mark.parametrize("algo", ["ngac", "qlearning", "ngac-lambda"])
+def test_a_vector_env_is_stepped_directly_with_the_numbers_of_step_and_maybe_reset(algo):
+    # envs ending apart (an ended env's final observation is its next state, its reset one
+    # is acted on) and together (TorchRL's wrapper then resets them all once more), each
+    # with the compiled step and without it, against TorchRL's path
+    loops = []
+    for mode in ("direct", "fused", "direct-plain", "plain"):
+        torch.manual_seed(3)
+        env = _staggered((6, 9, 12), 3)
+        policy, loss = make_agent(get_task("Pendulum-v1"), algo, env, 3)
+        loop = OnlineLoop(env, policy, loss, ALPHA_P)
+        assert loop._direct is not None
+        if mode in ("fused", "plain"):
+            loop._direct = None
+        if mode.endswith("plain"):
+            loop._fused = None
+        loop.start()
+        loops.append(loop)
+    ends, together = 0, 0
+    for i in range(80):
+        act_next = i % 5 != 2 and i < 79  # the last leaves its draws, as step by step
+        *others, ref = (loop.step(act_next) for loop in loops)
+        for loop, out in zip(loops[:-1], others, strict=True):
+            assert out[:2] == ref[:2] and torch.equal(out[2], ref[2]), i
+            assert torch.equal(loop.diagnostics, loops[-1].diagnostics), i
+            assert torch.equal(loop.ended, loops[-1].ended), i
+            for field in ("next_state_idx", "reward", "bootstrap"):
+                x, y = getattr(loop.transition, field), getattr(loops[-1].transition, field)
+                assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+        ends += int(loops[0].ended.sum())
+        together += bool(loops[0].ended.all())
+    assert (ends, together) == (13 + 8 + 6, 2)
+    for loop in loops[:-1]:
+        _assert_same(_weights(loop.loss), _weights(loops[-1].loss))
+        assert torch.equal(loop.policy.generator.get_state(),
+                           loops[-1].policy.generator.get_state())
+    for loop in loops:
+        loop.env.close()
+
+
 def test_a_gym_env_is_stepped_directly_only_where_its_numbers_are_the_losss():
     from torchrl.envs import GymEnv
 
@@ -451,6 +506,33 @@ def test_a_gym_env_is_stepped_directly_only_where_its_numbers_are_the_losss():
         env.close()
     with pytest.raises(ValueError, match="alpha_p must be a finite number >= 0, got nan"):
         OnlineLoop(env, policy, loss, float("nan"))
+
+
+def test_a_vector_env_changed_by_a_transform_a_patch_or_its_reset_mode_goes_through_torchrl():
+    import gymnasium
+    from torchrl.envs import GymWrapper, RewardScaling
+
+    def patched():
+        env = _staggered((5, 7), 0)
+        step = env.step_and_maybe_reset
+        env.step_and_maybe_reset = lambda td: step(td)
+        return env
+
+    def disabled():  # resets by TorchRL's reset mask instead of within the step
+        return GymWrapper(gymnasium.make_vec(
+            "Pendulum-v1", num_envs=2, vectorization_mode="sync",
+            vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.DISABLED}))
+
+    for build in (lambda: _staggered((5, 7), 0).append_transform(RewardScaling(0.0, 2.0)),
+                  patched, disabled):
+        env = build()
+        policy, loss = make_agent(get_task("Pendulum-v1"), "ngac", env, 0)
+        assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is None
+        env.close()
+    env = _staggered((5, 7), 0)
+    policy, loss = make_agent(get_task("Pendulum-v1"), "ngac", env, 0)
+    assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is not None
+    env.close()
 
 
 class _NaNAfter:

@@ -19,11 +19,12 @@ bit; the next actions are drawn at the end of a step rather than at the start of
 which :meth:`OnlineLoop.step`'s
 ``act_next`` controls (the trainer passes False before each checkpoint and each
 ``on_window`` call). One plain gymnasium env under TorchRL's ``GymEnv`` (batch size ``[]``, no
-transforms, frame skip or info readers), or one of this library's PyBullet envs as built (the
-crawler, the arm), is then stepped directly, without the tensordicts of
-``step_and_maybe_reset``: the same observations (in the spec's dtype), rewards (rounded to
-float32), done flags and resets, so again the same run to the bit, without the wrapper's cost
-per step (for every learner without an ``optimizer``).
+transforms, frame skip or info readers), gymnasium's synchronous vector env as the gymnasium
+tasks wrap it (``N`` envs, same-step autoreset, no transform beyond TorchRL's own), or one of
+this library's PyBullet envs as built (the crawler, the arm), is then stepped directly,
+without the tensordicts of ``step_and_maybe_reset``: the same observations (in the spec's
+dtype), rewards (rounded to float32), done flags and resets, so again the same run to the bit,
+without the wrapper's cost per step (for every learner without an ``optimizer``).
 
 With ``N = 1`` a run is the run TorchRL's one-frame ``Collector`` gives, to the bit: that
 collector runs the policy once on the first state while it sets up, and a fresh loop draws that
@@ -291,16 +292,17 @@ class OnlineLoop:
         """:meth:`step` on an env stepped directly, without TorchRL's tensordicts."""
         direct = self._direct
         if not self._pending:
-            if self._direct_obs is not None:  # the root learns the observation it acts on
+            if self._direct_obs is not None:  # the root learns the observations it acts on
                 direct.write(self._td, self._direct_obs)
                 self._direct_obs = None
             self._act(self._td, self._next_idx)
         self._pending = False
         cells = self._chosen[0]
-        next_obs, reward, terminated, restarted = direct.step(self._action.reshape(-1))
+        next_obs, reward, terminated, ended = direct.step(self._action)
+        restarted = bool(ended.any())
         act_obs = direct.reset() if restarted else None
         self._direct_obs = act_obs if restarted else next_obs
-        ended = torch.from_numpy(np.array([restarted]))
+        ended = torch.from_numpy(ended)
         td_sum = None
         if self._fused is not None:
             td_sum = self._fused_update(next_obs, reward, terminated, ended, restarted,
@@ -308,7 +310,9 @@ class OnlineLoop:
         if td_sum is None:
             td_sum = self._update(torch.from_numpy(next_obs), torch.from_numpy(reward),
                                   torch.from_numpy(terminated), ended, restarted)
-        return float(reward[0]), td_sum, cells
+        # the sum as TorchRL's path takes it (torch's, in float32, for more than one env)
+        total = float(reward[0]) if reward.shape[0] == 1 else float(torch.from_numpy(reward).sum())
+        return total, td_sum, cells
 
 
 class _DirectGym:
@@ -348,13 +352,13 @@ class _DirectGym:
     def _obs(self, obs: Any) -> np.ndarray:
         return np.asarray(obs, dtype=self.obs_dtype).reshape(1, -1)
 
-    def step(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)`` after
-        ``action [D]``."""
-        obs, reward, terminated, truncated, _ = self.env.step(action.numpy())
-        done = bool(terminated) or bool(truncated)
+    def step(self, action: torch.Tensor
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done [1] bool)``
+        after ``action [1, D]``."""
+        obs, reward, terminated, truncated, _ = self.env.step(action.reshape(-1).numpy())
         return (self._obs(obs), np.asarray(reward, dtype=np.float32).reshape(1),
-                np.array([bool(terminated)]), done)
+                np.array([bool(terminated)]), np.array([bool(terminated) or bool(truncated)]))
 
     def reset(self) -> np.ndarray:
         """The first observation of a new episode, ``[1, d_s]``."""
@@ -364,6 +368,90 @@ class _DirectGym:
     def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
         """Write the observation ``obs [1, d_s]`` into the root ``td``."""
         td.set(self.obs_key, torch.from_numpy(obs[0]))
+
+
+class _DirectGymVector:
+    """gymnasium's synchronous vector env of ``N`` envs as the gymnasium tasks wrap it (TorchRL's
+    ``GymWrapper`` with its ``VecGymEnvTransform``, same-step autoreset, at most an
+    ``ExcludeTransform`` of info entries), stepped directly: the numbers
+    ``step_and_maybe_reset`` gives (the observations in their spec's dtype, an ended env's
+    final observation as its next one and its reset observation as the one acted on, the
+    rewards rounded to float32, done = terminated or truncated; where every env ended in the
+    same step, all reset once more, as TorchRL's wrapper resets them), without its
+    tensordicts."""
+
+    def __init__(self, env: Any, obs_dtype: np.dtype, shape: torch.Size):
+        self.env, self.obs_dtype, self.shape = env, obs_dtype, shape
+        self.n = shape[0]
+        self._acting: np.ndarray | None = None  # the observations the last step left to act on
+
+    @classmethod
+    def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectGymVector | None:
+        """The direct stepper of ``env``, or None where it is not such a vector env."""
+        import gymnasium
+        from torchrl.envs import Compose, ExcludeTransform, GymWrapper, TransformedEnv
+        from torchrl.envs.libs.gym import terminal_obs_reader
+        from torchrl.envs.transforms import VecGymEnvTransform
+
+        if type(env) is not TransformedEnv or type(env.base_env) is not GymWrapper:
+            return None
+        base, transform = env.base_env, env.transform
+        parts = list(transform) if type(transform) is Compose else [transform]
+        readers = base.info_dict_reader
+        if not (len(env.batch_size) == 1 and base.batch_size == env.batch_size
+                and len(readers) == 1 and type(readers[0]) is terminal_obs_reader
+                and type(parts[0]) is VecGymEnvTransform and not parts[0].native_autoreset
+                and parts[0].final_name == "final"
+                and all(type(t) is ExcludeTransform for t in parts[1:])
+                and not any(_REPLACEABLE & t.__dict__.keys() for t in [transform, *parts])
+                and _plain(env, env.batch_size) and _plain(base, env.batch_size)):
+            return None
+        info = set(readers[0].info_spec.keys(True, True))
+        excluded = {key for t in parts[1:] for key in t.excluded_keys}
+        vec = base._env
+        keys = list(env.observation_spec.keys(True, True))
+        if not (excluded <= info and keys == ["observation"] and policy.in_keys == keys
+                and policy.out_keys[0] == "action"
+                and type(vec) is gymnasium.vector.SyncVectorEnv
+                and vec.autoreset_mode == gymnasium.vector.AutoresetMode.SAME_STEP
+                and isinstance(vec.single_observation_space, gymnasium.spaces.Box)
+                and getattr(base, "_convert_actions_to_numpy", False)
+                and base.wrapper_frame_skip == 1 and not base.from_pixels
+                and base.reward_spec.dtype == torch.float32
+                and base.reward_spec.shape == torch.Size([*env.batch_size, 1])):
+            return None
+        spec = env.observation_spec["observation"]
+        if spec.dtype not in (torch.float32, torch.float64):
+            return None
+        return cls(vec, torch.empty(0, dtype=spec.dtype).numpy().dtype, spec.shape)
+
+    def step(self, action: torch.Tensor
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(next_obs [N, d_s], reward [N] float32, terminated [N] bool, done [N] bool)``
+        after ``action [N, D]``; an ended env's next observation is its final one."""
+        obs, reward, terminated, truncated, info = self.env.step(
+            action.reshape(self.n, -1).numpy())
+        obs = np.array(obs, dtype=self.obs_dtype).reshape(self.n, -1)
+        terminated = np.asarray(terminated, dtype=bool).reshape(self.n)
+        done = terminated | np.asarray(truncated, dtype=bool).reshape(self.n)
+        self._acting, nxt = obs, obs
+        if done.any():  # same-step autoreset: obs holds the reset states there
+            final, nxt = info["final_obs"], obs.copy()
+            for i in np.flatnonzero(done):
+                nxt[i] = np.asarray(final[i], dtype=self.obs_dtype).reshape(-1)
+            if done.all():  # TorchRL's GymWrapper then resets all envs once more
+                self._acting = np.array(self.env.reset()[0],
+                                        dtype=self.obs_dtype).reshape(self.n, -1)
+        return nxt, np.asarray(reward, dtype=np.float32).reshape(self.n), terminated, done
+
+    def reset(self) -> np.ndarray:
+        """The observations acted on after a step in which an env ended, ``[N, d_s]``: its
+        reset state, the others' next ones (gymnasium reset it within the step)."""
+        return self._acting
+
+    def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
+        """Write the observations ``obs [N, d_s]`` into the root ``td``."""
+        td.set("observation", torch.from_numpy(obs).reshape(self.shape))
 
 
 class _DirectBullet:
@@ -398,12 +486,13 @@ class _DirectBullet:
         parts = [values[k].numpy().reshape(1, -1) for k in self.keys]
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
-    def step(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done)`` after
-        ``action [D]``."""
-        reward, info, truncated = self.env._advance(action)
+    def step(self, action: torch.Tensor
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(next_obs [1, d_s], reward [1] float32, terminated [1] bool, done [1] bool)``
+        after ``action [1, D]``."""
+        reward, info, truncated = self.env._advance(action.reshape(-1))
         return (self._obs(), np.array([reward], dtype=np.float32), np.array([info.terminated]),
-                info.terminated or truncated)
+                np.array([info.terminated or truncated]))
 
     def reset(self) -> np.ndarray:
         """The first observation of a new episode, ``[1, d_s]``."""
@@ -417,6 +506,8 @@ class _DirectBullet:
             td.set(key, torch.from_numpy(part).reshape(shape))
 
 
+_ONE = torch.Size([])  # the batch size of one env
+
 # what step_and_maybe_reset runs on an env (a PyBullet one's hooks too): one of them set on
 # the instance keeps the env on it
 _REPLACEABLE = {"step_and_maybe_reset", "step", "reset", "maybe_reset", "_step", "_reset",
@@ -424,20 +515,22 @@ _REPLACEABLE = {"step_and_maybe_reset", "step", "reset", "maybe_reset", "_step",
                 "_restart", "_reset_sim"}
 
 
-def _plain(env: EnvBase) -> bool:
-    """Whether a direct stepper may stand in for ``env``'s ``step_and_maybe_reset``: one env
-    (batch size ``[]``) on the CPU, its only action entry ``"action"`` and reward entry
-    ``"reward"``, none of the methods that step runs replaced on the instance."""
-    return (env.batch_size == torch.Size([]) and env.action_keys == ["action"]
+def _plain(env: EnvBase, batch_size: torch.Size = _ONE) -> bool:
+    """Whether a direct stepper may stand in for ``env``'s ``step_and_maybe_reset``: the
+    batch size ``batch_size`` (default ``[]``: one env) on the CPU, its only action entry
+    ``"action"`` and reward entry ``"reward"``, none of the methods that step runs replaced
+    on the instance."""
+    return (env.batch_size == batch_size and env.action_keys == ["action"]
             and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))
             and not _REPLACEABLE & env.__dict__.keys())
 
 
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
-                    ) -> _DirectGym | _DirectBullet | None:
+                    ) -> _DirectGym | _DirectGymVector | _DirectBullet | None:
     """How the loop steps ``env`` past ``step_and_maybe_reset``, or None where it does not."""
-    return _DirectGym.of(env, policy) or (_DirectBullet.of(env, policy.in_keys)
-                                          if policy.out_keys[0] == "action" else None)
+    return (_DirectGym.of(env, policy) or _DirectGymVector.of(env, policy)
+            or (_DirectBullet.of(env, policy.in_keys) if policy.out_keys[0] == "action"
+                else None))
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
