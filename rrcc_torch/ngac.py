@@ -251,9 +251,15 @@ class NGACLoss(LinearTDLoss):
                 ``advantage_weights`` at lr ``alpha``, the actor's ``theta`` at lr ``alpha_p``.
 
         Raises:
-            ValueError: if ``alpha_p`` is not a finite number >= 0.
+            ValueError: if ``alpha_p`` is not a finite number >= 0, or the loss has traces
+                (``lmbda > 0``: NGAC(λ) has no autograd form; use :meth:`step` or
+                :meth:`update`).
         """
         alpha_p = as_real(alpha_p, "alpha_p", at_least=0.0)
+        if self.lmbda > 0:
+            raise ValueError(f"NGAC(λ) (lmbda={self.lmbda}) has no autograd form: the losses "
+                             "of forward are Fig. 3's, without traces; update in place with "
+                             "step() or update() instead")
         return torch.optim.SGD(
             [
                 {"params": [self.critic_weights, self.advantage_weights], "lr": self.alpha},
@@ -267,7 +273,10 @@ class NGACLoss(LinearTDLoss):
         """Fig. 3 steps 2-5 in place, without autograd; returns the diagnostics.
 
         Updates ``critic_weights``, ``advantage_weights`` and the actor's ``theta`` as one step
-        of :meth:`make_optimizer`'s SGD on the summed ``loss_*`` of :meth:`forward` does.
+        of :meth:`make_optimizer`'s SGD on the summed ``loss_*`` of :meth:`forward` does. With
+        traces (``lmbda > 0``) it is NGAC(λ)'s update on each transition in turn, in batch
+        order, the traces restarting after each one whose episode ended (``("next",
+        "done")``, truncated ones too, where the batch has it; else after ``terminated``).
 
         Args:
             tensordict: a batch of transitions, as :meth:`forward` reads it.
@@ -283,7 +292,14 @@ class NGACLoss(LinearTDLoss):
                 is not a finite number >= 0, or on a bad batch (as :meth:`forward`).
             KeyError: if an entry the loss reads is missing.
         """
-        diag = self.update(self.transition(tensordict), alpha_p)
+        ended = None
+        if self.lmbda > 0:
+            key = self.tensor_keys.done
+            done = tensordict.get(("next", *key) if isinstance(key, tuple) else ("next", key),
+                                  None)
+            ended = None if done is None else done.reshape(-1)
+        diag = self.update(self.transition(tensordict), alpha_p, sequential=self.lmbda > 0,
+                           ended=ended)
         td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
         return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
                           batch_size=[])

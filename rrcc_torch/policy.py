@@ -45,6 +45,17 @@ from rrcc_torch.specs import (
 
 __all__ = ["BOOKKEEPING_KEYS", "GibbsBoltzmannPolicy", "QBoltzmannPolicy", "bounds_from_spec"]
 
+def _infinite_axes(spec: Any) -> str:
+    """``" (axes [i, ...] unbounded)"`` for a ``Bounded`` spec with infinite bounds, else
+    ``""``."""
+    if not isinstance(spec, Bounded):
+        return ""
+    d = spec.shape[-1]
+    finite = torch.isfinite(spec.space.low) & torch.isfinite(spec.space.high)
+    axes = (~finite.reshape(-1, d)).any(0).nonzero().flatten().tolist()
+    return f" (axes {axes} unbounded)" if axes else ""
+
+
 SAMPLERS = ("gibbs", "exact")
 REPEAT_OF = ("coding", "observation")  # what uniform_on_repeat compares between samples
 
@@ -346,7 +357,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 and torch.isfinite(action_spec.space.high).all())):
             raise ValueError(
                 f"action_spec must be Bounded with finite bounds (a box of target values), got "
-                f"{type(action_spec).__name__}; pass action_bounds=(low, high) to give the box"
+                f"{type(action_spec).__name__}{_infinite_axes(action_spec)}; pass "
+                "action_bounds=(low, high) to give the box"
             )
         shape = action_spec.shape
         if shape[:len(batch)] != batch or len(shape) != len(batch) + 1:

@@ -85,3 +85,27 @@ def test_train_names_settings_that_do_not_go_together_and_writes_nothing(tmp_pat
     assert "learns by its in-place update only: update must be 'step'" in \
         capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["train", "--step", "100"], "rrcc train: error: unrecognized arguments: --step 100"),
+    (["train", "--gama", "0.9"], "rrcc train: error: unrecognized arguments: --gama 0.9"),
+    (["eval", "crawler-1", "--step", "5"], "rrcc eval: error: unrecognized arguments: --step"),
+])
+def test_a_mistyped_flag_is_an_error_in_its_commands_usage_not_an_abbreviation(argv, said,
+                                                                              capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert said in err and f"usage: rrcc {argv[0]}" in err
+
+
+def test_eval_takes_a_runs_folder_for_its_checkpoint(tmp_path, capsys):
+    out = tmp_path / "run"
+    main(["train", "--task", "target-2", "--steps", "100", "--window", "50", "--out", str(out),
+          "--no-progress"])
+    main(["eval", str(out), "--steps", "20"])
+    by_folder = capsys.readouterr().out.splitlines()[-1]
+    main(["eval", str(out / "checkpoint.pt"), "--steps", "20"])
+    assert capsys.readouterr().out.splitlines()[-1] == by_folder

@@ -158,3 +158,30 @@ def test_the_compiled_trace_update_equals_the_torch_one_to_rounding():
     for x, y in ((a.advantage_weights, b.advantage_weights), (a.critic_trace, b.critic_trace),
                  (a.actor_network.theta, b.actor_network.theta)):
         torch.testing.assert_close(x, y, rtol=1e-9, atol=1e-12)
+
+
+def test_step_updates_a_collectors_batch_in_turn_restarting_the_traces_where_it_was_done():
+    # a truncated episode (done, not terminated) ends the traces as train()'s loop ends them
+    policy = _policy(1)
+    td = _batch(policy, 6, seed=1)
+    td["next", "terminated"] = torch.zeros(6, 1, dtype=torch.bool)
+    td["next", "done"] = torch.tensor([False, False, True, False, False, False]).reshape(6, 1)
+    stepped, updated = (NGACLoss(copy.deepcopy(policy), lmbda=0.8) for _ in range(2))
+    stepped.step(td, alpha_p=0.01)
+    tr = updated.transition(td)
+    updated.update(tr, alpha_p=0.01, sequential=True, ended=td["next", "done"].reshape(6))
+    for name in ("critic_weights", "advantage_weights", "critic_trace", "advantage_trace"):
+        assert torch.equal(getattr(stepped, name), getattr(updated, name)), name
+    ignored = NGACLoss(copy.deepcopy(policy), lmbda=0.8)  # the flags matter here
+    ignored.update(tr, alpha_p=0.01, sequential=True)
+    assert not torch.equal(ignored.critic_weights, stepped.critic_weights)
+
+
+def test_traces_have_no_autograd_form_so_sgd_is_refused():
+    from rrcc_torch.trainers import TrainConfig
+
+    with pytest.raises(ValueError, match=r"NGAC\(λ\) \(lmbda=0.5\) has no autograd form"):
+        NGACLoss(_policy(), lmbda=0.5).make_optimizer()
+    with pytest.raises(ValueError, match="lmbda=0.5 needs update 'step'"):
+        TrainConfig(task="target-2", algo="ngac", lmbda=0.5, update="sgd").check()
+    NGACLoss(_policy()).make_optimizer()  # Fig. 3's

@@ -402,8 +402,8 @@ def test_the_losses_td_error_subtracts_the_average_reward():
 
 def test_a_checkpoint_older_than_the_repeat_settings_resumes_as_it_ran(tmp_path):
     """A saved config without ``uniform_on_repeat``/``repeat_of`` ran with neither: ``rrcc
-    train --resume`` continues it so (the straight run's curve), and ``train()`` with today's
-    defaults names the difference instead of changing the run."""
+    train --resume`` and ``train(resume=True)`` continue it so (the straight run's curve), and
+    ``train()`` given today's default names the difference instead of changing the run."""
     from rrcc_torch.trainers.checkpoint import save_checkpoint
     from rrcc_torch.trainers.cli import main
     from rrcc_torch.trainers.online import ResumeError, read_curve
@@ -419,7 +419,9 @@ def test_a_checkpoint_older_than_the_repeat_settings_resumes_as_it_ran(tmp_path)
     assert "repeats" not in state  # a policy without the escape remembers nothing
     save_checkpoint(out / "checkpoint.pt", state)
     with pytest.raises(ResumeError, match="uniform_on_repeat 0 -> 1"):
-        train(**run, out=out, resume=True)
+        train(**run, uniform_on_repeat=1, out=out, resume=True)
+    kept = train(out=out, resume=True, stop_after=50)  # its own settings: as it ran
+    assert (kept.config.uniform_on_repeat, kept.config.repeat_of) == (0, "coding")
     main(["train", "--env", "Pendulum-v1", "--algo", "ngac-lambda", "--steps", "300",
           "--out", str(out), "--resume"])
     resumed = load_checkpoint(out / "checkpoint.pt")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from rrcc_torch.trainers import CheckpointError, TrainConfig, load_checkpoint, train
+from rrcc_torch.trainers import CheckpointError, TrainConfig, get_task, load_checkpoint, train
 from rrcc_torch.trainers.cli import main as cli_main
 
 
@@ -229,6 +229,32 @@ def test_resume_refuses_changed_settings_and_a_shorter_run_but_extends_a_longer_
     assert [r["step"] for r in longer.curve] == [100.0, 200.0, 300.0]
     straight = train(task="target-2", steps=300, seed=0, window=100)
     assert torch.equal(longer.policy.theta, straight.policy.theta)
+
+
+def test_a_python_resume_keeps_the_runs_own_settings_where_none_are_given(tmp_path):
+    out = tmp_path / "run"
+    first = train(task="target-2", steps=200, seed=3, window=100, gamma=0.95, out=out)
+    again = train(out=out, resume=True)  # its task, gamma and length, not the defaults
+    assert again.config.task == "target-2" and again.config.gamma == 0.95
+    assert load_checkpoint(out / "checkpoint.pt")["step"] == 200  # finished: not extended
+    assert again.curve == first.curve
+    longer = train(out=out, resume=True, steps=300)
+    straight = train(task="target-2", steps=300, seed=3, window=100, gamma=0.95)
+    assert torch.equal(longer.policy.theta, straight.policy.theta)
+    with pytest.raises(ValueError, match=r"gamma 0.95 -> 0.9"):  # a setting given must match
+        train(out=out, resume=True, steps=300, gamma=0.9)
+
+
+def test_a_resume_accepts_the_grid_and_sweeps_it_ran_with_named_at_their_defaults(tmp_path):
+    out = tmp_path / "run"
+    train(task="target-2", steps=200, seed=0, window=100, out=out)  # cells, sweeps: None
+    cells = get_task("target-2").cells
+    train(out=out, resume=True, steps=300, cells=cells, sweeps=10)  # 20 cells, 5 x 2 sweeps
+    train(out=out, resume=True, steps=400, cells=(cells, cells))
+    for other, message in (({"cells": 7}, r"cells \(20, 20\) -> 7"),
+                           ({"sweeps": 4}, r"sweeps 10 -> 4")):
+        with pytest.raises(ValueError, match=message):
+            train(out=out, resume=True, steps=500, **other)
 
 
 def test_cli_resume_without_steps_keeps_the_runs_length_and_checkpoint_interval(tmp_path):

@@ -1,6 +1,7 @@
 """train() and the CLI on gymnasium envs (classic control and MuJoCo): curves, checkpoints,
 exact resume, the learner's settings, and bad input named."""
 
+import gymnasium
 import pytest
 import torch
 
@@ -55,11 +56,27 @@ def test_cli_trains_and_evaluates_a_gymnasium_env(tmp_path, capsys):
     assert "Pendulum-v1: average reward over 50 steps, in reward per decision step" in said
 
 
+def _unbounded_actions(seed):
+    """Pendulum-v1 declaring an action box without bounds."""
+    import gymnasium
+    import numpy as np
+    from torchrl.envs import GymWrapper
+
+    env = gymnasium.wrappers.TransformAction(
+        gymnasium.make("Pendulum-v1"), lambda a: np.clip(a, -2.0, 2.0),
+        gymnasium.spaces.Box(-np.inf, np.inf, (1,), np.float32))
+    return GymWrapper(env)
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"env": "NoSuchEnv-v0"}, "unknown task or gymnasium id 'NoSuchEnv-v0'"),
+    ({"env": _unbounded_actions}, "got UnboundedContinuous; pass action_bounds=(low, high) to "
+     "give the box; train() takes the box from the env: give it a Bounded action spec"),
     ({"env": "CartPole-v1"}, "discrete actions are not supported"),
     ({"env": "Pendulum-v1", "task": "crawler-1"}, "give task or env, not both"),
     ({"env": object()}, "env must be a gymnasium id"),
+    ({"env": gymnasium.make("Pendulum-v1")},
+     "got TimeLimit; for a gymnasium env object, pass TorchRL's GymWrapper(env) or its id"),
     ({"env": "Pendulum-v1", "gamma": 1.5}, "gamma must be a finite number >= 0 and <= 1"),
     ({"env": "Pendulum-v1", "cells": 0}, "cells must be an int >= 1, got 0"),
 ])
@@ -88,3 +105,21 @@ def test_an_env_object_or_a_factory_trains_resumes_exactly_and_stays_open(tmp_pa
     assert [r["avg_reward"] for r in again.curve] == [r["avg_reward"] for r in straight.curve]
     assert not mine.is_closed  # the caller's env is left open
     mine.close()
+
+
+def test_an_env_objects_run_is_named_by_its_gym_id_so_another_env_cannot_resume_it(tmp_path):
+    from torchrl.envs import GymEnv, StepCounter, TransformedEnv
+
+    from rrcc_torch.trainers import CheckpointError
+
+    out, run = tmp_path / "run", {"steps": 100, "window": 100, "seed": 0}
+    pendulum = GymEnv("Pendulum-v1")
+    train(env=pendulum, out=out, **run)
+    assert load_checkpoint(out / "checkpoint.pt")["config"]["task"] == "env:GymEnv(Pendulum-v1)"
+    car = GymEnv("MountainCarContinuous-v0")
+    with pytest.raises(CheckpointError, match=r"env:GymEnv\(Pendulum-v1\)"):
+        train(env=car, out=out, resume=True, steps=200)
+    wrapped = TransformedEnv(GymEnv("Pendulum-v1"), StepCounter())
+    assert train(env=wrapped, **run).config.task == "env:TransformedEnv(Pendulum-v1)"
+    for env in (pendulum, car, wrapped):
+        env.close()

@@ -235,7 +235,8 @@ def _add_backend(parser: argparse.ArgumentParser, storage_default: str, only: st
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rrcc", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="rrcc", description=__doc__.splitlines()[0],
+                                     allow_abbrev=False)
     sub = parser.add_subparsers(dest="command", required=True)
 
     tr = sub.add_parser("train", help="train online and write a curve, a plot and a checkpoint",
@@ -255,7 +256,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     ev = sub.add_parser("eval", help="average reward of a trained policy against random")
-    ev.add_argument("policy", help="a checkpoint file or a pretrained name")
+    ev.add_argument("policy", help="a checkpoint file, a run's folder (its checkpoint.pt) or a "
+                    "pretrained name")
     ev.add_argument("--steps", type=_positive, default=1000,
                     help="decision steps to average over (default: 1,000)")
     ev.add_argument("--seed", type=_seed, default=12345,
@@ -266,7 +268,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="act by the coordinate-ascent maximiser of Θ instead of sampling")
 
     rd = sub.add_parser("render", help="render a rollout of a trained policy to a GIF")
-    rd.add_argument("policy", help="a checkpoint file or a pretrained name")
+    rd.add_argument("policy", help="a checkpoint file, a run's folder (its checkpoint.pt) or a "
+                    "pretrained name")
     rd.add_argument("--gif", type=_gif_path, required=True, help="the .gif file to write")
     rd.add_argument("--steps", type=_positive, default=40,
                     help="decision steps to render, one frame each (default: 40)")
@@ -354,6 +357,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="export only this finished run folder (rrcc train --out, any task "
                           "and algo) as <task>-<algo>, keeping every other shipped policy "
                           "(default: none: the sweep's best runs)")
+    for command in (*sub.choices.values(), *steps.choices.values()):
+        command.allow_abbrev = False  # a mistyped flag is an error, not another flag
+    parser.commands = dict(sub.choices)  # main() names a stray flag by its command's usage
     return parser
 
 
@@ -381,6 +387,8 @@ def _policy_and_task(name: str, render: bool = False):
     )
     from rrcc_torch.trainers.tasks import get_task
 
+    if Path(name).is_dir() and (Path(name) / "checkpoint.pt").is_file():  # a run's folder
+        name = str(Path(name) / "checkpoint.pt")
     if Path(name).is_file():
         if render:
             from rrcc_torch.trainers.checkpoint import load_checkpoint
@@ -588,7 +596,9 @@ def _paper(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = _parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named by the command's own usage, which lists the flags it takes
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce,
            "sweep": _sweep, "paper": _paper}
     try:

@@ -236,6 +236,9 @@ class TrainConfig:
         if self.algo == "ngac-lambda" and self.update != "step":
             raise ValueError("algo 'ngac-lambda' learns by its in-place update only: "
                              "update must be 'step'")
+        if self.algo == "ngac" and self.update == "sgd" and self.lmbda:
+            raise ValueError(f"update 'sgd' trains NGAC by the autograd losses of Fig. 3, "
+                             f"which have no traces: lmbda={self.lmbda} needs update 'step'")
         from rrcc_torch.ngac import TRACES
 
         if self.trace not in TRACES:

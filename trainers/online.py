@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.record.loggers import Logger
 
 try:
@@ -467,8 +467,10 @@ def train(
         env: what to train on instead of ``task``: a gymnasium id (e.g. ``"Pendulum-v1"``,
             ``"Swimmer-v5"``; the same as ``task=env``), a TorchRL env, or a callable
             ``seed -> env``. An env or callable is registered as the task ``"env:<its name>"``
-            (:func:`~rrcc_torch.trainers.tasks.register_task`), which its checkpoints name:
-            resuming or evaluating one in a new process needs the same registration.
+            (:func:`~rrcc_torch.trainers.tasks.register_task`; an env's name is its class
+            and, where it wraps a gymnasium env, its id: ``"env:GymEnv(Pendulum-v1)"``; the
+            env's own arguments are not part of it), which its checkpoints name: resuming or
+            evaluating one in a new process needs the same registration.
             Observation entries the env leaves unbounded get their box from a warm-up of
             ``warmup_steps`` random steps. Defaults to ``None``.
         out: a folder (created if missing) that receives ``checkpoint.pt`` (every
@@ -476,9 +478,10 @@ def train(
             window: none if ``steps < window``); None writes nothing. A folder that already
             holds a run is refused unless ``resume`` or ``force`` is given, and one process at
             a time trains into a folder (``out/.lock``).
-        resume: continue the run in ``out`` (same seed, ``alpha_p``, ``window`` and
-            ``update``; ``steps`` at least the checkpoint's step, so a finished run can be
-            extended).
+        resume: continue the run in ``out`` with its own settings: without ``config``, every
+            setting not in ``overrides`` is the checkpoint's (``steps`` too, so a finished run
+            is extended only by a larger ``steps``); a setting given must equal the run's
+            (``steps`` at least the checkpoint's step).
         force: start afresh in ``out``, deleting the run found there (its checkpoint, curve,
             plot and logs; nothing else in the folder).
         logger: a TorchRL ``Logger``, or ``"csv"`` / ``"tensorboard"`` (written under
@@ -531,7 +534,8 @@ def train(
             raise ValueError(f"give task or env, not both (task {overrides['task']!r}, env "
                              f"{name!r})")
         overrides["task"] = name
-    config = TrainConfig(**{**asdict(config or TrainConfig()), **overrides})
+    base = asdict(config) if config is not None else _run_settings(out, resume)
+    config = TrainConfig(**{**base, **overrides})
     config.check()
     if isinstance(env, EnvBase) and config.num_envs != max(1, env.batch_size.numel()):
         raise ValueError(f"env has batch size {list(env.batch_size)}, so num_envs must be "
@@ -569,6 +573,16 @@ def train(
                       on_checkpoint, stop_after)
 
 
+def _run_settings(out: Any, resume: Any) -> dict[str, Any]:
+    """The settings :func:`train` starts from without a ``config``: with ``resume=True`` and a
+    checkpoint in ``out``, the run's own (as it ran them; ``rrcc train --resume`` keeps them
+    too), else :class:`TrainConfig`'s defaults."""
+    defaults = asdict(TrainConfig())
+    if resume is True and isinstance(out, str | Path) and (Path(out) / "checkpoint.pt").is_file():
+        return {**defaults, **saved_fields(load_checkpoint(Path(out) / "checkpoint.pt")["config"])}
+    return defaults
+
+
 def _env_task(env: Any) -> str:
     """The task name of :func:`train`'s ``env``: a gymnasium id as it is; an env object or a
     callable ``seed -> env`` registered as the task ``"env:<its name>"``."""
@@ -580,15 +594,43 @@ def _env_task(env: Any) -> str:
     if isinstance(env, EnvBase):  # the caller's: trained on, never closed here
         from rrcc_torch.trainers.borrowed import BorrowedEnv
 
-        name = f"env:{type(env).__name__}"
+        name = f"env:{type(env).__name__}{_gym_id(env)}"
         make, make_envs = (lambda _seed: BorrowedEnv(env)), (lambda _seed, _n: BorrowedEnv(env))
     elif callable(env):
         name, make = f"env:{getattr(env, '__name__', type(env).__name__)}", env
     else:
+        hint = ("; for a gymnasium env object, pass TorchRL's GymWrapper(env) or its id"
+                if hasattr(env, "action_space") and hasattr(env, "step") else "")
         raise ValueError(f"env must be a gymnasium id, a TorchRL env or a callable seed -> env, "
-                         f"got {type(env).__name__}")
+                         f"got {type(env).__name__}{hint}")
     register_task(Task(name, make, GYM_CELLS, renders=False, make_envs=make_envs))
     return name
+
+
+def _gym_id(env: EnvBase) -> str:
+    """``"(<id>)"``, the gymnasium id of the env that ``env`` (or the env it transforms)
+    wraps, or ``""`` where it wraps none."""
+    from torchrl.envs import GymWrapper
+
+    base = env.base_env if isinstance(env, TransformedEnv) else env
+    spec = getattr(base._env, "spec", None) if isinstance(base, GymWrapper) else None
+    return f"({spec.id})" if getattr(spec, "id", None) else ""
+
+
+def _effective(key: str, value: Any, state: dict[str, Any], task: str) -> Any:
+    """A run setting as the agent used it: ``cells`` left at None is the task's, per axis;
+    ``sweeps`` left at None is 5 D (the axes read from the checkpoint's action grid)."""
+    if key not in ("cells", "sweeps"):
+        return value
+    grid = next((v for k, v in state["loss"].items() if k.endswith("action_coding.cells")), None)
+    if grid is None:
+        return value
+    axes = grid.numel()
+    if key == "sweeps":
+        return 5 * axes if value is None else value
+    if value is None:
+        value = get_task(task).cells
+    return tuple(int(c) for c in value) if isinstance(value, list | tuple) else (int(value),) * axes
 
 
 def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
@@ -600,7 +642,8 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
     resolved = resolve_settings(saved_fields(saved))
     known = {key: resolved[key] for key in RUN_FIELDS}  # older checkpoints: as they ran
     changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
-               if known[key] != getattr(config, key)]
+               if _effective(key, known[key], state, config.task)
+               != _effective(key, getattr(config, key), state, config.task)]
     if changed:
         raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)}); "
                           "resume with the same ones or train into another --out")
@@ -624,8 +667,12 @@ def _train(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | No
         try:
             policy, loss = make_agent(task, config.algo, env, config.seed, config)
         except ValueError as err:  # the env's specs and the settings do not fit
+            hint = ("; train() takes the box from the env: give it a Bounded action spec "
+                    "(e.g. wrap it in a TorchRL transform that declares one), or build the "
+                    "policy with GibbsBoltzmannPolicy.from_specs(..., action_bounds=(low, "
+                    "high)) for a loop of your own" if "action_bounds=" in str(err) else "")
             raise AgentError(f"cannot build the {config.algo} agent for {config.task}: "
-                             f"{err}") from err
+                             f"{err}{hint}") from err
         if force and out_dir is not None:  # the new run can start: only now the old one goes
             for name in _run_files(out_dir):
                 path = out_dir / name
