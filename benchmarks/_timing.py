@@ -72,22 +72,25 @@ def fmt_time(seconds: float) -> str:
 
 def random_steps(env) -> Callable[[], float]:
     """One step of ``env`` (reset first) under uniformly random actions
-    (``action_spec.rand()``), stepped as the trainer's loop steps it: one of this library's
-    PyBullet envs directly (``_DirectBullet``, its observation entries read), any other
-    through ``step_and_maybe_reset``. The returned call takes one step and gives the sum of
-    its rewards."""
-    from rrcc_torch.trainers.loop import _DirectBullet
+    (``action_spec.rand()``), stepped as the trainer's loop steps it: directly where the loop
+    steps it directly (one of this library's PyBullet envs, a ``SerialEnv`` of them, a plain
+    gymnasium env or vector env: ``trainers.loop._direct_stepper``, its observation entries
+    read), else through ``step_and_maybe_reset``. The returned call takes one step and gives
+    the sum of its rewards."""
+    from types import SimpleNamespace
 
-    spec = env.observation_spec
-    keys = [k for k in spec.keys() if k != "info"]
-    direct = _DirectBullet.of(env, keys)
+    from rrcc_torch.trainers.loop import _direct_stepper
+
+    keys = [k for k in env.observation_spec.keys() if k != "info"]
     state = {"td": env.reset()}  # the root the TorchRL step acts on
+    # what the loop's stepper reads of a policy: the entries it codes and the action's
+    direct = _direct_stepper(env, SimpleNamespace(in_keys=keys, out_keys=["action"]))
     if direct is not None:
         def step() -> float:
             _, reward, _, done = direct.step(env.action_spec.rand())
-            if done:
+            if done.any():
                 direct.reset()
-            return float(reward[0])
+            return float(reward.sum())
         return step
 
     def step_td() -> float:

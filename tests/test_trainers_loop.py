@@ -381,6 +381,54 @@ def test_a_pybullet_env_is_stepped_directly_with_the_numbers_of_step_and_maybe_r
         loop.env.close()
 
 
+@pytest.mark.parametrize("algo", ["ngac", "qlearning", "ngac-lambda"])
+def test_a_serial_env_of_crawlers_is_stepped_directly_with_the_numbers_of_step_and_maybe_reset(
+        algo):
+    # three crawlers cut at 9, 14 and 21 steps (noisy restarts), each env stepped and
+    # restarted directly, against the SerialEnv stepped through TorchRL; fused and plain
+    from functools import partial
+
+    from torchrl.envs import SerialEnv
+
+    from rrcc_torch.envs import CrawlerEnv
+
+    loops = []
+    for mode in ("direct", "fused", "direct-plain", "plain"):
+        torch.manual_seed(5)
+        env = SerialEnv(3, [partial(CrawlerEnv, legs=1, seed=5 + i, max_steps=k,
+                                    init_noise=0.05) for i, k in enumerate((9, 14, 21))])
+        policy, loss = make_agent(get_task("crawler-1"), algo, env, 5)
+        loop = OnlineLoop(env, policy, loss, ALPHA_P)
+        assert loop._direct is not None
+        if mode in ("fused", "plain"):
+            loop._direct = None
+        if mode.endswith("plain"):
+            loop._fused = None
+        loop.start()
+        loops.append(loop)
+    ends = 0
+    for i in range(45):
+        act_next = i % 4 != 1 and i < 44
+        *others, ref = (loop.step(act_next) for loop in loops)
+        for loop, out in zip(loops[:-1], others, strict=True):
+            assert out[:2] == ref[:2] and torch.equal(out[2], ref[2]), i
+            assert torch.equal(loop.diagnostics, loops[-1].diagnostics), i
+            assert torch.equal(loop.ended, loops[-1].ended), i
+            for field in ("next_state_idx", "reward", "bootstrap"):
+                x, y = getattr(loop.transition, field), getattr(loops[-1].transition, field)
+                assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+        ends += int(loops[0].ended.sum())
+    assert ends == 5 + 3 + 2
+    for loop in loops[:-1]:
+        _assert_same(_weights(loop.loss), _weights(loops[-1].loss))
+        assert torch.equal(loop.policy.generator.get_state(),
+                           loops[-1].policy.generator.get_state())
+        for mine, theirs in zip(loop.env._envs, loops[-1].env._envs, strict=True):
+            assert (mine.sim.q == theirs.sim.q).all()
+    for loop in loops:
+        loop.env.close()
+
+
 def test_a_pybullet_env_changed_by_a_subclass_a_patch_or_a_transform_goes_through_torchrl():
     # the direct step reads the crawler's own hooks: a subclass may change what a step returns
     # through any of them (here the packed observation), a patch on the instance likewise

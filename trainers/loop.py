@@ -20,8 +20,9 @@ which :meth:`OnlineLoop.step`'s
 ``act_next`` controls (the trainer passes False before each checkpoint and each
 ``on_window`` call). One plain gymnasium env under TorchRL's ``GymEnv`` (batch size ``[]``, no
 transforms, frame skip or info readers), gymnasium's synchronous vector env as the gymnasium
-tasks wrap it (``N`` envs, same-step autoreset, no transform beyond TorchRL's own), or one of
-this library's PyBullet envs as built (the crawler, the arm), is then stepped directly,
+tasks wrap it (``N`` envs, same-step autoreset, no transform beyond TorchRL's own), one of
+this library's PyBullet envs as built (the crawler, the arm), or a ``SerialEnv`` of such envs
+(the tasks' ``N`` crawlers), is then stepped directly,
 without the tensordicts of ``step_and_maybe_reset``: the same observations (in the spec's
 dtype), rewards (rounded to float32), done flags and resets, so again the same run to the bit,
 without the wrapper's cost per step (for every learner without an ``optimizer``).
@@ -322,8 +323,9 @@ class _DirectGym:
     float32, done = terminated or truncated, a reset when an episode ends), without its
     tensordicts."""
 
-    def __init__(self, env: Any, obs_key: str, obs_dtype: np.dtype):
+    def __init__(self, env: Any, obs_key: str, obs_dtype: np.dtype, shape: torch.Size):
         self.env, self.obs_key, self.obs_dtype = env, obs_key, obs_dtype
+        self.keys, self.shapes = [obs_key], [shape]  # the entries it writes, as _DirectBullet
 
     @classmethod
     def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectGym | None:
@@ -347,7 +349,8 @@ class _DirectGym:
         dtype = env.observation_spec["observation"].dtype
         if dtype not in (torch.float32, torch.float64):
             return None
-        return cls(env._env, "observation", torch.empty(0, dtype=dtype).numpy().dtype)
+        return cls(env._env, "observation", torch.empty(0, dtype=dtype).numpy().dtype,
+                   env.observation_spec["observation"].shape)
 
     def _obs(self, obs: Any) -> np.ndarray:
         return np.asarray(obs, dtype=self.obs_dtype).reshape(1, -1)
@@ -506,6 +509,62 @@ class _DirectBullet:
             td.set(key, torch.from_numpy(part).reshape(shape))
 
 
+class _DirectSerial:
+    """TorchRL's ``SerialEnv`` of ``N`` envs each of which one of the steppers above steps
+    directly (``CrawlerEnv``, ``ArmEnv``, a plain ``GymEnv``), stepped directly, env by env:
+    the numbers ``step_and_maybe_reset`` gives (each env's step, and the restart of those
+    whose episode ended), without the tensordicts of the ``SerialEnv`` and its envs."""
+
+    def __init__(self, parts: list[_DirectGym | _DirectBullet]):
+        self.parts, self.n = parts, len(parts)
+        self.keys, self.shapes = parts[0].keys, parts[0].shapes
+        self._ends = np.cumsum([s.numel() for s in self.shapes])[:-1]
+        self._next: tuple[np.ndarray, np.ndarray] | None = None  # the last step's obs, done
+
+    @classmethod
+    def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectSerial | None:
+        """The direct stepper of ``env``, or None where it is not such a ``SerialEnv`` (it is
+        started here, as its first reset would start it)."""
+        from torchrl.envs import SerialEnv
+
+        if not (type(env) is SerialEnv and len(env.batch_size) == 1
+                and _plain(env, env.batch_size)):
+            return None
+        if env.is_closed:
+            env.start()
+        parts = [_DirectGym.of(one, policy) or (_DirectBullet.of(one, policy.in_keys)
+                                                if policy.out_keys[0] == "action" else None)
+                 for one in env._envs]
+        if not all(parts) or len({(type(p), tuple(p.keys), tuple(p.shapes)) for p in parts}) > 1:
+            return None
+        return cls(parts)
+
+    def step(self, action: torch.Tensor
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(next_obs [N, d_s], reward [N] float32, terminated [N] bool, done [N] bool)``
+        after ``action [N, D]``, env ``i`` taking row ``i``."""
+        rows = action.reshape(self.n, -1)
+        steps = [part.step(rows[i]) for i, part in enumerate(self.parts)]
+        out = tuple(np.concatenate(column) for column in zip(*steps, strict=True))
+        self._next = (out[0], out[3])
+        return out
+
+    def reset(self) -> np.ndarray:
+        """The observations acted on after a step in which an env ended, ``[N, d_s]``: the
+        ended envs restarted, the others' next ones."""
+        obs, done = self._next
+        obs = obs.copy()
+        for i in np.flatnonzero(done):
+            obs[i] = self.parts[i].reset()[0]
+        return obs
+
+    def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
+        """Write the observations ``obs [N, d_s]`` into the root ``td``, entry by entry."""
+        for key, shape, part in zip(self.keys, self.shapes, np.split(obs, self._ends, axis=1),
+                                    strict=True):
+            td.set(key, torch.from_numpy(np.ascontiguousarray(part)).reshape(self.n, *shape))
+
+
 _ONE = torch.Size([])  # the batch size of one env
 
 # what step_and_maybe_reset runs on an env (a PyBullet one's hooks too): one of them set on
@@ -526,11 +585,11 @@ def _plain(env: EnvBase, batch_size: torch.Size = _ONE) -> bool:
 
 
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
-                    ) -> _DirectGym | _DirectGymVector | _DirectBullet | None:
+                    ) -> _DirectGym | _DirectGymVector | _DirectBullet | _DirectSerial | None:
     """How the loop steps ``env`` past ``step_and_maybe_reset``, or None where it does not."""
     return (_DirectGym.of(env, policy) or _DirectGymVector.of(env, policy)
             or (_DirectBullet.of(env, policy.in_keys) if policy.out_keys[0] == "action"
-                else None))
+                else None) or _DirectSerial.of(env, policy))
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
