@@ -381,6 +381,43 @@ def test_a_pybullet_env_is_stepped_directly_with_the_numbers_of_step_and_maybe_r
         loop.env.close()
 
 
+def _direct_against_torchrl(build, task_name, algo, seed, steps, skip):
+    """Four loops on ``build()``'s env: stepped directly and through TorchRL's
+    ``step_and_maybe_reset``, each fused and step by step; ``steps`` steps (every ``skip``-th
+    and the last leave their draws to the next), all compared with the plain TorchRL loop at
+    every step and at the end. Returns the loops and each step's ``ended`` flags."""
+    loops = []
+    for mode in ("direct", "fused", "direct-plain", "plain"):
+        torch.manual_seed(seed)
+        env = build()
+        policy, loss = make_agent(get_task(task_name), algo, env, seed)
+        loop = OnlineLoop(env, policy, loss, ALPHA_P)
+        assert loop._direct is not None
+        if mode in ("fused", "plain"):
+            loop._direct = None
+        if mode.endswith("plain"):
+            loop._fused = None
+        loop.start()
+        loops.append(loop)
+    ended = []
+    for i in range(steps):
+        act_next = i % skip != 1 and i < steps - 1
+        *others, ref = (loop.step(act_next) for loop in loops)
+        for loop, out in zip(loops[:-1], others, strict=True):
+            assert out[:2] == ref[:2] and torch.equal(out[2], ref[2]), i
+            assert torch.equal(loop.diagnostics, loops[-1].diagnostics), i
+            assert torch.equal(loop.ended, loops[-1].ended), i
+            for field in ("next_state_idx", "reward", "bootstrap"):
+                x, y = getattr(loop.transition, field), getattr(loops[-1].transition, field)
+                assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
+        ended.append(loops[0].ended.clone())
+    for loop in loops[:-1]:
+        _assert_same(_weights(loop.loss), _weights(loops[-1].loss))
+        assert torch.equal(loop.policy.generator.get_state(),
+                           loops[-1].policy.generator.get_state())
+    return loops, torch.stack(ended)
+
+
 @pytest.mark.parametrize("algo", ["ngac", "qlearning", "ngac-lambda"])
 def test_a_serial_env_of_crawlers_is_stepped_directly_with_the_numbers_of_step_and_maybe_reset(
         algo):
@@ -392,37 +429,13 @@ def test_a_serial_env_of_crawlers_is_stepped_directly_with_the_numbers_of_step_a
 
     from rrcc_torch.envs import CrawlerEnv
 
-    loops = []
-    for mode in ("direct", "fused", "direct-plain", "plain"):
-        torch.manual_seed(5)
-        env = SerialEnv(3, [partial(CrawlerEnv, legs=1, seed=5 + i, max_steps=k,
-                                    init_noise=0.05) for i, k in enumerate((9, 14, 21))])
-        policy, loss = make_agent(get_task("crawler-1"), algo, env, 5)
-        loop = OnlineLoop(env, policy, loss, ALPHA_P)
-        assert loop._direct is not None
-        if mode in ("fused", "plain"):
-            loop._direct = None
-        if mode.endswith("plain"):
-            loop._fused = None
-        loop.start()
-        loops.append(loop)
-    ends = 0
-    for i in range(45):
-        act_next = i % 4 != 1 and i < 44
-        *others, ref = (loop.step(act_next) for loop in loops)
-        for loop, out in zip(loops[:-1], others, strict=True):
-            assert out[:2] == ref[:2] and torch.equal(out[2], ref[2]), i
-            assert torch.equal(loop.diagnostics, loops[-1].diagnostics), i
-            assert torch.equal(loop.ended, loops[-1].ended), i
-            for field in ("next_state_idx", "reward", "bootstrap"):
-                x, y = getattr(loop.transition, field), getattr(loops[-1].transition, field)
-                assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
-        ends += int(loops[0].ended.sum())
-    assert ends == 5 + 3 + 2
+    def build():
+        return SerialEnv(3, [partial(CrawlerEnv, legs=1, seed=5 + i, max_steps=k,
+                                     init_noise=0.05) for i, k in enumerate((9, 14, 21))])
+
+    loops, ended = _direct_against_torchrl(build, "crawler-1", algo, 5, 45, 4)
+    assert ended.sum(0).tolist() == [5, 3, 2]
     for loop in loops[:-1]:
-        _assert_same(_weights(loop.loss), _weights(loops[-1].loss))
-        assert torch.equal(loop.policy.generator.get_state(),
-                           loops[-1].policy.generator.get_state())
         for mine, theirs in zip(loop.env._envs, loops[-1].env._envs, strict=True):
             assert (mine.sim.q == theirs.sim.q).all()
     for loop in loops:
@@ -497,37 +510,9 @@ def test_a_vector_env_is_stepped_directly_with_the_numbers_of_step_and_maybe_res
     # envs ending apart (an ended env's final observation is its next state, its reset one
     # is acted on) and together (TorchRL's wrapper then resets them all once more), each
     # with the compiled step and without it, against TorchRL's path
-    loops = []
-    for mode in ("direct", "fused", "direct-plain", "plain"):
-        torch.manual_seed(3)
-        env = _staggered((6, 9, 12), 3)
-        policy, loss = make_agent(get_task("Pendulum-v1"), algo, env, 3)
-        loop = OnlineLoop(env, policy, loss, ALPHA_P)
-        assert loop._direct is not None
-        if mode in ("fused", "plain"):
-            loop._direct = None
-        if mode.endswith("plain"):
-            loop._fused = None
-        loop.start()
-        loops.append(loop)
-    ends, together = 0, 0
-    for i in range(80):
-        act_next = i % 5 != 2 and i < 79  # the last leaves its draws, as step by step
-        *others, ref = (loop.step(act_next) for loop in loops)
-        for loop, out in zip(loops[:-1], others, strict=True):
-            assert out[:2] == ref[:2] and torch.equal(out[2], ref[2]), i
-            assert torch.equal(loop.diagnostics, loops[-1].diagnostics), i
-            assert torch.equal(loop.ended, loops[-1].ended), i
-            for field in ("next_state_idx", "reward", "bootstrap"):
-                x, y = getattr(loop.transition, field), getattr(loops[-1].transition, field)
-                assert x.dtype == y.dtype and torch.equal(x, y), (i, field)
-        ends += int(loops[0].ended.sum())
-        together += bool(loops[0].ended.all())
-    assert (ends, together) == (13 + 8 + 6, 2)
-    for loop in loops[:-1]:
-        _assert_same(_weights(loop.loss), _weights(loops[-1].loss))
-        assert torch.equal(loop.policy.generator.get_state(),
-                           loops[-1].policy.generator.get_state())
+    loops, ended = _direct_against_torchrl(lambda: _staggered((6, 9, 12), 3), "Pendulum-v1",
+                                           algo, 3, 80, 5)
+    assert ended.sum(0).tolist() == [13, 8, 6] and int(ended.all(1).sum()) == 2
     for loop in loops:
         loop.env.close()
 
