@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
@@ -70,6 +70,14 @@ def _entry(tensordict: TensorDictBase, key: NestedKey, batch: int) -> torch.Tens
 def indicator(idx: torch.Tensor, size: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """Dense 0/1 rows ``[B, size]`` with ones at ``idx [B, T]``."""
     return torch.zeros(idx.shape[0], size, dtype=dtype).scatter_(1, idx, 1.0)
+
+
+def ngac_diagnostics(diag: torch.Tensor) -> TensorDictBase:
+    """The batch means of an NGAC update's ``(δ, Â, V(s))`` rows as the scalar entries
+    ``"td_error"``, ``"advantage"`` and ``"state_value"`` (float32, batch size ``[]``)."""
+    td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
+    return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
+                      batch_size=[])
 
 
 def check_finite_update(td_error: float) -> None:
@@ -156,6 +164,13 @@ class LinearTDLoss(LossModule):
         raise NotImplementedError(
             f"{type(self).__name__} computes its own one-step TD target from its linear "
             "weights (the paper's online update); it takes no TorchRL value estimator")
+
+    def ended(self, tensordict: TensorDictBase) -> torch.Tensor | None:
+        """Which of the batch's transitions (flattened, ``[B]`` bool) end their episode,
+        truncated ones too: ``("next", done)``; None where the batch has no such entry."""
+        key = self.tensor_keys.done
+        done = tensordict.get(("next", *key) if isinstance(key, tuple) else ("next", key), None)
+        return None if done is None else done.reshape(-1)
 
     def transition(self, tensordict: TensorDictBase) -> Transition:
         """Read and check one batch of transitions.

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
-from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update
+from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update, ngac_diagnostics
 from rrcc_torch.checks import as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
@@ -292,17 +292,10 @@ class NGACLoss(LinearTDLoss):
                 is not a finite number >= 0, or on a bad batch (as :meth:`forward`).
             KeyError: if an entry the loss reads is missing.
         """
-        ended = None
-        if self.lmbda > 0:
-            key = self.tensor_keys.done
-            done = tensordict.get(("next", *key) if isinstance(key, tuple) else ("next", key),
-                                  None)
-            ended = None if done is None else done.reshape(-1)
-        diag = self.update(self.transition(tensordict), alpha_p, sequential=self.lmbda > 0,
-                           ended=ended)
-        td_error, adv, value = diag.mean(0).to(torch.float32).unbind()
-        return TensorDict({"td_error": td_error, "advantage": adv, "state_value": value},
-                          batch_size=[])
+        traces = self.lmbda > 0
+        diag = self.update(self.transition(tensordict), alpha_p, sequential=traces,
+                           ended=self.ended(tensordict) if traces else None)
+        return ngac_diagnostics(diag)
 
     @torch.no_grad()
     def update(self, tr: Transition, alpha_p: float = 0.001, sequential: bool = False,

@@ -34,7 +34,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
-from rrcc_torch._td_loss import LinearTDLoss, Transition, check_finite_update, indicator
+from rrcc_torch._td_loss import (
+    LinearTDLoss,
+    Transition,
+    check_finite_update,
+    indicator,
+    ngac_diagnostics,
+)
 from rrcc_torch.checks import as_flag, as_int, as_real
 from rrcc_torch.policy import GibbsBoltzmannPolicy
 
@@ -369,6 +375,47 @@ class NGACLambdaLoss(LinearTDLoss):
         }, batch_size=[])
 
     # ------------------------------------------------------------------ update
+    @torch.no_grad()
+    def step(self, tensordict: TensorDictBase, alpha_p: float = 0.001) -> TensorDictBase:
+        """:meth:`update` on a batch of transitions as a TorchRL collector gives them: each
+        in turn, in batch order, the traces restarting after each one whose episode ended
+        (``("next", "done")``, truncated ones too, where the batch has it; else after
+        ``terminated``).
+
+        Args:
+            tensordict: a batch of transitions of any batch size, as :meth:`forward` reads it.
+            alpha_p: ``α_p``, the actor's step (a number >= 0). Defaults to ``0.001``.
+
+        Returns:
+            A tensordict of batch size ``[]``: the batch means of ``"td_error"`` (``δ``),
+                ``"advantage"`` (``Â``) and ``"state_value"`` (``V(s)``), each transition's
+                from the weights its update saw.
+
+        Raises:
+            ValueError: if the TD error is NaN or inf, if ``alpha_p`` is not a finite number
+                >= 0, or on a bad batch (as :meth:`transition`).
+            KeyError: if an entry the loss reads is missing.
+
+        Example:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl.data import Bounded
+            >>> from rrcc_torch import GibbsBoltzmannPolicy, NGACLambdaLoss
+            >>> policy = GibbsBoltzmannPolicy.from_specs(
+            ...     Bounded(0.0, 1.0, shape=(3,)), Bounded(-1.0, 1.0, shape=(2,)), cells=10,
+            ...     seed=0)
+            >>> loss = NGACLambdaLoss(policy)
+            >>> td = policy(TensorDict({"observation": torch.rand(4, 3)}, [4]))
+            >>> td["next"] = TensorDict({"observation": torch.rand(4, 3),
+            ...     "reward": torch.ones(4, 1), "done": torch.zeros(4, 1, dtype=torch.bool),
+            ...     "terminated": torch.zeros(4, 1, dtype=torch.bool)}, [4])
+            >>> sorted(loss.step(td).keys())
+            ['advantage', 'state_value', 'td_error']
+        """
+        diag = self.update(self.transition(tensordict), alpha_p, sequential=True,
+                           ended=self.ended(tensordict))
+        return ngac_diagnostics(diag)
+
     @torch.no_grad()
     def update(self, tr: Transition, alpha_p: float = 0.001, sequential: bool = False,
                ended: torch.Tensor | None = None) -> torch.Tensor:

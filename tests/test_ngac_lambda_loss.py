@@ -445,3 +445,24 @@ def test_a_checkpoint_whose_repeat_memory_does_not_fit_is_refused_naming_it(tmp_
     with pytest.raises(CheckpointError, match=r"repeats must be None or a dict of a 'state' "
                                               r"\[B, 3\]"):
         train(**run, out=out, resume=True)
+
+
+def test_step_on_a_collectors_batch_is_update_in_turn_restarting_the_traces_where_done():
+    import copy
+
+    policy = _policy(2)
+    g_ = torch.Generator().manual_seed(2)
+    td = policy(TensorDict({"observation": torch.rand(5, 2, generator=g_)}, [5]))
+    done = torch.tensor([False, True, False, False, False]).reshape(5, 1)  # truncated there
+    td["next"] = TensorDict({"observation": torch.rand(5, 2, generator=g_),
+                             "reward": torch.randn(5, 1, generator=g_), "done": done,
+                             "terminated": torch.zeros(5, 1, dtype=torch.bool)}, [5])
+    stepped, updated = (NGACLambdaLoss(copy.deepcopy(policy), lmbda=0.9) for _ in range(2))
+    out = stepped.step(td, alpha_p=0.01)
+    diag = updated.update(updated.transition(td), 0.01, sequential=True, ended=done.reshape(5))
+    assert torch.equal(out["td_error"], diag.mean(0)[0])
+    for name in ("critic_weights", "advantage_weights", "critic_trace", "advantage_trace"):
+        assert torch.equal(getattr(stepped, name), getattr(updated, name)), name
+    ignored = NGACLambdaLoss(copy.deepcopy(policy), lmbda=0.9)  # without the flags: other
+    ignored.update(ignored.transition(td), 0.01, sequential=True)
+    assert not torch.equal(ignored.critic_weights, stepped.critic_weights)
