@@ -119,8 +119,10 @@ def test_a_batched_run_counts_transitions_and_resumes_exactly(task_name, tmp_pat
 @pytest.mark.parametrize("kwargs, message", [
     ({"num_envs": 0}, "num_envs must be an int >= 1, got 0"),
     ({"num_envs": 2.5}, "num_envs must be an int >= 1, got 2.5"),
-    ({"num_envs": 3}, "steps must be a multiple of num_envs=3"),
-    ({"num_envs": 4, "window": 50}, "window must be a multiple of num_envs=4"),
+    ({"num_envs": 3}, "steps, window and checkpoint_every must be a multiple of num_envs=3 "
+     "(each counts transitions over all envs), got steps 100, window 20, checkpoint_every 100"),
+    ({"num_envs": 4, "window": 50}, "window must be a multiple of num_envs=4 (each counts "
+     "transitions over all envs), got window 50"),
 ])
 def test_bad_num_envs_are_refused_before_anything_is_written(kwargs, message, tmp_path):
     out = tmp_path / "bad"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -234,7 +235,13 @@ def gym_task(env_id: str) -> Task:
         vec = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
                                  vector_kwargs={"autoreset_mode":
                                                 gymnasium.vector.AutoresetMode.SAME_STEP})
-        env = GymWrapper(vec)
+        torchrl_log = logging.getLogger("torchrl")
+        level = torchrl_log.level
+        torchrl_log.setLevel(max(level, logging.WARNING))  # its notes on reading info specs
+        try:
+            env = GymWrapper(vec)
+        finally:
+            torchrl_log.setLevel(level)
         # the wrapper adds the info entries to the observations: drop them, so that N envs
         # give the entries one env gives (and the same policy codes either)
         info = {key for reader in env.info_dict_reader for key in reader.info_spec.keys(True, True)}
