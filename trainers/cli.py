@@ -181,9 +181,10 @@ SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
 
 
 def _add_settings(parser: argparse.ArgumentParser, otherwise: str,
-                  skip: tuple[str, ...] = ()) -> None:
+                  skip: tuple[str, ...] = (), helps: dict[str, str] | None = None) -> None:
     """One option per TrainConfig field (but ``skip``), each defaulting to None (``otherwise``:
-    what a left-out one takes, besides its default)."""
+    what a left-out one takes, besides its default; ``helps``: a command's own help of a
+    field)."""
     for field, default in DEFAULTS.items():
         if field in skip:
             continue
@@ -192,7 +193,7 @@ def _add_settings(parser: argparse.ArgumentParser, otherwise: str,
         said = "" if default is None else f"default: {shown}; "
         parser.add_argument(*flags, dest=field, type=SETTING_TYPES.get(field),
                             choices=SETTING_CHOICES.get(field), default=None,
-                            help=f"{HELP[field]} ({said}{otherwise})")
+                            help=f"{(helps or {}).get(field, HELP[field])} ({said}{otherwise})")
 
 
 def _storage(text: str) -> str | Path:
@@ -307,7 +308,9 @@ def _parser() -> argparse.ArgumentParser:
                         "finished runs are never retrained or overwritten, so the same command "
                         "resumes a grid. Writes <results>/runs/<label>_seed<k>.csv and "
                         "<results>/summary.csv.")
-    _add_settings(sw, "for every run of the grid", skip=("seed",))
+    _add_settings(sw, "for every run of the grid", skip=("seed",),
+                  helps={"steps": "decision steps of each run; run again with a larger value, "
+                                  "the same command extends the grid's finished runs"})
     sw.add_argument("--grid", type=_grid_entry, action="append", default=[],
                     metavar="SETTING=V1,V2", help="a setting and the values the grid gives it "
                     "(repeat for more settings: every combination runs)")
