@@ -73,10 +73,10 @@ def fmt_time(seconds: float) -> str:
 def random_steps(env) -> Callable[[], float]:
     """One step of ``env`` (reset first) under uniformly random actions
     (``action_spec.rand()``), stepped as the trainer's loop steps it: directly where the loop
-    steps it directly (one of this library's PyBullet envs, a ``SerialEnv`` of them, a plain
-    gymnasium env or vector env: ``trainers.loop._direct_stepper``, its observation entries
-    read), else through ``step_and_maybe_reset``. The returned call takes one step and gives
-    the sum of its rewards."""
+    steps it directly (one of this library's PyBullet envs, ``ArmBatchEnv``, a ``SerialEnv``
+    of them, a plain gymnasium env or vector env: ``trainers.loop._direct_stepper``, its
+    observation entries read), else through ``step_and_maybe_reset``. The returned call takes
+    one step and gives the sum of its rewards."""
     from types import SimpleNamespace
 
     from rrcc_torch.trainers.loop import _direct_stepper

@@ -6,9 +6,8 @@ For each task (default crawler-4 and arm-8) and each number of envs ``N`` (defau
 process,
 
 * the env under uniformly random actions, stepped as the trainer steps it
-  (``action_spec.rand()``; one env and the ``SerialEnv`` of crawlers directly, past
-  TorchRL's tensordicts, ``ArmBatchEnv`` through ``step_and_maybe_reset``: the env's own
-  speed; ``_timing.random_steps``), and
+  (``action_spec.rand()``; directly, past TorchRL's tensordicts, as the loop steps them:
+  the env's own speed; ``_timing.random_steps``), and
 * the env under the paper's agent (NGAC and Q-learning) in the trainer's loop
   (:class:`rrcc_torch.trainers.loop.OnlineLoop`: act, step, update on each transition),
 

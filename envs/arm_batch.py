@@ -122,12 +122,16 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         if seed is not None:
             self.set_seed(seed)
 
+    def _observation(self) -> dict[str, torch.Tensor]:
+        """The arms' joint angles, ``[N, links]`` float32, clamped to the spec's box."""
+        q = torch.from_numpy(np.stack([sim.q for sim in self.sims])).to(torch.float32)
+        return {"joint_angles": torch.minimum(torch.maximum(q, self._low), self._high)}
+
     def _pack(self, substeps: np.ndarray, collision: np.ndarray, terminated: np.ndarray,
               truncated: np.ndarray) -> dict[str, Any]:
-        q = torch.from_numpy(np.stack([sim.q for sim in self.sims])).to(torch.float32)
         col = torch.from_numpy
         return {
-            "joint_angles": torch.minimum(torch.maximum(q, self._low), self._high),
+            **self._observation(),
             "info": {"substeps": col(substeps)[:, None], "collision": col(collision)[:, None]},
             "terminated": col(terminated)[:, None],
             "truncated": col(truncated)[:, None],
@@ -139,21 +143,20 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         return self.__dict__.get("is_closed", False) or any(
             sim.client.id < 0 for sim in self.__dict__.get("sims", []))
 
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+    def _restart(self, which: Any) -> None:
+        """Start a new episode on the arms ``which`` (indices): what ``reset`` does to their
+        sims, without its tensordict."""
         if self._closed():
             raise closed_error(type(self).__name__)
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        which = (range(self.num_envs) if mask is None
-                 else np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
         for i in which:
             self.sims[i].reset_noisy(self._rngs[i], self.init_noise)
             self._count[i] = 0
-        zeros = np.zeros(self.num_envs, dtype=bool)
-        out = self._pack(np.zeros(self.num_envs, dtype=np.int64), zeros, zeros, zeros)
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        targets = check_action(tensordict.get("action"), self.links, (self.num_envs,))
+    def _advance(self, action: Any) -> tuple[np.ndarray, ...]:
+        """One decision step of every arm on ``action`` ``[N, links]`` (checked, then clipped
+        to the joint limits): what ``step`` does to the sims, without its tensordicts. Returns
+        ``(reward [N] float32, substeps, collision, terminated, truncated)``."""
+        targets = check_action(action, self.links, (self.num_envs,))
         targets = np.clip(targets, self._sim_low, self._sim_high)  # documented: clip to limits
         n = self.num_envs
         reward = np.zeros(n, dtype=np.float32)
@@ -171,6 +174,19 @@ class ArmBatchEnv(ClosesOnCollection, EnvBase):
         self._count += 1
         truncated = (self._count >= self.max_steps if self.max_steps is not None
                      else np.zeros(n, dtype=bool))
+        return reward, substeps, collision, terminated, truncated
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        self._restart(range(self.num_envs) if mask is None
+                      else np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
+        zeros = np.zeros(self.num_envs, dtype=bool)
+        out = self._pack(np.zeros(self.num_envs, dtype=np.int64), zeros, zeros, zeros)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        reward, substeps, collision, terminated, truncated = self._advance(
+            tensordict.get("action"))
         out = self._pack(substeps, collision, terminated, truncated)
         out["reward"] = torch.from_numpy(reward)[:, None]
         return TensorDict(out, batch_size=self.batch_size, device=self.device)

@@ -191,8 +191,7 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
     # envs' grids and drawn (a second Gibbs sample) on arm-8's, whose pinned arm repeats its
     # observation, so that its uniform actions fire
     loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "fused", "plain")]
-    # one env, or gymnasium's vector env, is stepped directly; ArmBatchEnv through TorchRL
-    assert (loops[0]._direct is not None) == (n == 1 or task_name != "arm-8")
+    assert loops[0]._direct is not None  # one env, gymnasium's vector env, ArmBatchEnv
     assert loops[0]._fused is not None and loops[-1]._fused is None
     fused_steps = [0, 0]  # the steps the compiled step took (it drew the next actions)
     for i in range(215):
@@ -444,6 +443,22 @@ def test_a_serial_env_of_crawlers_is_stepped_directly_with_the_numbers_of_step_a
         loop.env.close()
 
 
+@pytest.mark.parametrize("algo", ["ngac", "qlearning", "ngac-lambda"])
+def test_a_batch_of_arms_is_stepped_directly_with_the_numbers_of_step_and_maybe_reset(algo):
+    # three arms cut every 7 steps, restarted with noise, against the batch stepped through
+    # TorchRL; fused and plain
+    from rrcc_torch.envs import ArmBatchEnv
+
+    def build():
+        return ArmBatchEnv(links=4, num_envs=3, seed=2, max_steps=7, init_noise=0.05)
+
+    loops, ended = _direct_against_torchrl(build, "arm-4", algo, 2, 30, 4)
+    assert ended.sum(0).tolist() == [4, 4, 4]
+    for loop in loops[:-1]:
+        for mine, theirs in zip(loop.env.sims, loops[-1].env.sims, strict=True):
+            assert (mine.q == theirs.q).all()
+
+
 def test_a_pybullet_env_changed_by_a_subclass_a_patch_or_a_transform_goes_through_torchrl():
     # the direct step reads the crawler's own hooks: a subclass may change what a step returns
     # through any of them (here the packed observation), a patch on the instance likewise
@@ -464,11 +479,29 @@ def test_a_pybullet_env_changed_by_a_subclass_a_patch_or_a_transform_goes_throug
         env.step_and_maybe_reset = lambda td: step(td)
         return env
 
-    for build in (lambda: Halved(legs=2, seed=0), patched,
-                  lambda: TransformedEnv(CrawlerEnv(legs=2, seed=0), RewardScaling(0.0, 2.0))):
+    from functools import partial
+
+    from torchrl.envs import SerialEnv
+
+    from rrcc_torch.envs import ArmBatchEnv
+
+    class Arms(ArmBatchEnv):  # the batch's hooks likewise
+        pass
+
+    def patched_arms():
+        env = ArmBatchEnv(links=8, num_envs=2, seed=0)
+        env._observation = lambda: {"joint_angles": torch.zeros(2, 8)}
+        return env
+
+    for task, build in (
+            ("crawler-2", lambda: Halved(legs=2, seed=0)), ("crawler-2", patched),
+            ("crawler-2", lambda: TransformedEnv(CrawlerEnv(legs=2, seed=0),
+                                                 RewardScaling(0.0, 2.0))),
+            ("crawler-2", lambda: SerialEnv(2, [partial(Halved, legs=2, seed=0)] * 2)),
+            ("arm-8", lambda: Arms(links=8, num_envs=2, seed=0)), ("arm-8", patched_arms)):
         env = build()
-        policy, loss = make_agent(get_task("crawler-2"), "ngac", env, 0)
-        assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is None
+        policy, loss = make_agent(get_task(task), "ngac", env, 0)
+        assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is None, task
         env.close()
 
 

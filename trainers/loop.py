@@ -21,8 +21,8 @@ which :meth:`OnlineLoop.step`'s
 ``on_window`` call). One plain gymnasium env under TorchRL's ``GymEnv`` (batch size ``[]``, no
 transforms, frame skip or info readers), gymnasium's synchronous vector env as the gymnasium
 tasks wrap it (``N`` envs, same-step autoreset, no transform beyond TorchRL's own), one of
-this library's PyBullet envs as built (the crawler, the arm), or a ``SerialEnv`` of such envs
-(the tasks' ``N`` crawlers), is then stepped directly,
+this library's PyBullet envs as built (the crawler, the arm, the batch of arms), or a
+``SerialEnv`` of such envs (the tasks' ``N`` crawlers), is then stepped directly,
 without the tensordicts of ``step_and_maybe_reset``: the same observations (in the spec's
 dtype), rewards (rounded to float32), done flags and resets, so again the same run to the bit,
 without the wrapper's cost per step (for every learner without an ``optimizer``).
@@ -509,6 +509,49 @@ class _DirectBullet:
             td.set(key, torch.from_numpy(part).reshape(shape))
 
 
+class _DirectArms:
+    """This library's ``ArmBatchEnv`` itself (``N`` arms, none of its step methods replaced on
+    the instance), stepped directly: the sims' step and the restart of the arms whose episode
+    ended that ``step_and_maybe_reset`` makes (``_advance``, ``_restart``), the joint angles as
+    the env writes them (``_observation``), without its tensordicts."""
+
+    def __init__(self, env: EnvBase):
+        self.env, self.n = env, env.num_envs
+        self._done: np.ndarray | None = None  # the last step's done flags
+
+    @classmethod
+    def of(cls, env: EnvBase, policy: GibbsBoltzmannPolicy) -> _DirectArms | None:
+        """The direct stepper of ``env``, or None where it is not such an env (or the policy
+        reads other entries than the joint angles)."""
+        from rrcc_torch.envs import ArmBatchEnv
+
+        if not (type(env) is ArmBatchEnv and _plain(env, env.batch_size)
+                and list(policy.in_keys) == ["joint_angles"] and policy.out_keys[0] == "action"):
+            return None
+        return cls(env)
+
+    def _obs(self) -> np.ndarray:
+        return self.env._observation()["joint_angles"].numpy()
+
+    def step(self, action: torch.Tensor
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(next_obs [N, links], reward [N] float32, terminated [N] bool, done [N] bool)``
+        after ``action [N, links]``."""
+        reward, _, _, terminated, truncated = self.env._advance(action.reshape(self.n, -1))
+        self._done = terminated | truncated
+        return self._obs(), reward, terminated, self._done
+
+    def reset(self) -> np.ndarray:
+        """The observations acted on after a step in which an arm's episode ended, ``[N,
+        links]``: those arms restarted, the others' next ones."""
+        self.env._restart(np.flatnonzero(self._done))
+        return self._obs()
+
+    def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
+        """Write the joint angles ``obs [N, links]`` into the root ``td``."""
+        td.set("joint_angles", torch.from_numpy(obs))
+
+
 class _DirectSerial:
     """TorchRL's ``SerialEnv`` of ``N`` envs each of which one of the steppers above steps
     directly (``CrawlerEnv``, ``ArmEnv``, a plain ``GymEnv``), stepped directly, env by env:
@@ -584,12 +627,12 @@ def _plain(env: EnvBase, batch_size: torch.Size = _ONE) -> bool:
             and not _REPLACEABLE & env.__dict__.keys())
 
 
-def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
-                    ) -> _DirectGym | _DirectGymVector | _DirectBullet | _DirectSerial | None:
+def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy) -> (
+        _DirectGym | _DirectGymVector | _DirectBullet | _DirectSerial | _DirectArms | None):
     """How the loop steps ``env`` past ``step_and_maybe_reset``, or None where it does not."""
     return (_DirectGym.of(env, policy) or _DirectGymVector.of(env, policy)
             or (_DirectBullet.of(env, policy.in_keys) if policy.out_keys[0] == "action"
-                else None) or _DirectSerial.of(env, policy))
+                else None) or _DirectSerial.of(env, policy) or _DirectArms.of(env, policy))
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
