@@ -448,6 +448,10 @@ def test_training_into_a_folder_that_holds_a_run_is_refused_and_keeps_the_run(tm
     assert _files(out) == before
     fresh = train(task="target-2", steps=100, window=100, out=out, logger="csv", force=True)
     assert [r["step"] for r in fresh.curve] == [100.0]
+    (out / "checkpoint.pt").unlink()  # a run killed before its first checkpoint: its logs
+    with pytest.raises(RunFolderError, match="before its first checkpoint, so it cannot be "
+                                             r"resumed; train into another out .*--force"):
+        train(task="target-2", steps=100, window=100, out=out, logger="csv")
     logged = (out / "logs" / "train" / "scalars" / "avg_reward.csv").read_text().splitlines()
     assert [row.split(",")[0] for row in logged] == ["100"]  # the old run's logs went with it
 

@@ -411,9 +411,10 @@ def _check_folder(out: Path, resume: bool, force: bool, locked: bool = False) ->
                           f"first checkpoint, or was never trained there; name the run's "
                           f"folder, or {afresh}")
     if found and not resume and not force:
-        raise RunFolderError(f"{out} already holds a run ({', '.join(found)}); continue it with "
-                             "resume=True (--resume), train into another out (--out), or "
-                             "replace it with force=True (--force)")
+        go_on = ("continue it with resume=True (--resume), " if "checkpoint.pt" in found
+                 else "it stopped before its first checkpoint, so it cannot be resumed; ")
+        raise RunFolderError(f"{out} already holds a run ({', '.join(found)}); {go_on}train "
+                             "into another out (--out), or replace it with force=True (--force)")
 
 
 def _trim_logs(logger: Logger | None, step: int) -> None:
