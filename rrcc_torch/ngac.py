@@ -276,7 +276,8 @@ class NGACLoss(LinearTDLoss):
         of :meth:`make_optimizer`'s SGD on the summed ``loss_*`` of :meth:`forward` does. With
         traces (``lmbda > 0``) it is NGAC(λ)'s update on each transition in turn, in batch
         order, the traces restarting after each one whose episode ended (``("next",
-        "done")``, truncated ones too, where the batch has it; else after ``terminated``).
+        "done")``, truncated ones too, where the batch has it; else after ``terminated``);
+        the rows share one set of traces, so give it one env's frames in time order.
 
         Args:
             tensordict: a batch of transitions, as :meth:`forward` reads it.

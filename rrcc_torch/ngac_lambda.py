@@ -380,7 +380,10 @@ class NGACLambdaLoss(LinearTDLoss):
         """:meth:`update` on a batch of transitions as a TorchRL collector gives them: each
         in turn, in batch order, the traces restarting after each one whose episode ended
         (``("next", "done")``, truncated ones too, where the batch has it; else after
-        ``terminated``).
+        ``terminated``). As in :meth:`update`, the ``E_π g``, ``Σ π²`` and ``a'`` of every row
+        come from ``θ`` and ``β`` as they were before the batch, and the rows share one set of
+        traces: a batch of one env's frames in time order is NGAC(λ)'s online update
+        (``frames_per_batch=1`` exactly), one that mixes envs' frames is not.
 
         Args:
             tensordict: a batch of transitions of any batch size, as :meth:`forward` reads it.

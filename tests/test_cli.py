@@ -91,6 +91,7 @@ def test_train_names_settings_that_do_not_go_together_and_writes_nothing(tmp_pat
     (["train", "--step", "100"], "rrcc train: error: unrecognized arguments: --step 100"),
     (["train", "--gama", "0.9"], "rrcc train: error: unrecognized arguments: --gama 0.9"),
     (["eval", "crawler-1", "--step", "5"], "rrcc eval: error: unrecognized arguments: --step"),
+    (["paper", "report", "--bogus"], "rrcc paper report: error: unrecognized arguments: --bogus"),
 ])
 def test_a_mistyped_flag_is_an_error_in_its_commands_usage_not_an_abbreviation(argv, said,
                                                                               capsys):
@@ -98,7 +99,8 @@ def test_a_mistyped_flag_is_an_error_in_its_commands_usage_not_an_abbreviation(a
         main(argv)
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert said in err and f"usage: rrcc {argv[0]}" in err
+    command = " ".join(argv[:2]) if argv[0] == "paper" else argv[0]
+    assert said in err and f"usage: rrcc {command}" in err
 
 
 def test_eval_takes_a_runs_folder_for_its_checkpoint(tmp_path, capsys):
@@ -109,3 +111,6 @@ def test_eval_takes_a_runs_folder_for_its_checkpoint(tmp_path, capsys):
     by_folder = capsys.readouterr().out.splitlines()[-1]
     main(["eval", str(out / "checkpoint.pt"), "--steps", "20"])
     assert capsys.readouterr().out.splitlines()[-1] == by_folder
+    with pytest.raises(SystemExit):
+        main(["eval", str(tmp_path), "--steps", "20"])
+    assert "is a folder without a checkpoint.pt" in capsys.readouterr().err

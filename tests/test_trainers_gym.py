@@ -123,3 +123,39 @@ def test_an_env_objects_run_is_named_by_its_gym_id_so_another_env_cannot_resume_
     assert train(env=wrapped, **run).config.task == "env:TransformedEnv(Pendulum-v1)"
     for env in (pendulum, car, wrapped):
         env.close()
+
+
+def test_a_run_of_an_env_object_named_before_its_gym_id_resumes_with_that_env(tmp_path):
+    from torchrl.envs import GymEnv
+
+    from rrcc_torch.trainers.checkpoint import save_checkpoint
+
+    out, run = tmp_path / "run", {"steps": 200, "window": 100, "checkpoint_every": 100,
+                                  "seed": 4}
+    straight = train(env=GymEnv("Pendulum-v1"), **run)
+    train(env=GymEnv("Pendulum-v1"), out=out, stop_after=100, **run)
+    state = load_checkpoint(out / "checkpoint.pt")
+    state["config"]["task"] = "env:GymEnv"  # as runs were named before
+    save_checkpoint(out / "checkpoint.pt", state)
+    resumed = train(env=GymEnv("Pendulum-v1"), out=out, resume=True)
+    _same_run(straight, resumed)
+    assert load_checkpoint(out / "checkpoint.pt")["config"]["task"] == "env:GymEnv"
+
+
+def test_an_env_objects_run_resumes_in_a_new_process_given_the_same_env(tmp_path):
+    import subprocess
+    import sys
+
+    from torchrl.envs import GymEnv
+
+    out, run = tmp_path / "run", {"steps": 200, "window": 100, "checkpoint_every": 100,
+                                  "seed": 6}
+    straight = train(env=GymEnv("Pendulum-v1"), **run)
+    train(env=GymEnv("Pendulum-v1"), out=out, stop_after=100, **run)
+    script = ("from torchrl.envs import GymEnv\n"
+              "from rrcc_torch.trainers import train\n"
+              f"train(env=GymEnv('Pendulum-v1'), out={str(out)!r}, resume=True)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    resumed = train(env=GymEnv("Pendulum-v1"), out=out, resume=True)  # finished: read back
+    _same_run(straight, resumed)

@@ -591,8 +591,17 @@ def test_a_vector_env_changed_by_a_transform_a_patch_or_its_reset_mode_goes_thro
             "Pendulum-v1", num_envs=2, vectorization_mode="sync",
             vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.DISABLED}))
 
+    def reads_twice(gym_env):  # TorchRL's reader of the wrapped env's reward, replaced
+        base = getattr(gym_env, "base_env", gym_env)
+        read = base.read_reward
+        base.read_reward = lambda reward: read(reward * 2)
+        return gym_env
+
+    from torchrl.envs import GymEnv
+
     for build in (lambda: _staggered((5, 7), 0).append_transform(RewardScaling(0.0, 2.0)),
-                  patched, disabled):
+                  patched, disabled, lambda: reads_twice(_staggered((5, 7), 0)),
+                  lambda: reads_twice(GymEnv("Pendulum-v1"))):
         env = build()
         policy, loss = make_agent(get_task("Pendulum-v1"), "ngac", env, 0)
         assert OnlineLoop(env, policy, loss, ALPHA_P)._direct is None

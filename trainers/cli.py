@@ -362,7 +362,8 @@ def _parser() -> argparse.ArgumentParser:
                           "(default: none: the sweep's best runs)")
     for command in (*sub.choices.values(), *steps.choices.values()):
         command.allow_abbrev = False  # a mistyped flag is an error, not another flag
-    parser.commands = dict(sub.choices)  # main() names a stray flag by its command's usage
+    # main() names a stray flag by its command's usage
+    parser.commands = {**sub.choices, **{f"paper {k}": v for k, v in steps.choices.items()}}
     return parser
 
 
@@ -390,7 +391,10 @@ def _policy_and_task(name: str, render: bool = False):
     )
     from rrcc_torch.trainers.tasks import get_task
 
-    if Path(name).is_dir() and (Path(name) / "checkpoint.pt").is_file():  # a run's folder
+    if Path(name).is_dir():  # a run's folder: its checkpoint
+        if not (Path(name) / "checkpoint.pt").is_file():
+            raise UsageError(f"{name} is a folder without a checkpoint.pt (a run's folder "
+                             "holds one from its first checkpoint on)")
         name = str(Path(name) / "checkpoint.pt")
     if Path(name).is_file():
         if render:
@@ -601,7 +605,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = _parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # named by the command's own usage, which lists the flags it takes
-        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+        command = (f"paper {args.paper_command}" if args.command == "paper"
+                   else args.command)
+        parser.commands[command].error(f"unrecognized arguments: {' '.join(extra)}")
     run = {"train": _train, "eval": _eval, "render": _render, "reproduce": _reproduce,
            "sweep": _sweep, "paper": _paper}
     try:

@@ -617,14 +617,30 @@ _REPLACEABLE = {"step_and_maybe_reset", "step", "reset", "maybe_reset", "_step",
                 "_restart", "_reset_sim"}
 
 
+# a TorchRL gym wrapper's readers, which TorchRL itself binds on the instance
+_READERS = {"read_obs", "read_reward", "read_action", "read_done", "_output_transform",
+            "_reset_output_transform"}
+
+
+def _own_readers(env: EnvBase) -> bool:
+    """Whether each reader set on ``env`` itself is TorchRL's own method of ``env`` (as its
+    wrappers bind them), not a replacement."""
+    for name in _READERS & env.__dict__.keys():
+        method = env.__dict__[name]
+        module = getattr(getattr(method, "__func__", None), "__module__", None) or ""
+        if getattr(method, "__self__", None) is not env or not module.startswith("torchrl."):
+            return False
+    return True
+
+
 def _plain(env: EnvBase, batch_size: torch.Size = _ONE) -> bool:
     """Whether a direct stepper may stand in for ``env``'s ``step_and_maybe_reset``: the
     batch size ``batch_size`` (default ``[]``: one env) on the CPU, its only action entry
-    ``"action"`` and reward entry ``"reward"``, none of the methods that step runs replaced
-    on the instance."""
+    ``"action"`` and reward entry ``"reward"``, none of the methods that step runs (its
+    readers of what the wrapped env returns included) replaced on the instance."""
     return (env.batch_size == batch_size and env.action_keys == ["action"]
             and env.reward_keys == ["reward"] and env.device in (None, torch.device("cpu"))
-            and not _REPLACEABLE & env.__dict__.keys())
+            and not _REPLACEABLE & env.__dict__.keys() and _own_readers(env))
 
 
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy) -> (

@@ -529,13 +529,14 @@ def train(
         >>> [row["step"] for row in result.curve]
         [100.0, 200.0]
     """
-    if env is not None:
-        name = _env_task(env)
+    if env is not None:  # registered first: the checkpoint of a resume names its task
+        name = _env_task(env, _checkpoint_task(out) if resume is True else None)
         if overrides.get("task", name) != name:
             raise ValueError(f"give task or env, not both (task {overrides['task']!r}, env "
                              f"{name!r})")
         overrides["task"] = name
-    base = asdict(config) if config is not None else _run_settings(out, resume)
+    saved = _saved_settings(out, resume)  # the run a resume continues, if there is one
+    base = asdict(config) if config is not None else {**asdict(TrainConfig()), **saved}
     config = TrainConfig(**{**base, **overrides})
     config.check()
     if isinstance(env, EnvBase) and config.num_envs != max(1, env.batch_size.numel()):
@@ -574,19 +575,33 @@ def train(
                       on_checkpoint, stop_after)
 
 
-def _run_settings(out: Any, resume: Any) -> dict[str, Any]:
-    """The settings :func:`train` starts from without a ``config``: with ``resume=True`` and a
-    checkpoint in ``out``, the run's own (as it ran them; ``rrcc train --resume`` keeps them
-    too), else :class:`TrainConfig`'s defaults."""
-    defaults = asdict(TrainConfig())
+def _checkpoint_task(out: Any) -> str | None:
+    """The task named by the checkpoint in ``out``, read without any check (None where there
+    is none to read: the resume's own load names what is wrong)."""
+    path = Path(out) / "checkpoint.pt" if isinstance(out, str | Path) else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        task = torch.load(path, map_location="cpu", weights_only=True)["config"]["task"]
+    except Exception:  # noqa: BLE001 - anything unreadable is reported by the checked load
+        return None
+    return task if isinstance(task, str) else None
+
+
+def _saved_settings(out: Any, resume: Any) -> dict[str, Any]:
+    """With ``resume=True`` and a checkpoint in ``out``, the run's settings as it ran them
+    (what :func:`train` starts from without a ``config``; ``rrcc train --resume`` keeps them
+    too); else none."""
     if resume is True and isinstance(out, str | Path) and (Path(out) / "checkpoint.pt").is_file():
-        return {**defaults, **saved_fields(load_checkpoint(Path(out) / "checkpoint.pt")["config"])}
-    return defaults
+        return saved_fields(load_checkpoint(Path(out) / "checkpoint.pt")["config"])
+    return {}
 
 
-def _env_task(env: Any) -> str:
+def _env_task(env: Any, resumed: str | None = None) -> str:
     """The task name of :func:`train`'s ``env``: a gymnasium id as it is; an env object or a
-    callable ``seed -> env`` registered as the task ``"env:<its name>"``."""
+    callable ``seed -> env`` registered as the task ``"env:<its name>"`` (a resumed run's
+    ``resumed`` task where that is the env's name without its gym id, as older runs named
+    it)."""
     from rrcc_torch.trainers.tasks import GYM_CELLS, Task, register_task
 
     if isinstance(env, str):
@@ -596,6 +611,8 @@ def _env_task(env: Any) -> str:
         from rrcc_torch.trainers.borrowed import BorrowedEnv
 
         name = f"env:{type(env).__name__}{_gym_id(env)}"
+        if resumed == f"env:{type(env).__name__}":  # a run named before the gym id was
+            name = resumed
         make, make_envs = (lambda _seed: BorrowedEnv(env)), (lambda _seed, _n: BorrowedEnv(env))
     elif callable(env):
         name, make = f"env:{getattr(env, '__name__', type(env).__name__)}", env
