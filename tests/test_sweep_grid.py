@@ -140,3 +140,22 @@ def test_a_later_attempt_on_a_storage_uri_takes_the_run_over_and_the_earlier_one
             with pytest.raises(RuntimeError, match="taken over by another attempt"):
                 early_upload()
     assert storage.read_bytes("run_seed0", "curve.csv") == b"step\r\n1000\r\n"
+
+
+@pytest.mark.parametrize("change, named", [
+    (["--gamma", "0.95"], "gamma 0.9"), (["--algo", "qlearning"], "algo 'ngac'"),
+    (["--cells", "7"], "cells None"), (["--task", "crawler-1"], "task 'target-2'")])
+def test_a_finished_grid_rerun_with_other_settings_is_refused_not_counted_done(change, named,
+                                                                              tmp_path, capsys):
+    results = tmp_path / "grid"
+    command = ["sweep", "--task", "target-2", "--steps", "100", "--window", "50", "--seeds",
+               "1", "--workers", "1", "--grid", "alpha_p=0.001,0.01", "--results", str(results)]
+    main(command)
+    before = _files(results)
+    main([*command, "--cells", "20", "--sweeps", "10"])  # the values the runs used: done
+    assert "2 of 2 runs done" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main([*command, *change])
+    err = capsys.readouterr().err
+    assert "is a checkpoint of another run" in err and named in err
+    assert _files(results) == before

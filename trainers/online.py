@@ -19,7 +19,7 @@ import numbers
 import os
 import shutil
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -651,17 +651,35 @@ def _effective(key: str, value: Any, state: dict[str, Any], task: str) -> Any:
     return tuple(int(c) for c in value) if isinstance(value, list | tuple) else (int(value),) * axes
 
 
+def differing_settings(state: dict[str, Any], wanted: Mapping[str, Any],
+                       keys: Sequence[str]) -> list[str]:
+    """The settings among ``keys`` in which the run of the checkpoint ``state`` differs from
+    ``wanted`` (all of ``TrainConfig``'s fields, ``None`` where a default applies), each
+    compared as the agent used it: ``cells`` and ``sweeps`` left at None are the task's grid
+    and ``5 D``, so naming them at those values is no difference."""
+    known = resolve_settings(saved_fields(state["config"]))
+    wanted = resolve_settings(dict(wanted))
+    task = wanted["task"]
+    out = []
+    for key in keys:
+        try:
+            differs = (_effective(key, known[key], state, task)
+                       != _effective(key, wanted[key], state, task))
+        except ValueError:  # an unknown task: its grid cannot be read, compare as given
+            differs = known[key] != wanted[key]
+        if differs:
+            out.append(key)
+    return out
+
+
 def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
     """The checkpoint a resume continues, checked against ``config`` before any env is built:
     ``CheckpointError`` for another task or algorithm, ``ResumeError`` for other settings or a
     checkpoint past ``config.steps``."""
     state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
-    saved = state["config"]
-    resolved = resolve_settings(saved_fields(saved))
-    known = {key: resolved[key] for key in RUN_FIELDS}  # older checkpoints: as they ran
-    changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}" for key in RUN_FIELDS
-               if _effective(key, known[key], state, config.task)
-               != _effective(key, getattr(config, key), state, config.task)]
+    known = resolve_settings(saved_fields(state["config"]))  # older checkpoints: as they ran
+    changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}"
+               for key in differing_settings(state, asdict(config), RUN_FIELDS)]
     if changed:
         raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)}); "
                           "resume with the same ones or train into another --out")

@@ -292,32 +292,43 @@ def state(run: Run, storage: Storage) -> tuple[str, str]:
     """``("done" | "todo" | "conflict", why)`` for ``run``, from its curve in the ledger and its
     checkpoint in the storage: a curve longer than the run, of other windows, or a checkpoint of
     other settings or past the run's steps is a conflict (never overwritten)."""
-    from rrcc_torch.trainers.config import DEFAULTS, RUN_FIELDS, resolve_settings, saved_fields
-    from rrcc_torch.trainers.online import read_curve
+    from rrcc_torch.trainers.checkpoint import CheckpointError
+    from rrcc_torch.trainers.config import (
+        DEFAULTS,
+        RUN_FIELDS,
+        resolve_settings,
+        saved_fields,
+    )
+    from rrcc_torch.trainers.online import differing_settings, read_curve
 
     window = int(run.settings.get("window", DEFAULTS["window"]))
     rows = read_curve(Path(run.curve))
+    done = False
     if rows:
         if [int(r["step"]) for r in rows] != [window * (i + 1) for i in range(len(rows))]:
             return "conflict", (f"{run.curve} is not a curve of {window}-step windows (steps "
                                 f"{int(rows[0]['step'])}, ...)")
         reached = int(rows[-1]["step"])
-        if reached == run.steps:
-            return "done", ""
         if reached > run.steps:
             return "conflict", f"{run.curve} holds a run of {reached:,} steps"
-    saved = storage.checkpoint(run.key)
+        done = reached == run.steps
+    try:  # a finished run's too: a curve of the same label and length may be another run's
+        saved = storage.checkpoint(run.key)
+    except CheckpointError:
+        if done:  # its curve is whole; the checkpoint that cannot be read checks nothing
+            return "done", ""
+        raise
     if saved is not None:
         config = resolve_settings(saved_fields(saved["config"]))
-        wanted = resolve_settings(dict(run.settings))
-        other = [f"{k} {config[k]!r}" for k in ("task", "algo", *RUN_FIELDS)
-                 if config[k] != wanted[k]]
+        wanted = {**DEFAULTS, **run.settings}
+        other = [f"{k} {config[k]!r}" for k in
+                 differing_settings(saved, wanted, ("task", "algo", *RUN_FIELDS))]
         where = f"{storage.where}/{run.key}/checkpoint.pt"
         if other:
             return "conflict", f"{where} is a checkpoint of another run ({', '.join(other)})"
         if int(saved["step"]) > run.steps:
             return "conflict", f"{where} is already at step {int(saved['step']):,}"
-    return "todo", ""
+    return ("done" if done else "todo"), ""
 
 
 def _write_curve(run: Run, data: bytes) -> None:
