@@ -391,6 +391,9 @@ def _policy_and_task(name: str, render: bool = False):
     )
     from rrcc_torch.trainers.tasks import get_task
 
+    if not name.strip():
+        raise UsageError("no policy named: give a checkpoint file, a run's folder or a "
+                         "pretrained name")
     if Path(name).is_dir():  # a run's folder: its checkpoint
         if not (Path(name) / "checkpoint.pt").is_file():
             raise UsageError(f"{name} is a folder without a checkpoint.pt (a run's folder "
