@@ -353,8 +353,8 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
     lines += ["", *_status(results, lengths, extending), *_longer(results, link)]
-    lines += ["## Fig. 2: distinction rate", "",
-              f"![Fig. 2]({link}/fig2.png)", ""]
+    if (results / "fig2.png").is_file():  # drawn by rrcc reproduce fig2
+        lines += ["## Fig. 2: distinction rate", "", f"![Fig. 2]({link}/fig2.png)", ""]
     for fig, name in REACH_FIGURES.items():
         if (results / f"{fig}.png").is_file():
             lines += [f"## {fig}: a learned reach of the {name} arm", "",
