@@ -270,3 +270,19 @@ def test_cli_reproduce_works_in_a_scratch_folder_with_one_bar_and_a_line_per_run
                                   "training ")
     bar = captured.err.replace("\r", "\n")
     assert "0/4 runs" in bar and "4/4 runs: 100%" in bar and "4.00k/4.00k" in bar
+
+
+def test_a_summary_of_shorter_runs_than_its_figures_length_answers_no_claim(tmp_path):
+    # as `rrcc reproduce fig9 --steps 5000` leaves it: its runs and summary, 5 windows each
+    runs = tmp_path / "fig9" / "runs"
+    for seed in range(2):
+        _write_run(runs, "ngac-0.001", seed, [1.0] * 5)
+        _write_run(runs, "qlearning", seed, [0.0] * 5)
+    aggregate("fig9", tmp_path, steps=5000, log=lambda line: None)
+    short = write_report(tmp_path, tmp_path / "short.md", lengths=_lengths(40)).read_text()
+    assert "| NGAC wins with 3 legs (Fig. 9) | **in progress** | waits for runs of the full " \
+           "length (fig9: 4 run(s) at fewer steps" in short
+    assert "0 of 240 runs finished" in short and "nan" not in short
+    assert "fig2.png" not in short  # never drawn here
+    whole = write_report(tmp_path, tmp_path / "whole.md", lengths=_lengths(5)).read_text()
+    assert "| NGAC wins with 3 legs (Fig. 9) | **yes" in whole and "4 of 240" in whole

@@ -45,12 +45,17 @@ LATE = 20  # windows: "late change" = mean of the last LATE windows minus the LA
 SEEDS = 10  # runs per learner the sweeps aim at (Sec. 5: 10 trials)
 
 
-def _load(results: Path, figure: str) -> dict | None:
+def _load(results: Path, figure: str, lengths: Mapping[str, int]) -> dict | None:
+    """A figure's summary, or None where it has none of runs of the figure's length
+    (``lengths[figure]``: a summary of shorter runs answers nothing)."""
     path = results / f"{figure}.json"
     if not path.is_file():
         return None
     data = json.loads(path.read_text())
-    return data if data.get("labels") else None
+    if not data.get("labels") or any(entry.get("steps") != lengths[figure]
+                                     for entry in data["labels"].values()):
+        return None
+    return data
 
 
 def _fmt(entry: dict) -> str:
@@ -128,8 +133,8 @@ def _fig2_claim(results: Path) -> tuple[str, str]:
     return ("yes" if all(answers) else "no"), "; ".join(parts)
 
 
-def _dimension_claim(results: Path) -> tuple[str, str]:
-    crawler = [_load(results, f) for f in ("fig7", "fig8", "fig9", "fig10")]
+def _dimension_claim(results: Path, lengths: Mapping[str, int]) -> tuple[str, str]:
+    crawler = [_load(results, f, lengths) for f in ("fig7", "fig8", "fig9", "fig10")]
     if any(d is None or "qlearning" not in d["labels"] or _best_ngac(d["labels"]) is None
            for d in crawler):
         return "not run yet", "needs NGAC and Q-learning runs of Fig. 7-10"
@@ -148,13 +153,13 @@ def _dimension_claim(results: Path) -> tuple[str, str]:
 SPREAD_RUNS = 5  # runs per learner before a comparison of spreads counts as settled
 
 
-def _spread_claim(results: Path) -> tuple[str, str]:
-    figures = [f for f in FIGURES if _load(results, f) is not None]
+def _spread_claim(results: Path, lengths: Mapping[str, int]) -> tuple[str, str]:
+    figures = [f for f in FIGURES if _load(results, f, lengths) is not None]
     if not figures:
         return "not run yet", ""
     larger, fewest = [], None
     for f in figures:
-        labels = _load(results, f)["labels"]
+        labels = _load(results, f, lengths)["labels"]
         best = _best_ngac(labels)
         runs = min(best[1]["runs"], labels["qlearning"]["runs"]) if (
             best and "qlearning" in labels) else 0
@@ -224,7 +229,7 @@ def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[s
     (``extending``: what :func:`_extending` says of the shorter runs)."""
     done, seconds, steps_done, moving = 0, 0.0, 0.0, []
     for figure in FIGURES:
-        data = _load(results, figure)
+        data = _load(results, figure, lengths)
         if data is None:
             continue
         curves = _mean_curves(results, figure)
@@ -331,13 +336,17 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
     claims = [  # (claim, (answer, numbers), the sweep figures it reads)
         ("random coding distinguishes nearby inputs better than a grid (Fig. 2)",
          _fig2_claim(results), ()),
-        ("Q-learning wins with 1 leg (Fig. 7)", _wins(_load(results, "fig7"), False), ("fig7",)),
-        ("NGAC wins with 3 legs (Fig. 9)", _wins(_load(results, "fig9"), True), ("fig9",)),
-        ("NGAC wins with 4 legs (Fig. 10)", _wins(_load(results, "fig10"), True), ("fig10",)),
-        ("NGAC wins with 8 links (Fig. 14)", _wins(_load(results, "fig14"), True), ("fig14",)),
+        ("Q-learning wins with 1 leg (Fig. 7)", _wins(_load(results, "fig7", lengths), False),
+         ("fig7",)),
+        ("NGAC wins with 3 legs (Fig. 9)", _wins(_load(results, "fig9", lengths), True),
+         ("fig9",)),
+        ("NGAC wins with 4 legs (Fig. 10)", _wins(_load(results, "fig10", lengths), True),
+         ("fig10",)),
+        ("NGAC wins with 8 links (Fig. 14)", _wins(_load(results, "fig14", lengths), True),
+         ("fig14",)),
         ("NGAC improves with dimension while Q-learning does not (Fig. 7-10)",
-         _dimension_claim(results), crawlers),
-        ("NGAC's spread is larger", _spread_claim(results), tuple(FIGURES)),
+         _dimension_claim(results, lengths), crawlers),
+        ("NGAC's spread is larger", _spread_claim(results, lengths), tuple(FIGURES)),
         ("Gibbs sampling costs ≥ 10⁴ × less than flat selection at 8-D × 10 cells",
          _selection_claim(results), ()),
     ]
@@ -363,7 +372,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
                       "policy; the title says how many decisions it took).", "",
                       f"![{fig}]({link}/{fig}.png)", ""]
     for figure, task in FIGURES.items():
-        data = _load(results, figure)
+        data = _load(results, figure, lengths)
         lines += [f"## {figure}: {task}", "", f"Paper: {PAPER[figure]}", ""]
         if data is None:
             folder = results / figure / "runs"
