@@ -529,8 +529,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                                for key in self.in_keys)
             raise ValueError(
                 f"the observation has {obs.shape[-1]} values per element of the tensordict's "
-                f"batch {tuple(batch)}, the policy expects {self.state_coding.in_dim} ({shapes}); "
-                "a batch of observations needs a tensordict with that batch size")
+                f"batch {tuple(batch)} (the tensordict's {shapes}), the policy expects "
+                f"{self.state_coding.in_dim}: another env than the policy's, or a batch of "
+                "observations in a tensordict without that batch size")
         return obs
 
     def state_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
