@@ -581,6 +581,9 @@ def _paper(args: argparse.Namespace) -> None:
     if args.paper_command == "report":
         from rrcc_torch.trainers.paper.report import write_report
 
+        if not Path(args.results).is_dir():  # a page of "not run yet" would hide the typo
+            raise UsageError(f"no results folder {args.results} (rrcc reproduce writes one; "
+                             "the committed sweep is in results)")
         print(f"wrote {write_report(args.results, args.out, readme=args.readme)}")
     elif args.paper_command == "longer":
         from rrcc_torch.trainers.paper.longer import collect
