@@ -114,12 +114,3 @@ def test_eval_takes_a_runs_folder_for_its_checkpoint(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["eval", str(tmp_path), "--steps", "20"])
     assert "is a folder without a checkpoint.pt" in capsys.readouterr().err
-
-
-def test_a_report_of_a_results_folder_that_does_not_exist_is_an_error(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["paper", "report", "--results", str(tmp_path / "typo"), "--out",
-              str(tmp_path / "page.md")])
-    assert exit_info.value.code == 2
-    assert f"no results folder {tmp_path / 'typo'}" in capsys.readouterr().err
-    assert not (tmp_path / "page.md").exists()

@@ -187,16 +187,22 @@ def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(
     assert f"| target-2-ngac-0.0005_seed3 | {sum(map(float, rows)) / 3:.3f} (300) |" in section
 
 
-def test_collecting_longer_runs_from_a_missing_folder_names_it_and_writes_nothing(tmp_path,
-                                                                                  capsys):
+@pytest.mark.parametrize("argv, said, unwritten", [
+    (["longer", "--runs", "no-runs", "--results", "results"], "no folder {} of longer runs",
+     "results"),
+    (["report", "--results", "typo", "--out", "page.md"], "no results folder {}", "page.md")])
+def test_a_paper_step_reading_a_missing_folder_names_it_and_writes_nothing(argv, said,
+                                                                           unwritten, tmp_path,
+                                                                           capsys):
     from rrcc_torch.trainers.cli import main
 
+    paths = [a if a.startswith("-") or a in ("longer", "report") else str(tmp_path / a)
+             for a in argv]
     with pytest.raises(SystemExit) as exit_info:
-        main(["paper", "longer", "--runs", str(tmp_path / "no-runs"), "--results",
-              str(tmp_path / "results")])
+        main(["paper", *paths])
     assert exit_info.value.code == 2
-    assert f"no folder {tmp_path / 'no-runs'} of longer runs" in capsys.readouterr().err
-    assert not (tmp_path / "results").exists()
+    assert said.format(paths[2]) in capsys.readouterr().err
+    assert not (tmp_path / unwritten).exists()
 
 
 def test_a_figure_counts_only_runs_of_its_length_and_names_the_shorter_ones(tmp_path):
