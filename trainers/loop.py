@@ -324,7 +324,7 @@ class _DirectGym:
     tensordicts."""
 
     def __init__(self, env: Any, obs_key: str, obs_dtype: np.dtype, shape: torch.Size):
-        self.env, self.obs_key, self.obs_dtype = env, obs_key, obs_dtype
+        self.env, self.obs_dtype = env, obs_dtype
         self.keys, self.shapes = [obs_key], [shape]  # the entries it writes, as _DirectBullet
 
     @classmethod
@@ -370,7 +370,7 @@ class _DirectGym:
 
     def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
         """Write the observation ``obs [1, d_s]`` into the root ``td``."""
-        td.set(self.obs_key, torch.from_numpy(obs[0]))
+        _write_entries(td, self.keys, self.shapes, obs, ())
 
 
 class _DirectGymVector:
@@ -466,7 +466,6 @@ class _DirectBullet:
 
     def __init__(self, env: EnvBase, keys: list[str], shapes: list[torch.Size]):
         self.env, self.keys, self.shapes = env, keys, shapes
-        self._ends = np.cumsum([s.numel() for s in shapes])[:-1]
 
     @classmethod
     def of(cls, env: EnvBase, keys: Sequence[Any]) -> _DirectBullet | None:
@@ -504,9 +503,7 @@ class _DirectBullet:
 
     def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
         """Write the observation ``obs [1, d_s]`` into the root ``td``, entry by entry."""
-        for key, shape, part in zip(self.keys, self.shapes, np.split(obs[0], self._ends),
-                                    strict=True):
-            td.set(key, torch.from_numpy(part).reshape(shape))
+        _write_entries(td, self.keys, self.shapes, obs, ())
 
 
 class _DirectArms:
@@ -560,8 +557,6 @@ class _DirectSerial:
 
     def __init__(self, parts: list[_DirectGym | _DirectBullet]):
         self.parts, self.n = parts, len(parts)
-        self.keys, self.shapes = parts[0].keys, parts[0].shapes
-        self._ends = np.cumsum([s.numel() for s in self.shapes])[:-1]
         self._next: tuple[np.ndarray, np.ndarray] | None = None  # the last step's obs, done
 
     @classmethod
@@ -575,9 +570,7 @@ class _DirectSerial:
             return None
         if env.is_closed:
             env.start()
-        parts = [_DirectGym.of(one, policy) or (_DirectBullet.of(one, policy.in_keys)
-                                                if policy.out_keys[0] == "action" else None)
-                 for one in env._envs]
+        parts = [_one_env_stepper(one, policy) for one in env._envs]
         if not all(parts) or len({(type(p), tuple(p.keys), tuple(p.shapes)) for p in parts}) > 1:
             return None
         return cls(parts)
@@ -603,9 +596,7 @@ class _DirectSerial:
 
     def write(self, td: TensorDictBase, obs: np.ndarray) -> None:
         """Write the observations ``obs [N, d_s]`` into the root ``td``, entry by entry."""
-        for key, shape, part in zip(self.keys, self.shapes, np.split(obs, self._ends, axis=1),
-                                    strict=True):
-            td.set(key, torch.from_numpy(np.ascontiguousarray(part)).reshape(self.n, *shape))
+        _write_entries(td, self.parts[0].keys, self.parts[0].shapes, obs, (self.n,))
 
 
 _ONE = torch.Size([])  # the batch size of one env
@@ -643,12 +634,27 @@ def _plain(env: EnvBase, batch_size: torch.Size = _ONE) -> bool:
             and not _REPLACEABLE & env.__dict__.keys() and _own_readers(env))
 
 
+def _one_env_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy
+                     ) -> _DirectGym | _DirectBullet | None:
+    """The direct stepper of one env (batch size ``[]``), or None where there is none."""
+    return _DirectGym.of(env, policy) or (_DirectBullet.of(env, policy.in_keys)
+                                          if policy.out_keys[0] == "action" else None)
+
+
 def _direct_stepper(env: EnvBase, policy: GibbsBoltzmannPolicy) -> (
         _DirectGym | _DirectGymVector | _DirectBullet | _DirectSerial | _DirectArms | None):
     """How the loop steps ``env`` past ``step_and_maybe_reset``, or None where it does not."""
-    return (_DirectGym.of(env, policy) or _DirectGymVector.of(env, policy)
-            or (_DirectBullet.of(env, policy.in_keys) if policy.out_keys[0] == "action"
-                else None) or _DirectSerial.of(env, policy) or _DirectArms.of(env, policy))
+    return (_one_env_stepper(env, policy) or _DirectGymVector.of(env, policy)
+            or _DirectSerial.of(env, policy) or _DirectArms.of(env, policy))
+
+
+def _write_entries(td: TensorDictBase, keys: Sequence[str], shapes: Sequence[torch.Size],
+                   obs: np.ndarray, batch: tuple[int, ...]) -> None:
+    """Write the flat observations ``obs [max(1, N), d_s]`` into ``td`` entry by entry, each
+    as ``[*batch, *shape]`` (the direct steppers' write)."""
+    ends = np.cumsum([s.numel() for s in shapes])[:-1]
+    for key, shape, part in zip(keys, shapes, np.split(obs, ends, axis=1), strict=True):
+        td.set(key, torch.from_numpy(np.ascontiguousarray(part)).reshape(*batch, *shape))
 
 
 def _numpy_obs(obs: torch.Tensor) -> np.ndarray:
