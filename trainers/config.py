@@ -199,13 +199,13 @@ class TrainConfig:
         for name in ("steps", "window", "checkpoint_every", "n_state_features",
                      "n_action_features", "warmup_steps", "num_envs"):
             setattr(self, name, as_int(getattr(self, name), name))
-        off = [f"{name} {getattr(self, name)}" for name in ("steps", "window", "checkpoint_every")
+        off = [name for name in ("steps", "window", "checkpoint_every")
                if getattr(self, name) % self.num_envs]
         if off:  # all of them at once, so that one fix is enough
-            names = [entry.split()[0] for entry in off]
-            names = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
+            names = " and ".join(filter(None, [", ".join(off[:-1]), off[-1]]))
+            got = ", ".join(f"{name} {getattr(self, name)}" for name in off)
             raise ValueError(f"{names} must be a multiple of num_envs={self.num_envs} (each "
-                             f"counts transitions over all envs), got {', '.join(off)}")
+                             f"counts transitions over all envs), got {got}")
         if self.cells is not None:
             self.cells = as_cells(self.cells)
         if self.sweeps is not None:

@@ -652,15 +652,16 @@ def _effective(key: str, value: Any, state: dict[str, Any], task: str) -> Any:
 
 
 def differing_settings(state: dict[str, Any], wanted: Mapping[str, Any],
-                       keys: Sequence[str]) -> list[str]:
+                       keys: Sequence[str]) -> dict[str, Any]:
     """The settings among ``keys`` in which the run of the checkpoint ``state`` differs from
-    ``wanted`` (all of ``TrainConfig``'s fields, ``None`` where a default applies), each
-    compared as the agent used it: ``cells`` and ``sweeps`` left at None are the task's grid
-    and ``5 D``, so naming them at those values is no difference."""
+    ``wanted`` (all of ``TrainConfig``'s fields, ``None`` where a default applies), each with
+    the run's value (older checkpoints: as they ran), compared as the agent used it:
+    ``cells`` and ``sweeps`` left at None are the task's grid and ``5 D``, so naming them at
+    those values is no difference."""
     known = resolve_settings(saved_fields(state["config"]))
     wanted = resolve_settings(dict(wanted))
     task = wanted["task"]
-    out = []
+    out = {}
     for key in keys:
         try:
             differs = (_effective(key, known[key], state, task)
@@ -668,7 +669,7 @@ def differing_settings(state: dict[str, Any], wanted: Mapping[str, Any],
         except ValueError:  # an unknown task: its grid cannot be read, compare as given
             differs = known[key] != wanted[key]
         if differs:
-            out.append(key)
+            out[key] = known[key]
     return out
 
 
@@ -677,9 +678,8 @@ def _resume_state(ckpt_path: Path, config: TrainConfig) -> dict[str, Any]:
     ``CheckpointError`` for another task or algorithm, ``ResumeError`` for other settings or a
     checkpoint past ``config.steps``."""
     state = load_checkpoint(ckpt_path, task=config.task, algo=config.algo)
-    known = resolve_settings(saved_fields(state["config"]))  # older checkpoints: as they ran
-    changed = [f"{key} {known[key]!r} -> {getattr(config, key)!r}"
-               for key in differing_settings(state, asdict(config), RUN_FIELDS)]
+    changed = [f"{key} {ran!r} -> {getattr(config, key)!r}"
+               for key, ran in differing_settings(state, asdict(config), RUN_FIELDS).items()]
     if changed:
         raise ResumeError(f"{ckpt_path} was trained with other settings ({', '.join(changed)}); "
                           "resume with the same ones or train into another --out")

@@ -293,12 +293,7 @@ def state(run: Run, storage: Storage) -> tuple[str, str]:
     checkpoint in the storage: a curve longer than the run, of other windows, or a checkpoint of
     other settings or past the run's steps is a conflict (never overwritten)."""
     from rrcc_torch.trainers.checkpoint import CheckpointError
-    from rrcc_torch.trainers.config import (
-        DEFAULTS,
-        RUN_FIELDS,
-        resolve_settings,
-        saved_fields,
-    )
+    from rrcc_torch.trainers.config import DEFAULTS, RUN_FIELDS
     from rrcc_torch.trainers.online import differing_settings, read_curve
 
     window = int(run.settings.get("window", DEFAULTS["window"]))
@@ -319,10 +314,8 @@ def state(run: Run, storage: Storage) -> tuple[str, str]:
             return "done", ""
         raise
     if saved is not None:
-        config = resolve_settings(saved_fields(saved["config"]))
-        wanted = {**DEFAULTS, **run.settings}
-        other = [f"{k} {config[k]!r}" for k in
-                 differing_settings(saved, wanted, ("task", "algo", *RUN_FIELDS))]
+        other = [f"{k} {ran!r}" for k, ran in differing_settings(
+            saved, {**DEFAULTS, **run.settings}, ("task", "algo", *RUN_FIELDS)).items()]
         where = f"{storage.where}/{run.key}/checkpoint.pt"
         if other:
             return "conflict", f"{where} is a checkpoint of another run ({', '.join(other)})"
