@@ -168,8 +168,8 @@ class LinearTDLoss(LossModule):
     def ended(self, tensordict: TensorDictBase) -> torch.Tensor | None:
         """Which of the batch's transitions (flattened, ``[B]`` bool) end their episode,
         truncated ones too: ``("next", done)``; None where the batch has no such entry."""
-        key = self.tensor_keys.done
-        done = tensordict.get(("next", *key) if isinstance(key, tuple) else ("next", key), None)
+        nxt = tensordict.get("next", None)
+        done = None if nxt is None else nxt.get(self.tensor_keys.done, None)
         return None if done is None else done.reshape(-1)
 
     def transition(self, tensordict: TensorDictBase) -> Transition:
