@@ -47,7 +47,8 @@ SEEDS = 10  # runs per learner the sweeps aim at (Sec. 5: 10 trials)
 
 def _load(results: Path, figure: str, lengths: Mapping[str, int]) -> dict | None:
     """A figure's summary, or None where it has none of runs of the figure's length
-    (``lengths[figure]``: a summary of shorter runs answers nothing)."""
+    (``lengths[figure]``: a summary of shorter runs answers nothing). The page reads each
+    one once (:func:`write_report`'s ``summaries``)."""
     path = results / f"{figure}.json"
     if not path.is_file():
         return None
@@ -133,8 +134,8 @@ def _fig2_claim(results: Path) -> tuple[str, str]:
     return ("yes" if all(answers) else "no"), "; ".join(parts)
 
 
-def _dimension_claim(results: Path, lengths: Mapping[str, int]) -> tuple[str, str]:
-    crawler = [_load(results, f, lengths) for f in ("fig7", "fig8", "fig9", "fig10")]
+def _dimension_claim(summaries: Mapping[str, dict | None]) -> tuple[str, str]:
+    crawler = [summaries[f] for f in ("fig7", "fig8", "fig9", "fig10")]
     if any(d is None or "qlearning" not in d["labels"] or _best_ngac(d["labels"]) is None
            for d in crawler):
         return "not run yet", "needs NGAC and Q-learning runs of Fig. 7-10"
@@ -153,13 +154,13 @@ def _dimension_claim(results: Path, lengths: Mapping[str, int]) -> tuple[str, st
 SPREAD_RUNS = 5  # runs per learner before a comparison of spreads counts as settled
 
 
-def _spread_claim(results: Path, lengths: Mapping[str, int]) -> tuple[str, str]:
-    figures = [f for f in FIGURES if _load(results, f, lengths) is not None]
+def _spread_claim(summaries: Mapping[str, dict | None]) -> tuple[str, str]:
+    figures = [f for f in FIGURES if summaries[f] is not None]
     if not figures:
         return "not run yet", ""
     larger, fewest = [], None
     for f in figures:
-        labels = _load(results, f, lengths)["labels"]
+        labels = summaries[f]["labels"]
         best = _best_ngac(labels)
         runs = min(best[1]["runs"], labels["qlearning"]["runs"]) if (
             best and "qlearning" in labels) else 0
@@ -224,12 +225,13 @@ def _extending(short: Mapping[str, int], figures: Iterable[str]) -> str:
                      if short.get(figure))
 
 
-def _status(results: Path, lengths: Mapping[str, int], extending: str) -> list[str]:
+def _status(results: Path, lengths: Mapping[str, int], summaries: Mapping[str, dict | None],
+            extending: str) -> list[str]:
     """The sweep's progress, its run time, and which mean curves still moved at the end
     (``extending``: what :func:`_extending` says of the shorter runs)."""
     done, seconds, steps_done, moving = 0, 0.0, 0.0, []
     for figure in FIGURES:
-        data = _load(results, figure, lengths)
+        data = summaries[figure]
         if data is None:
             continue
         curves = _mean_curves(results, figure)
@@ -332,21 +334,18 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
         "| claim (paper) | reproduced? | numbers |",
         "| --- | --- | --- |",
     ]
+    summaries = {figure: _load(results, figure, lengths) for figure in FIGURES}
     crawlers = ("fig7", "fig8", "fig9", "fig10")
     claims = [  # (claim, (answer, numbers), the sweep figures it reads)
         ("random coding distinguishes nearby inputs better than a grid (Fig. 2)",
          _fig2_claim(results), ()),
-        ("Q-learning wins with 1 leg (Fig. 7)", _wins(_load(results, "fig7", lengths), False),
-         ("fig7",)),
-        ("NGAC wins with 3 legs (Fig. 9)", _wins(_load(results, "fig9", lengths), True),
-         ("fig9",)),
-        ("NGAC wins with 4 legs (Fig. 10)", _wins(_load(results, "fig10", lengths), True),
-         ("fig10",)),
-        ("NGAC wins with 8 links (Fig. 14)", _wins(_load(results, "fig14", lengths), True),
-         ("fig14",)),
+        ("Q-learning wins with 1 leg (Fig. 7)", _wins(summaries["fig7"], False), ("fig7",)),
+        ("NGAC wins with 3 legs (Fig. 9)", _wins(summaries["fig9"], True), ("fig9",)),
+        ("NGAC wins with 4 legs (Fig. 10)", _wins(summaries["fig10"], True), ("fig10",)),
+        ("NGAC wins with 8 links (Fig. 14)", _wins(summaries["fig14"], True), ("fig14",)),
         ("NGAC improves with dimension while Q-learning does not (Fig. 7-10)",
-         _dimension_claim(results, lengths), crawlers),
-        ("NGAC's spread is larger", _spread_claim(results, lengths), tuple(FIGURES)),
+         _dimension_claim(summaries), crawlers),
+        ("NGAC's spread is larger", _spread_claim(summaries), tuple(FIGURES)),
         ("Gibbs sampling costs ≥ 10⁴ × less than flat selection at 8-D × 10 cells",
          _selection_claim(results), ()),
     ]
@@ -361,7 +360,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
             detail += f"; still to come at the full length: {waiting}"
         lines.append(f"| {claim} | **{answer}** | {detail} |")
     claims_table = lines[-(len(claims) + 2):]
-    lines += ["", *_status(results, lengths, extending), *_longer(results, link)]
+    lines += ["", *_status(results, lengths, summaries, extending), *_longer(results, link)]
     if (results / "fig2.png").is_file():  # drawn by rrcc reproduce fig2
         lines += ["## Fig. 2: distinction rate", "", f"![Fig. 2]({link}/fig2.png)", ""]
     for fig, name in REACH_FIGURES.items():
@@ -372,7 +371,7 @@ def write_report(results: str | Path = "results", out: str | Path = "docs/result
                       "policy; the title says how many decisions it took).", "",
                       f"![{fig}]({link}/{fig}.png)", ""]
     for figure, task in FIGURES.items():
-        data = _load(results, figure, lengths)
+        data = summaries[figure]
         lines += [f"## {figure}: {task}", "", f"Paper: {PAPER[figure]}", ""]
         if data is None:
             folder = results / figure / "runs"
