@@ -24,7 +24,9 @@ uniform action where the coded state repeats), ``patience`` (the uniform action 
 grid's ``uniform_on_repeat=True``, read from their folders) and ``stall`` (as ``patience``,
 with the repeat judged on the observation itself, ``repeat_of="observation"``; ranked beside
 the same two and the patience grid's winner); ``optimism-escape``, V's initial value again
-from the stall grid's winner (the defaults), ranked beside that winner's own runs.
+from the stall grid's winner (the defaults), ranked beside that winner's own runs; ``hold``,
+the Gibbs draws held for ``noise_hold`` steps in a row, from the defaults, ranked beside the
+same runs.
 
 Usage: ``python benchmarks/search_ngac_lambda.py [--grid entropy] [--steps 50000] [--seeds 1]
 [--out results/learners/search]``; the later ones: ``--grid G --steps 100000 --seeds 2``
@@ -67,6 +69,9 @@ GRIDS = {
     # the ninth, from the stall grid's winner (the defaults): optimism again, now beside the
     # uniform action after a step that moved nothing
     "optimism-escape": {"v_init": [5.0, 20.0]},
+    # the tenth, from the defaults: the Gibbs draws held for k steps in a row (temporally
+    # correlated exploration), beside the defaults' own runs (k = 1)
+    "hold": {"noise_hold": [4, 16, 64]},
 }
 # what each grid held fixed when it ran, so that a rerun reproduces it: epsilon 0 but in its
 # own grid, no uniform action on repeats but in the three grids of it, judged on the coding
@@ -77,11 +82,13 @@ FIXED["repeat"] = {"epsilon": 0.0, "repeat_of": "coding"}
 FIXED["patience"] = dict(FIXED["repeat"])
 FIXED["stall"] = {"epsilon": 0.0, "repeat_of": "observation"}
 FIXED["optimism-escape"] = {"epsilon": 0.0, "repeat_of": "observation", "uniform_on_repeat": 1}
+FIXED["hold"] = dict(FIXED["optimism-escape"])
 # points of earlier grids (same seeds and steps) ranked beside a grid's own: the
 # patience grid is judged against the defaults it would replace and the repeat it refines
 RIVALS = {"patience": {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}}
 RIVALS["stall"] = {**RIVALS["patience"], "patience": ["uniform_on_repeat=64"]}
 RIVALS["optimism-escape"] = {"stall": ["uniform_on_repeat=1"]}  # V starting at 0
+RIVALS["hold"] = RIVALS["optimism-escape"]  # draws not held
 
 
 def random_reward(env: str, seed: int, steps: int) -> float:

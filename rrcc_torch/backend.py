@@ -872,17 +872,24 @@ class NGACLambdaStep:
         policy.follow_global_rng_away_from_home()  # as policy.choose does
         k, mixes = policy.uniform_on_repeat, policy.mixes_uniform
         # the action's u_start and noise, then (mixing) _mix_uniform's u_pick and u_unif
-        second = torch.rand(head + size + (batch + head if mixes else 0), generator=generator)
-        self._gumbel(second[head:head + size])
-        second = second.numpy()
-        u_start_n = second[:head].reshape(batch, dim)
-        noise_n = second[head:head + size].reshape(shape)
+        if policy.noise_hold > 1:  # held or drawn by the policy, then the mixing's draws
+            u_start_n, noise_n = (t.numpy() for t in policy.gibbs_draws(batch))
+            second = torch.rand(batch + head if mixes else 0, generator=generator).numpy()
+            mix_at = 0
+        else:
+            second = torch.rand(head + size + (batch + head if mixes else 0),
+                                generator=generator)
+            self._gumbel(second[head:head + size])
+            second = second.numpy()
+            u_start_n = second[:head].reshape(batch, dim)
+            noise_n = second[head:head + size].reshape(shape)
+            mix_at = head + size
         next_idx = np.empty((batch, n_s), dtype=np.int64)
         seen = next_obs if policy.repeat_of == "observation" else next_idx  # coded in the call
         last, has_last, run = seen, False, np.zeros(batch, dtype=np.int64)
         if mixes:
-            u_pick = second[head + size:head + size + batch]
-            u_unif = second[head + size + batch:].reshape(batch, dim)
+            u_pick = second[mix_at:mix_at + batch]
+            u_unif = second[mix_at + batch:].reshape(batch, dim)
             memory = policy._repeats
             if k and memory is not None and tuple(memory[0].shape) == seen.shape:
                 last, has_last, run = _numpy(memory[0]), True, memory[1].numpy().copy()

@@ -329,11 +329,15 @@ class GibbsSampler(nn.Module):
         sweeps: int,
         generator: torch.Generator | None,
         greedy: bool,
+        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """``sweeps`` scans of checked, flat input: ``v [B, T]`` (float32/float64), ``scale
         [B]`` of ``v``'s dtype, a fresh copy of ``cells [B, D]`` on the grid (updated in place
-        and returned)."""
-        noise = None if greedy else self.gumbel_noise(sweeps, cells.shape[0], generator)
+        and returned); ``noise`` (sampling): the scans' Gumbel noise, else drawn."""
+        if not greedy and noise is None:
+            noise = self.gumbel_noise(sweeps, cells.shape[0], generator)
+        elif greedy:
+            noise = None
         return self.backend.scan(self, v, scale, cells, sweeps, noise, greedy)
 
     def sample(
@@ -343,6 +347,7 @@ class GibbsSampler(nn.Module):
         sweeps: int,
         start: torch.Tensor | None = None,
         generator: torch.Generator | None = None,
+        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Gibbs samples ``[*B, D]`` after ``sweeps`` (an int >= 1) systematic scans (D6).
 
@@ -357,13 +362,17 @@ class GibbsSampler(nn.Module):
                 uniformly random cells. Defaults to ``None``.
             generator: the generator of the start and the noise; ``None``: torch's global
                 one. Defaults to ``None``.
+            noise: the scans' Gumbel noise, ``[sweeps, D, prod(B), max cells]`` float32 (as
+                :meth:`gumbel_noise` draws it); ``None``: drawn from ``generator``. Defaults
+                to ``None``.
 
         Returns:
             The cells after the last scan, ``[*B, D]`` long.
 
         Raises:
             ValueError: on a wrong shape or dtype, NaN or inf in ``v`` or ``scale``, a
-                ``start`` off the grid, or ``sweeps`` not an int >= 1.
+                ``start`` off the grid, ``noise`` of another shape, or ``sweeps`` not an int
+                >= 1.
         """
         flat, batch_shape = self._check_weights(v)
         scale = self._check_scale(scale, batch_shape, flat.shape[0], flat.dtype)
@@ -372,7 +381,12 @@ class GibbsSampler(nn.Module):
             cells = self.uniform_cells(flat.shape[0], generator)
         else:
             cells = self._check_cells(start, "start", batch_shape)
-        cells = self._scan(flat, scale, cells, sweeps, generator, greedy=False)
+        if noise is not None:
+            shape = (sweeps, self.action_dim, flat.shape[0], self.outside_table.shape[1])
+            if tuple(noise.shape) != shape or noise.dtype != torch.float32:
+                raise ValueError(f"noise must be float32 of shape {list(shape)}, got "
+                                 f"{noise.dtype} {list(noise.shape)}")
+        cells = self._scan(flat, scale, cells, sweeps, generator, greedy=False, noise=noise)
         return cells if len(batch_shape) == 1 else cells.reshape(*batch_shape, self.action_dim)
 
     def ascend(

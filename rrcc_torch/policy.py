@@ -142,6 +142,15 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             active features, or ``"observation"``, the flat observation itself, exactly (a
             step after which nothing at all moved; :meth:`choose` then needs ``obs``).
             Defaults to ``"coding"``.
+        noise_hold: ``k``, an int >= 1: the random numbers of a sampled action's Gibbs
+            draw (its start cells and the Gumbel noise of its scans) are drawn anew every
+            ``k``-th sample and held for the ``k - 1`` samples after it, as long as the batch
+            size stays the same. Each sample is still a draw of the Boltzmann policy, but
+            consecutive ones are correlated: where the policy changes little from one state
+            to the next, so does the action (temporally correlated exploration, as SB3's
+            ``sde_sample_freq``). Greedy actions, the draws a loss makes of the policy itself
+            and the uniform cells of ``epsilon`` and ``uniform_on_repeat`` are never held.
+            ``1``: every sample draws anew. Defaults to ``1``.
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -191,6 +200,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         epsilon: float = 0.0,
         uniform_on_repeat: int | bool = 0,
         repeat_of: str = "coding",
+        noise_hold: int = 1,
     ):
         super().__init__()
         if not (state_coding.complement and action_coding.complement):
@@ -225,6 +235,12 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if repeat_of not in REPEAT_OF:
             raise ValueError(f"unknown repeat_of {repeat_of!r}; choose one of {REPEAT_OF}")
         self.repeat_of = repeat_of
+        self.noise_hold = as_int(noise_hold, "noise_hold")
+        if self.noise_hold > 1 and (warm_start or sampler != "gibbs"):
+            raise ValueError("noise_hold > 1 holds the draws of a Gibbs chain from a uniform "
+                             "start: it needs sampler='gibbs' and warm_start=False")
+        # the held draws (u_start, Gumbel noise) and how many samples have used them
+        self._held: tuple[torch.Tensor, torch.Tensor, int] | None = None
         # the coded states of the last sample and, per row, how many samples in a row repeated
         self._repeats: tuple[torch.Tensor, torch.Tensor] | None = None
         mode_starts = as_int(mode_starts, "mode_starts")
@@ -322,7 +338,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             **kwargs (Any): further keyword arguments of the constructor (``feature_keys``,
                 ``sampler``, ``warm_start``, ``mode_starts``, ``exact_mode_cells``,
                 ``theta_init``, ``normalize_state``, ``epsilon``, ``uniform_on_repeat``,
-                ``repeat_of``, ``action_dtype``, and a
+                ``repeat_of``, ``noise_hold``, ``action_dtype``, and a
                 subclass's own, such as :class:`QBoltzmannPolicy`'s ``temperature``);
                 ``action_dtype`` defaults to the action spec's dtype.
 
@@ -623,7 +639,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         return torch.ones(v.shape[0], dtype=v.dtype)
 
     # ------------------------------------------------------------------ acting
-    def select_cells(self, state_idx: torch.Tensor, greedy: bool = False) -> torch.Tensor:
+    def select_cells(self, state_idx: torch.Tensor, greedy: bool = False,
+                     explore: bool = True) -> torch.Tensor:
         """Choose action cells ``[B, D]`` for flat state features ``[B, T_s]``.
 
         Runs without autograd. Sampling draws from ``generator`` and, with ``warm_start``,
@@ -634,6 +651,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             greedy: return the maximiser of Θ (exact on grids of at most ``exact_mode_cells``
                 cells or with ``sampler="exact"``, else the best coordinate-ascent maximiser
                 from the ``mode_starts``) instead of a sample. Defaults to ``False``.
+            explore: a behaviour sample, whose draws ``noise_hold`` may hold; ``False``: a
+                draw of its own. Defaults to ``True``.
 
         Returns:
             The chosen cells, ``[B, D]`` long.
@@ -650,11 +669,14 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             scale = self.boltzmann_scale(v, c0)
             if self.sampler == "exact":
                 return self.gibbs.exact_sample(v, scale, self.generator)
-            start = None
+            start, noise = None, None
             if self.warm_start and self._last_cells is not None and \
                     self._last_cells.shape[0] == batch:
                 start = self._last_cells
-            cells = self.gibbs.sample(v, scale, self.sweeps, start, self.generator)
+            if self.noise_hold > 1:  # the draws gibbs.sample would make, maybe held
+                u_start, noise = self.gibbs_draws(batch, explore)
+                start = self.gibbs.backend.uniform_cells(self.gibbs, u_start)
+            cells = self.gibbs.sample(v, scale, self.sweeps, start, self.generator, noise)
             self._last_cells = cells
             return cells
 
@@ -681,7 +703,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         here (inverse temperature 1)."""
         return torch.empty(0, self.action_dim), 1.0, 0.0
 
-    def _act(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None = None
+    def _act(self, obs: torch.Tensor | None, state_idx: torch.Tensor | None = None,
+             explore: bool = True
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cells and actions ``[B, D]`` and the active state and action features
         (``[B, T_s]``, ``[B, T_a]``) for flat observations ``[B, d_s]`` (or the coded states
@@ -697,18 +720,75 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             batch = obs.shape[0]
         else:
             batch = state_idx.shape[0]
-        out = self.backend.act(self, obs, self._draws(batch), state_idx)
+        out = self.backend.act(self, obs, self._draws(batch, explore), state_idx)
         self._last_cells = out[0]
         return out
 
-    def _draws(self, batch: int) -> dict[str, Any]:
+    def _draws(self, batch: int, explore: bool = True) -> dict[str, Any]:
         """The random draws of ``batch`` fused actions (``backend.act``), in the order and
-        shapes the step-by-step path draws them."""
+        shapes the step-by-step path draws them (``explore``: a behaviour sample, whose Gibbs
+        draws ``noise_hold`` may hold)."""
         u_width, temperature, min_width = self._width_draws(batch)  # as boltzmann_scale draws
-        u_start = torch.rand(batch, self.action_dim, generator=self.generator)  # uniform_cells
-        noise = self.gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
+        u_start, noise = self.gibbs_draws(batch, explore)
         return {"u_width": u_width, "temperature": temperature, "min_width": min_width,
                 "u_start": u_start, "noise": noise}
+
+    def gibbs_draws(self, batch: int, explore: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """The random numbers of one Gibbs draw of ``batch`` actions: the start's uniforms
+        ``[B, D]`` (as :meth:`GibbsSampler.uniform_cells` draws them), then the scans' Gumbel
+        noise ``[sweeps, D, B, max cells]`` (as :meth:`GibbsSampler.gumbel_noise`), from
+        ``generator``; with ``noise_hold`` k > 1 and ``explore``, those of the sample that
+        began the hold, for k samples in a row of the same ``batch``.
+
+        Args:
+            batch: the number of chains (an int >= 0).
+            explore: a behaviour sample (``noise_hold`` applies); ``False``: drawn anew and
+                the hold left as it is. Defaults to ``True``.
+
+        Returns:
+            ``(u_start, noise)``, float32; held tensors are the same objects each time (not
+                to be written to).
+        """
+        hold = explore and self.noise_hold > 1
+        held = self._held
+        if hold and held is not None and held[0].shape[0] == batch and held[2] < self.noise_hold:
+            self._held = (held[0], held[1], held[2] + 1)
+            return held[0], held[1]
+        u_start = torch.rand(batch, self.action_dim, generator=self.generator)  # uniform_cells
+        noise = self.gibbs.gumbel_noise(self.sweeps, batch, self.generator)  # as _scan draws
+        if hold:
+            self._held = (u_start, noise, 1)
+        return u_start, noise
+
+    @property
+    def held(self) -> dict[str, Any] | None:
+        """What ``noise_hold`` keeps between samples: the held draws (``"u_start"``,
+        ``"noise"``) and how many samples have used them (``"used"``); ``None`` before the
+        first behaviour sample (and with ``noise_hold`` 1). A checkpoint saves it so that a
+        resumed run samples as the uninterrupted one; assign ``None`` to start a new hold."""
+        if self._held is None:
+            return None
+        return {"u_start": self._held[0].clone(), "noise": self._held[1].clone(),
+                "used": self._held[2]}
+
+    @held.setter
+    def held(self, value: dict[str, Any] | None) -> None:
+        if value is None:
+            self._held = None
+            return
+        u_start, noise, used = (value.get(key) if isinstance(value, Mapping) else None
+                                for key in ("u_start", "noise", "used"))
+        dim, max_cells = self.action_dim, self.gibbs.outside_table.shape[1]
+        if not (isinstance(u_start, torch.Tensor) and isinstance(noise, torch.Tensor)
+                and isinstance(used, int) and 1 <= used <= self.noise_hold
+                and u_start.dim() == 2 and u_start.shape[1] == dim
+                and tuple(noise.shape) == (self.sweeps, dim, u_start.shape[0], max_cells)
+                and u_start.dtype == noise.dtype == torch.float32):
+            raise ValueError(f"held must be None or a dict of a 'u_start' [B, {dim}], a "
+                             f"'noise' [{self.sweeps}, {dim}, B, {max_cells}] (float32) and "
+                             f"'used', an int in [1, {self.noise_hold}] (noise_hold), got "
+                             f"{value!r}")
+        self._held = (u_start.clone(), noise.clone(), used)
 
     def choose(self, obs: torch.Tensor | None = None, state_idx: torch.Tensor | None = None,
                greedy: bool = False, explore: bool = True
@@ -767,11 +847,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 explore: bool = True
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         if self._fused(greedy):
-            cells, action, state_idx, action_idx = self._act(obs, state_idx)
+            cells, action, state_idx, action_idx = self._act(obs, state_idx, explore)
         else:
             if state_idx is None:
                 state_idx = self.state_coding(obs)
-            cells = self.select_cells(state_idx, greedy=greedy)
+            cells = self.select_cells(state_idx, greedy=greedy, explore=explore)
             action = self.action_coding.cell_centres(cells, check=False)
             action_idx = self.action_coding.indices_from_cells(cells, check=False)
         if explore and not greedy and self.mixes_uniform:

@@ -238,6 +238,27 @@ def test_a_resumed_run_remembers_how_long_the_state_has_repeated(tmp_path, env, 
     assert torch.equal(straight.policy.theta, resumed.policy.theta)
 
 
+def test_a_resumed_run_holds_the_draws_the_straight_run_held(tmp_path):
+    # the checkpoint at step 100 falls inside a hold of 16 samples (the 7th began at 97)
+    from rrcc_torch.trainers.online import ResumeError
+
+    run = {"env": "MountainCarContinuous-v0", "algo": "ngac-lambda", "steps": 300,
+           "window": 100, "checkpoint_every": 100, "seed": 1, "n_state_features": 100,
+           "noise_hold": 16}
+    straight = train(**run)
+    out = tmp_path / "run"
+    train(**run, out=out, stop_after=150)
+    saved = load_checkpoint(out / "checkpoint.pt")
+    assert saved["config"]["noise_hold"] == 16 and 1 < saved["held"]["used"] < 16
+    resumed = train(**run, out=out, resume=True)
+    assert [r["avg_reward"] for r in straight.curve] == [r["avg_reward"] for r in resumed.curve]
+    assert torch.equal(straight.policy.theta, resumed.policy.theta)
+    unheld = train(**{**run, "noise_hold": 1})
+    assert not torch.equal(unheld.policy.theta, straight.policy.theta)
+    with pytest.raises(ResumeError, match="noise_hold 16 -> 4"):
+        train(**{**run, "noise_hold": 4}, out=out, resume=True)
+
+
 def test_the_algo_defaults_fill_only_what_is_left_out():
     config = TrainConfig(task="Pendulum-v1", algo="ngac-lambda", gamma=0.9)
     config.check()

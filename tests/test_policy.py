@@ -318,3 +318,61 @@ def test_observations_compared_for_repeats_are_checked_and_so_is_a_restored_memo
             policy.repeats = wrong
     policy.repeats = memory
     assert torch.equal(policy.repeats["state"], obs)
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_noise_hold_k_reuses_a_samples_draws_for_k_samples_then_draws_anew(backend):
+    """With k = 3 the first sample is the unheld policy's (the same numbers from the same
+    generator), the next two reuse its draws without touching the generator, so in unchanged
+    states they repeat its cells; the fourth draws anew. A draw with ``explore=False`` and a
+    greedy action neither use nor move the hold; ``held`` round-trips the hold."""
+    kwargs = {"cells": 10, "seed": 3, "backend": backend}
+    plain = GibbsBoltzmannPolicy.from_specs(OBS, ACT, **kwargs)
+    held = GibbsBoltzmannPolicy.from_specs(OBS, ACT, noise_hold=3, **kwargs)
+    with torch.no_grad():
+        plain.theta.normal_(0.0, 3.0, generator=torch.Generator().manual_seed(1))
+        held.theta.copy_(plain.theta)
+    obs = torch.cat([_obs(400)["joint_angles"], _obs(400)["touch"]], -1)
+    first, *_ = held.choose(obs)
+    assert torch.equal(first, plain.choose(obs)[0])
+    after_first = held.generator.get_state()
+    own, *_ = held.choose(obs, explore=False)  # a draw of its own: drawn anew
+    assert torch.equal(own, plain.choose(obs)[0]) and not torch.equal(own, first)
+    held.choose(obs, greedy=True)
+    held.generator.set_state(after_first)
+    saved = held.held
+    assert saved["used"] == 1
+    second, *_ = held.choose(obs)
+    assert torch.equal(second, first) and torch.equal(held.generator.get_state(), after_first)
+    assert torch.equal(held.choose(obs)[0], first)  # the third: still held
+    fourth, *_ = held.choose(obs)
+    assert (fourth != first).any(-1).float().mean() > 0.5  # a new draw
+    held.held = saved  # back to the hold after the first sample
+    held.generator.set_state(after_first)
+    assert torch.equal(held.choose(obs)[0], first)
+    other = obs.clone()
+    other[:, :4] = -other[:, :4]  # other states: the held draws, another policy's row
+    assert not torch.equal(held.choose(other)[0], first)
+    held.held = None  # a new hold starts with a new draw
+    assert not torch.equal(held.choose(obs)[0], first)
+
+
+def test_noise_hold_is_checked_and_so_is_a_restored_hold():
+    for bad in (0, -2, 1.5):
+        with pytest.raises(ValueError, match="noise_hold must be an int >= 1"):
+            GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, noise_hold=bad)
+    for other in ({"warm_start": True}, {"sampler": "exact"}):
+        with pytest.raises(ValueError, match="noise_hold > 1 holds the draws of a Gibbs chain"):
+            GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, noise_hold=2, **other)
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0, noise_hold=4)
+    assert policy.held is None
+    policy.choose(torch.zeros(5, 6))
+    saved = policy.held
+    for wrong in ({"u_start": saved["u_start"], "noise": saved["noise"]},
+                  {**saved, "used": 5}, {**saved, "u_start": saved["u_start"][:, :2]},
+                  {**saved, "noise": saved["noise"][:, :, :4]},
+                  {**saved, "noise": saved["noise"].double()}, "held"):
+        with pytest.raises(ValueError, match=r"held must be None or a dict"):
+            policy.held = wrong
+    policy.held = saved
+    assert torch.equal(policy.held["noise"], saved["noise"])

@@ -221,6 +221,33 @@ def test_the_fused_step_is_the_step_by_step_loop_to_the_bit(algo, task_name, n):
         loop.env.close()
 
 
+@pytest.mark.parametrize("algo, task_name, n", [("ngac", "Pendulum-v1", 1),
+                                                 ("qlearning", "Pendulum-v1", 2),
+                                                 ("ngac-lambda", "Pendulum-v1", 1),
+                                                 ("ngac-lambda", "arm-8", 2)])
+def test_held_draws_are_held_alike_by_the_fused_step_and_the_step_by_step_loop(algo, task_name,
+                                                                                n):
+    # noise_hold 4: the compiled steps take the held draws from the policy and draw only the
+    # rest (the mixing's uniforms; on arm-8 the update's a'), in the step-by-step order;
+    # Pendulum-v1's episodes end at 200 steps, whose reset states act step by step
+    loops = [_loop(task_name, algo, n, 4, mode) for mode in ("direct", "plain")]
+    for loop in loops:
+        loop.policy.noise_hold = 4
+    for i in range(210):
+        act_next = i % 7 != 3 and i < 209
+        b = loops[1].step(act_next)
+        a = loops[0].step(act_next)
+        assert a[:2] == b[:2] and torch.equal(a[2], b[2]), i
+        assert torch.equal(loops[0].diagnostics, loops[1].diagnostics), i
+    held = [loop.policy.held for loop in loops]
+    assert held[0]["used"] == held[1]["used"] and torch.equal(held[0]["noise"], held[1]["noise"])
+    assert torch.equal(loops[0].policy.generator.get_state(),
+                       loops[1].policy.generator.get_state())
+    _assert_same(_weights(loops[0].loss), _weights(loops[1].loss))
+    for loop in loops:
+        loop.env.close()
+
+
 @pytest.mark.parametrize("settings", [{"repeat_of": "coding"}, {"uniform_on_repeat": 3},
                                       {"epsilon": 0.3, "uniform_on_repeat": 0}])
 def test_the_fused_ngac_lambda_step_mixes_uniform_actions_as_the_step_by_step_loop(settings):

@@ -174,7 +174,8 @@ SETTING_TYPES = {"steps": _positive, "seed": _seed, "alpha_p": _positive_real,
                  "normalize_reward": _flag, "trace_cutoff": _unit_interval,
                  "true_online": _flag, "average_reward_step": _unit_interval,
                  "entropy_anneal": _nonnegative, "axis_choices": _at_least_one,
-                 "epsilon": _unit_interval, "uniform_on_repeat": _count}
+                 "epsilon": _unit_interval, "uniform_on_repeat": _count,
+                 "noise_hold": _positive}
 SETTING_CHOICES = {"algo": list(ALGOS), "update": list(UPDATES),
                    "trace": ["replacing", "accumulating"], "edges": ["inside", "even"],
                    "repeat_of": ["coding", "observation"]}

@@ -17,7 +17,7 @@ natural-gradient actor-critic of Fig. 3 (``NGACLoss`` with a ``GibbsBoltzmannPol
 scaling and a target entropy)."""
 _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_init": 20.0,
           "lmbda": 0.0, "target_entropy": None, "normalize_reward": False, "entropy_anneal": 0.0,
-          "uniform_on_repeat": 0, "repeat_of": "coding"}
+          "uniform_on_repeat": 0, "repeat_of": "coding", "noise_hold": 1}
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
@@ -27,7 +27,8 @@ ALGO_DEFAULTS = {
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
                     "normalize_reward": True, "entropy_anneal": 25_000.0,
-                    "uniform_on_repeat": 1, "repeat_of": "observation"},
+                    "uniform_on_repeat": 1, "repeat_of": "observation",
+                    "noise_hold": 1},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -40,7 +41,7 @@ RUN_FIELDS = ("seed", "alpha_p", "window", "update", "cells", "n_state_features"
               "warmup_steps", "num_envs", "lmbda", "trace", "edges", "state_activation",
               "target_entropy", "normalize_reward", "trace_cutoff", "true_online",
               "average_reward_step", "entropy_anneal", "axis_choices", "epsilon",
-              "uniform_on_repeat", "repeat_of")
+              "uniform_on_repeat", "repeat_of", "noise_hold")
 
 
 @dataclass
@@ -129,6 +130,10 @@ class TrainConfig:
             active features) or ``"observation"`` (the observation itself, exactly).
             ``None``: the algo's (:data:`ALGO_DEFAULTS`: ``"coding"``; ``"observation"`` for
             ``"ngac-lambda"``).
+        noise_hold: ``k``, an int >= 1: the random numbers of a sampled action's Gibbs draw
+            are drawn anew every ``k``-th step and held in between (temporally correlated
+            exploration; each action still a draw of the policy); 1: drawn at every step.
+            ``None``: the algo's (:data:`ALGO_DEFAULTS`: 1).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -170,6 +175,7 @@ class TrainConfig:
     epsilon: float = 0.0  # the chance of a uniformly random action instead of a draw
     uniform_on_repeat: int | None = None  # a uniform action after k repeats of the state
     repeat_of: str | None = None  # what must repeat: the coded state or the observation
+    noise_hold: int | None = None  # steps over which a sample's Gibbs draws are held
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -233,6 +239,7 @@ class TrainConfig:
         self.axis_choices = as_real(self.axis_choices, "axis_choices", at_least=1.0)
         self.epsilon = as_real(self.epsilon, "epsilon", at_least=0.0, at_most=1.0)
         self.uniform_on_repeat = as_repeats(self.uniform_on_repeat)
+        self.noise_hold = as_int(self.noise_hold, "noise_hold")
         if self.algo == "ngac-lambda" and self.true_online and self.num_envs > 1:
             raise ValueError("true_online needs num_envs=1: the envs' transitions share one "
                              "critic trace and its V_old")
@@ -262,7 +269,7 @@ DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 
 # what a run had before each of these fields existed: a saved config without one ran so
 FIELDS_BEFORE = {"entropy_anneal": 0.0, "epsilon": 0.0, "uniform_on_repeat": 0,
-                 "repeat_of": "coding"}
+                 "repeat_of": "coding", "noise_hold": 1}
 
 
 def saved_fields(saved: dict) -> dict:
@@ -351,4 +358,8 @@ HELP = {
     "repeat_of": "what must repeat for --uniform-on-repeat: the state's coding, or the "
                  "observation itself, exactly (a step after which nothing moved); "
                  "default the algo's: coding, observation for ngac-lambda",
+    "noise_hold": "k: a sampled action's Gibbs draws (its random numbers) are drawn anew "
+                  "every k-th step and held in between: temporally correlated exploration, "
+                  "each action still a draw of the policy; an int >= 1; 1: every step; "
+                  "default the algo's: 1",
 }

@@ -200,7 +200,7 @@ def make_agent(task: Task, algo: str, env: EnvBase, seed: int | None,
               "n_action_features": c.n_action_features, "sweeps": c.sweeps, "seed": seed,
               "edges": c.edges, "activation": c.state_activation, "action_activation": 0.1,
               "epsilon": c.epsilon, "uniform_on_repeat": c.uniform_on_repeat,
-              "repeat_of": c.repeat_of}
+              "repeat_of": c.repeat_of, "noise_hold": c.noise_hold}
     if algo == "qlearning":
         kwargs.update(temperature=c.temperature, q_init=c.v_init)
     if unboxed_keys(env.observation_spec):
@@ -771,6 +771,9 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
         repeats = policy.repeats  # only a policy that compares states remembers one
         if repeats is not None:
             payload["repeats"] = repeats
+        held = policy.held  # only a policy that holds its draws keeps them
+        if held is not None:
+            payload["held"] = held
         save_checkpoint(ckpt_path, payload)
         if on_checkpoint is not None:
             on_checkpoint(step)
@@ -797,6 +800,7 @@ def _run(config: TrainConfig, out_dir: Path | None, state: dict[str, Any] | None
             policy.generator.set_state(rng_states["policy"])
             try:  # absent from checkpoints older than it
                 policy.repeats = state.get("repeats")
+                policy.held = state.get("held")
             except ValueError as err:
                 raise CheckpointError(f"{ckpt_path} does not fit the {config.task} "
                                       f"{config.algo} learner: {err}") from err
