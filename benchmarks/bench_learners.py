@@ -14,14 +14,17 @@ Learners (no tuning here; the same settings on every env):
   training reward; never on these evaluation episodes' seeds).
 * ``ngac``: ``train()``'s defaults, the paper's settings (200 + 200 rectangles, α 0.2, V₀ 20,
   α_p 0.001, γ 0.9; 20 cells per action axis).
-* ``ngac-lambda-e0`` / ``ngac-lambda-e2``: ``ngac-lambda`` with no uniformly random actions
+* ``ngac-lambda-h1``: ``ngac-lambda`` with every draw made anew (``noise_hold=1``): its
+  defaults before the search that chose the held draws. Every variant below also draws anew,
+  as it ran before that search.
+* ``ngac-lambda-e0`` / ``ngac-lambda-e2``: ``ngac-lambda-h1`` with no uniformly random actions
   (``uniform_on_repeat=0``), or with 2 % of them instead (``epsilon=0.02``,
   ``uniform_on_repeat=0``): its defaults before the searches that chose the uniform action
   after a step that moved nothing.
-* ``ngac-lambda-v20``: ``ngac-lambda`` with V starting at 20 (in scaled reward units,
+* ``ngac-lambda-v20``: ``ngac-lambda-h1`` with V starting at 20 (in scaled reward units,
   ``v_init=20``): optimism, which the search ranked below V starting at 0 on Pendulum-v1 and
   arm-8; not a default.
-* ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda`` with its
+* ``ngac-lambda-online`` / ``ngac-lambda-differential``: ``ngac-lambda-h1`` with its
   true-online critic (``true_online=True``), or in the average-reward setting (``gamma=1``,
   ``average_reward_step=0.01``); options, not searched, both with no uniform actions
   (``uniform_on_repeat=0``).
@@ -56,7 +59,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-e0", "ngac-lambda-e2",
+LEARNERS = ["random", "zero", "ngac-lambda", "ngac-lambda-h1", "ngac-lambda-e0",
+            "ngac-lambda-e2",
             "ngac-lambda-v20", "ngac-lambda-online",
             "ngac-lambda-differential",
             "ngac", "ngac-l0.9", "qlearning", "sb3-ppo", "sb3-sac"]
@@ -123,18 +127,21 @@ def run_ours(env_id: str, learner: str, seed: int, steps: int, every: int,
     settings = {"ngac": {"algo": "ngac"}, "ngac-l0.9": {"algo": "ngac", "lmbda": 0.9},
                 "qlearning": {"algo": "qlearning"},
                 "ngac-lambda": {"algo": "ngac-lambda"},
+                # the defaults before the search that chose the held draws: each draw anew
+                "ngac-lambda-h1": {"algo": "ngac-lambda", "noise_hold": 1},
                 # the defaults of the earlier searches: no uniform actions, and 2 % of them
-                "ngac-lambda-e0": {"algo": "ngac-lambda", "uniform_on_repeat": 0},
+                "ngac-lambda-e0": {"algo": "ngac-lambda", "uniform_on_repeat": 0,
+                                   "noise_hold": 1},
                 "ngac-lambda-e2": {"algo": "ngac-lambda", "epsilon": 0.02,
-                                   "uniform_on_repeat": 0},
-                # optimism, which lost its search on Pendulum-v1 and arm-8: V starts at 20
-                "ngac-lambda-v20": {"algo": "ngac-lambda", "v_init": 20.0},
+                                   "uniform_on_repeat": 0, "noise_hold": 1},
+                # optimism, which lost its searches on Pendulum-v1 and arm-8: V starts at 20
+                "ngac-lambda-v20": {"algo": "ngac-lambda", "v_init": 20.0, "noise_hold": 1},
                 # the two options measured before the searches of uniform actions, without them
                 "ngac-lambda-online": {"algo": "ngac-lambda", "true_online": True,
-                                       "uniform_on_repeat": 0},
+                                       "uniform_on_repeat": 0, "noise_hold": 1},
                 "ngac-lambda-differential": {"algo": "ngac-lambda", "gamma": 1.0,
                                              "average_reward_step": 0.01,
-                                             "uniform_on_repeat": 0}
+                                             "uniform_on_repeat": 0, "noise_hold": 1}
                 }[learner]
     task = get_task(env_id)
     config = TrainConfig(task=env_id, seed=seed, **settings)

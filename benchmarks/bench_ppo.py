@@ -2,9 +2,11 @@
 
 Same task, same number of decision steps, same seeds: the paper's online NGAC
 (:func:`rrcc_torch.trainers.train`, one update per step, Gibbs actions on the 10-cell grid), the
-recommended ``ngac-lambda`` (its frozen defaults, the same grid; ``ngac-lambda-e0``: with no
-uniformly random actions, ``uniform_on_repeat=0``; ``ngac-lambda-e2``: with 2 % of them
-instead, ``epsilon=0.02``, ``uniform_on_repeat=0``: its defaults of the earlier searches) and
+recommended ``ngac-lambda`` (its frozen defaults, the same grid; ``ngac-lambda-h1``: with every
+draw made anew, ``noise_hold=1``, its defaults before the search that chose the held draws;
+``ngac-lambda-e0``: that with no uniformly random actions, ``uniform_on_repeat=0``;
+``ngac-lambda-e2``: with 2 % of them instead, ``epsilon=0.02``, ``uniform_on_repeat=0``: its
+defaults of the earlier searches) and
 a standard TorchRL PPO (``ClipPPOLoss`` + ``GAE``, a 64-64 MLP ``TanhNormal`` actor and a 64-64
 critic on the concatenated observation, 1000-frame batches, 10 epochs of 64-transition
 minibatches, Adam 3e-4, γ 0.99, λ 0.95, clip 0.2, entropy 1e-3: common defaults, **not tuned**
@@ -225,7 +227,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, first-seed+1, ...")
     ap.add_argument("--learners", nargs="+", default=["ngac", "ppo"],
-                    choices=["random", "ngac", "ngac-lambda", "ngac-lambda-e0",
+                    choices=["random", "ngac", "ngac-lambda", "ngac-lambda-h1", "ngac-lambda-e0",
                              "ngac-lambda-e2", "ppo", "sb3-ppo", "sb3-sac"])
     ap.add_argument("--sac-steps", type=int, default=20_000,
                     help="decision steps of an SB3 SAC run (at most --steps)")
@@ -245,10 +247,13 @@ def main() -> None:
         for key, name, run in (("random", "uniform random (the env alone)", random_run),
                                ("ngac", "NGAC (rrcc-torch)", ours("ngac")),
                                ("ngac-lambda", "ngac-lambda (rrcc-torch)", ours("ngac-lambda")),
+                               ("ngac-lambda-h1", "ngac-lambda, draws not held (rrcc-torch)",
+                                ours("ngac-lambda", noise_hold=1)),
                                ("ngac-lambda-e0", "ngac-lambda, epsilon 0 (rrcc-torch)",
-                                ours("ngac-lambda", uniform_on_repeat=0)),
+                                ours("ngac-lambda", uniform_on_repeat=0, noise_hold=1)),
                                ("ngac-lambda-e2", "ngac-lambda, epsilon 0.02 (rrcc-torch)",
-                                ours("ngac-lambda", epsilon=0.02, uniform_on_repeat=0)),
+                                ours("ngac-lambda", epsilon=0.02, uniform_on_repeat=0,
+                                     noise_hold=1)),
                                ("ppo", "PPO (TorchRL)", ppo_run),
                                ("sb3-ppo", "PPO (SB3)", sb3_run("sb3-ppo")),
                                ("sb3-sac", "SAC (SB3)", sb3_run("sb3-sac", args.sac_steps))):

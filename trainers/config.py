@@ -21,14 +21,14 @@ _PAPER = {"n_state_features": 200, "state_activation": 0.1, "gamma": 0.9, "v_ini
 ALGO_DEFAULTS = {
     "ngac": _PAPER,
     "qlearning": _PAPER,
-    # target_entropy, lmbda, entropy_anneal and the uniform action after a step that moved
-    # nothing chosen on Pendulum-v1 and arm-8 (benchmarks/search_ngac_lambda.py,
-    # docs/learners.md), frozen
+    # target_entropy, lmbda, entropy_anneal, the uniform action after a step that moved
+    # nothing and the held draws chosen on Pendulum-v1 and arm-8
+    # (benchmarks/search_ngac_lambda.py, docs/learners.md), frozen
     "ngac-lambda": {"n_state_features": 1000, "state_activation": 0.05, "gamma": 0.98,
                     "v_init": 0.0, "lmbda": 0.7, "target_entropy": 0.2,
                     "normalize_reward": True, "entropy_anneal": 25_000.0,
                     "uniform_on_repeat": 1, "repeat_of": "observation",
-                    "noise_hold": 1},
+                    "noise_hold": 16},
 }
 """The settings whose default depends on the learner: a ``TrainConfig`` field left at None
 takes its algo's value here (the paper's for ``"ngac"`` and ``"qlearning"``)."""
@@ -133,7 +133,7 @@ class TrainConfig:
         noise_hold: ``k``, an int >= 1: the random numbers of a sampled action's Gibbs draw
             are drawn anew every ``k``-th step and held in between (temporally correlated
             exploration; each action still a draw of the policy); 1: drawn at every step.
-            ``None``: the algo's (:data:`ALGO_DEFAULTS`: 1).
+            ``None``: the algo's (:data:`ALGO_DEFAULTS`: 1; 16 for ``"ngac-lambda"``).
 
     Example:
         >>> from rrcc_torch.trainers import TrainConfig, train
@@ -361,5 +361,5 @@ HELP = {
     "noise_hold": "k: a sampled action's Gibbs draws (its random numbers) are drawn anew "
                   "every k-th step and held in between: temporally correlated exploration, "
                   "each action still a draw of the policy; an int >= 1; 1: every step; "
-                  "default the algo's: 1",
+                  "default the algo's: 1, 16 for ngac-lambda",
 }
