@@ -32,10 +32,10 @@ def main() -> None:
     task = get_task(args.env)
     loops, spent, held = {}, {}, {}
     for cutoff in (0.01, 0.0):
-        # no uniform actions: the trajectories docs/learners.md reports (measured before
-        # their searches)
+        # no uniform actions, no held draws: the trajectories docs/learners.md reports
+        # (measured before their searches)
         config = TrainConfig(task=args.env, algo="ngac-lambda", trace_cutoff=cutoff,
-                             uniform_on_repeat=0)
+                             uniform_on_repeat=0, noise_hold=1)
         config.check()
         env = task.env(0)
         policy, loss = make_agent(task, config.algo, env, 0, config)

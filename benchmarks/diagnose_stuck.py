@@ -94,11 +94,15 @@ def main() -> None:
     parser.add_argument("--uniform-on-repeat", type=int, default=None,
                         help="a uniform action after this many repeats in a row (default: "
                              "ngac-lambda's)")
+    parser.add_argument("--noise-hold", type=int, default=None,
+                        help="steps over which a sample's Gibbs draws are held (default: "
+                             "ngac-lambda's)")
     parser.add_argument("--csv", type=Path, default=None)
     args = parser.parse_args()
     settings = {key: value for key, value in (("axis_choices", args.axis_choices),
                                               ("epsilon", args.epsilon),
-                                              ("uniform_on_repeat", args.uniform_on_repeat))
+                                              ("uniform_on_repeat", args.uniform_on_repeat),
+                                              ("noise_hold", args.noise_hold))
                 if value is not None}
     rows = diagnose(args.task, args.steps, args.window, args.seed, **settings)
     if args.csv is not None:

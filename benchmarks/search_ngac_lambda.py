@@ -74,8 +74,8 @@ GRIDS = {
     "hold": {"noise_hold": [4, 16, 64]},
 }
 # what each grid held fixed when it ran, so that a rerun reproduces it: epsilon 0 but in its
-# own grid, no uniform action on repeats but in the three grids of it, judged on the coding
-# but in the last
+# own grid, no uniform action on repeats but in the grids of it, judged on the coding but in
+# the last ones, and (all but the hold grid) no held draws
 FIXED = {name: {"epsilon": 0.0, "uniform_on_repeat": 0} for name in GRIDS}
 FIXED["explore"] = {"uniform_on_repeat": 0}
 FIXED["repeat"] = {"epsilon": 0.0, "repeat_of": "coding"}
@@ -83,6 +83,9 @@ FIXED["patience"] = dict(FIXED["repeat"])
 FIXED["stall"] = {"epsilon": 0.0, "repeat_of": "observation"}
 FIXED["optimism-escape"] = {"epsilon": 0.0, "repeat_of": "observation", "uniform_on_repeat": 1}
 FIXED["hold"] = dict(FIXED["optimism-escape"])
+for name in GRIDS:  # every grid before the hold grid drew anew at every step
+    if name != "hold":
+        FIXED[name]["noise_hold"] = 1
 # points of earlier grids (same seeds and steps) ranked beside a grid's own: the
 # patience grid is judged against the defaults it would replace and the repeat it refines
 RIVALS = {"patience": {"explore": ["epsilon=0.02"], "repeat": ["uniform_on_repeat=True"]}}

@@ -150,3 +150,22 @@ def test_export_of_one_run_ships_it_beside_the_others_or_writes_nothing(tmp_path
         assert sorted(p.name for p in out.glob("*.pt")) == ["Pendulum-v1-ngac-lambda.pt"]
     assert task_of("Pendulum-v1-ngac-lambda") == "Pendulum-v1"
     assert task_of("crawler-2-qlearning") == "crawler-2"
+
+
+def test_rrcc_paper_pretrain_out_exports_into_that_folder_and_leaves_the_packages_alone(tmp_path):
+    import json
+    import shutil
+
+    from rrcc_torch.trainers import train
+    from rrcc_torch.trainers.cli import main
+    from rrcc_torch.trainers.evaluate import PRETRAINED_DIR
+
+    shipped = {p.name: p.stat().st_mtime_ns for p in PRETRAINED_DIR.iterdir()}
+    run, out = tmp_path / "run", tmp_path / "mine"
+    train(task="arm-4", steps=200, window=100, seed=0, out=run)
+    shutil.copy(PRETRAINED_DIR / "arm-4-ngac.pt", run / "checkpoint.pt")  # a trained policy
+    main(["paper", "pretrain", "--run", str(run), "--out", str(out), "--eval-steps", "300"])
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["arm-4-ngac"]["source"] == str(run)
+    assert sorted(p.name for p in out.glob("*.pt")) == ["arm-4-ngac.pt"]
+    assert {p.name: p.stat().st_mtime_ns for p in PRETRAINED_DIR.iterdir()} == shipped

@@ -361,6 +361,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="export only this finished run folder (rrcc train --out, any task "
                           "and algo) as <task>-<algo>, keeping every other shipped policy "
                           "(default: none: the sweep's best runs)")
+    pre.add_argument("--out", type=Path, default=None,
+                     help="the folder of the pretrained policies and their manifest.json, "
+                          "whose other policies and entries are kept (default: the "
+                          "package's own, where load_pretrained reads)")
     for command in (*sub.choices.values(), *steps.choices.values()):
         command.allow_abbrev = False  # a mistyped flag is an error, not another flag
     # main() names a stray flag by its command's usage
@@ -595,17 +599,20 @@ def _paper(args: argparse.Namespace) -> None:
             raise UsageError(str(err)) from None
         for path in written:
             print(f"wrote {path}")
-    elif args.run is not None:
+    elif args.paper_command == "pretrain" and args.run is not None:
         from rrcc_torch.trainers.paper.pretrain import export_run
 
+        where = {} if args.out is None else {"out": args.out}
         try:
-            export_run(args.run, eval_steps=args.eval_steps)
+            export_run(args.run, **where, eval_steps=args.eval_steps)
         except ValueError as err:  # CheckpointError too
             raise UsageError(str(err)) from None
     else:
         from rrcc_torch.trainers.paper.pretrain import export_best
 
-        export_best(args.work, eval_steps=args.eval_steps, extra=args.extra, tasks=args.tasks)
+        where = {} if args.out is None else {"out": args.out}
+        export_best(args.work, **where, eval_steps=args.eval_steps, extra=args.extra,
+                    tasks=args.tasks)
 
 
 def main(argv: list[str] | None = None) -> None:
