@@ -767,7 +767,9 @@ class NGACLambdaStep:
     ``E_π g``), the update on the ``B`` transitions in batch order, then the next actions from
     the coded next states (with the policy's uniform actions mixed in). The draws are made
     first, in torch, in the step-by-step order (``loss.update``'s, then ``policy.choose``'s;
-    each group in one ``torch.rand``, which gives the numbers of its separate draws), and the
+    each group in one ``torch.rand``, which gives the numbers of its separate draws; with the
+    policy's ``noise_hold`` above 1 the action's Gibbs draws come from
+    ``policy.gibbs_draws``, held or drawn, and only the mixing's uniforms from one more), and the
     numbers are the step-by-step path's, so a run is the same run to the bit. A step whose
     next actions act on reset states, or are not drawn now (``act_next=False``), is left to
     the step-by-step path (the call returns None). Built by :meth:`NumbaBackend.online_step`;

@@ -8,6 +8,7 @@ exp Θ(s, a)`` with Θ of Eq. 8. :class:`QBoltzmannPolicy` is the Q-learning bas
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -236,9 +237,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             raise ValueError(f"unknown repeat_of {repeat_of!r}; choose one of {REPEAT_OF}")
         self.repeat_of = repeat_of
         self.noise_hold = as_int(noise_hold, "noise_hold")
-        if self.noise_hold > 1 and (warm_start or sampler != "gibbs"):
-            raise ValueError("noise_hold > 1 holds the draws of a Gibbs chain from a uniform "
-                             "start: it needs sampler='gibbs' and warm_start=False")
+        self._check_hold()
         # the held draws (u_start, Gumbel noise) and how many samples have used them
         self._held: tuple[torch.Tensor, torch.Tensor, int] | None = None
         # the coded states of the last sample and, per row, how many samples in a row repeated
@@ -667,6 +666,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 starts = self.mode_starts.expand(batch, -1, -1)
                 return self.gibbs.ascend(v, starts)[0]
             scale = self.boltzmann_scale(v, c0)
+            if explore:
+                self._check_hold()
             if self.sampler == "exact":
                 return self.gibbs.exact_sample(v, scale, self.generator)
             start, noise = None, None
@@ -750,8 +751,11 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 to be written to).
         """
         hold = explore and self.noise_hold > 1
+        if hold:
+            self._check_hold()
         held = self._held
-        if hold and held is not None and held[0].shape[0] == batch and held[2] < self.noise_hold:
+        if hold and held is not None and held[0].shape[0] == batch and \
+                held[1].shape[0] == self.sweeps and held[2] < self.noise_hold:
             self._held = (held[0], held[1], held[2] + 1)
             return held[0], held[1]
         u_start = torch.rand(batch, self.action_dim, generator=self.generator)  # uniform_cells
@@ -759,6 +763,13 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         if hold:
             self._held = (u_start, noise, 1)
         return u_start, noise
+
+    def _check_hold(self) -> None:
+        """``ValueError`` unless ``noise_hold`` is 1 or the draws it holds are those of a Gibbs
+        chain from a uniform start (``sampler="gibbs"``, ``warm_start=False``), as set now."""
+        if self.noise_hold > 1 and (self.warm_start or self.sampler != "gibbs"):
+            raise ValueError("noise_hold > 1 holds the draws of a Gibbs chain from a uniform "
+                             "start: it needs sampler='gibbs' and warm_start=False")
 
     @property
     def held(self) -> dict[str, Any] | None:
@@ -780,15 +791,18 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                                 for key in ("u_start", "noise", "used"))
         dim, max_cells = self.action_dim, self.gibbs.outside_table.shape[1]
         if not (isinstance(u_start, torch.Tensor) and isinstance(noise, torch.Tensor)
-                and isinstance(used, int) and 1 <= used <= self.noise_hold
+                and isinstance(used, numbers.Integral) and not isinstance(used, bool)
+                and 1 <= used <= self.noise_hold
                 and u_start.dim() == 2 and u_start.shape[1] == dim
                 and tuple(noise.shape) == (self.sweeps, dim, u_start.shape[0], max_cells)
-                and u_start.dtype == noise.dtype == torch.float32):
-            raise ValueError(f"held must be None or a dict of a 'u_start' [B, {dim}], a "
-                             f"'noise' [{self.sweeps}, {dim}, B, {max_cells}] (float32) and "
-                             f"'used', an int in [1, {self.noise_hold}] (noise_hold), got "
-                             f"{value!r}")
-        self._held = (u_start.clone(), noise.clone(), used)
+                and u_start.dtype == noise.dtype == torch.float32
+                and bool(((u_start >= 0) & (u_start < 1)).all())
+                and bool(torch.isfinite(noise).all())):
+            raise ValueError(f"held must be None or a dict of a 'u_start' [B, {dim}] in "
+                             f"[0, 1), a finite 'noise' [{self.sweeps}, {dim}, B, {max_cells}] "
+                             f"(both float32) and 'used', an int in [1, {self.noise_hold}] "
+                             f"(noise_hold), got {value!r}")
+        self._held = (u_start.clone(), noise.clone(), int(used))
 
     def choose(self, obs: torch.Tensor | None = None, state_idx: torch.Tensor | None = None,
                greedy: bool = False, explore: bool = True
@@ -1012,7 +1026,8 @@ class QBoltzmannPolicy(GibbsBoltzmannPolicy):
         **kwargs (Any): the other keyword arguments of :class:`GibbsBoltzmannPolicy`
             (``in_keys``, ``out_keys``, ``feature_keys``, ``sweeps``, ``sampler``,
             ``warm_start``, ``mode_starts``, ``exact_mode_cells``, ``theta_init``, ``seed``,
-            ``action_dtype``).
+            ``action_dtype``, ``backend``, ``normalize_state``, ``epsilon``,
+            ``uniform_on_repeat``, ``repeat_of``, ``noise_hold``).
 
     Raises:
         ValueError: on an argument out of its range, or as :class:`GibbsBoltzmannPolicy`

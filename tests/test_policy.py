@@ -1,5 +1,6 @@
 """GibbsBoltzmannPolicy as a TorchRL actor: specs, keys, batches, exploration, collectors."""
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -374,5 +375,34 @@ def test_noise_hold_is_checked_and_so_is_a_restored_hold():
                   {**saved, "noise": saved["noise"].double()}, "held"):
         with pytest.raises(ValueError, match=r"held must be None or a dict"):
             policy.held = wrong
+    bad_u = saved["u_start"].clone()
+    bad_u[0, 0] = 1.5
+    nan_noise = saved["noise"].clone()
+    nan_noise[0, 0, 0, 0] = float("nan")
+    for wrong in ({**saved, "u_start": bad_u}, {**saved, "noise": nan_noise},
+                  {**saved, "used": True}):
+        with pytest.raises(ValueError, match=r"held must be None or a dict"):
+            policy.held = wrong
+    policy.held = {**saved, "used": np.int64(1)}
+    assert policy.held["used"] == 1 and type(policy.held["used"]) is int
     policy.held = saved
     assert torch.equal(policy.held["noise"], saved["noise"])
+    policy.warm_start = True  # set after construction: refused at the next sample
+    with pytest.raises(ValueError, match="noise_hold > 1 holds the draws of a Gibbs chain"):
+        policy.choose(torch.zeros(5, 6))
+    policy.warm_start = False
+    policy.sampler = "exact"
+    with pytest.raises(ValueError, match="noise_hold > 1 holds the draws of a Gibbs chain"):
+        policy.choose(torch.zeros(5, 6))
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_a_hold_made_before_sweeps_changed_is_drawn_anew(backend):
+    policy = GibbsBoltzmannPolicy.from_specs(OBS, ACT, cells=10, seed=0, noise_hold=4,
+                                             backend=backend)
+    policy.choose(torch.zeros(5, 6))
+    before = policy.generator.get_state()
+    policy.sweeps = 40
+    policy.choose(torch.zeros(5, 6))
+    assert policy.held["noise"].shape[0] == 40 and policy.held["used"] == 1
+    assert not torch.equal(policy.generator.get_state(), before)

@@ -131,8 +131,9 @@ class TrainConfig:
             ``None``: the algo's (:data:`ALGO_DEFAULTS`: ``"coding"``; ``"observation"`` for
             ``"ngac-lambda"``).
         noise_hold: ``k``, an int >= 1: the random numbers of a sampled action's Gibbs draw
-            are drawn anew every ``k``-th step and held in between (temporally correlated
-            exploration; each action still a draw of the policy); 1: drawn at every step.
+            are drawn anew every ``k``-th sampled action of each env and held in between
+            (temporally correlated exploration; each action still a draw of the policy; with
+            ``num_envs`` N a hold spans ``k N`` of the ``steps``); 1: drawn at every step.
             ``None``: the algo's (:data:`ALGO_DEFAULTS`: 1; 16 for ``"ngac-lambda"``).
 
     Example:
@@ -175,7 +176,7 @@ class TrainConfig:
     epsilon: float = 0.0  # the chance of a uniformly random action instead of a draw
     uniform_on_repeat: int | None = None  # a uniform action after k repeats of the state
     repeat_of: str | None = None  # what must repeat: the coded state or the observation
-    noise_hold: int | None = None  # steps over which a sample's Gibbs draws are held
+    noise_hold: int | None = None  # actions per env over which a sample's Gibbs draws are held
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad field.
@@ -359,7 +360,8 @@ HELP = {
                  "observation itself, exactly (a step after which nothing moved); "
                  "default the algo's: coding, observation for ngac-lambda",
     "noise_hold": "k: a sampled action's Gibbs draws (its random numbers) are drawn anew "
-                  "every k-th step and held in between: temporally correlated exploration, "
-                  "each action still a draw of the policy; an int >= 1; 1: every step; "
+                  "every k-th action of each env and held in between: temporally correlated "
+                  "exploration, each action still a draw of the policy; an int >= 1; 1: "
+                  "every step; "
                   "default the algo's: 1, 16 for ngac-lambda",
 }
