@@ -44,9 +44,19 @@ def test_shipped_policy_beats_uniform_random_by_the_stated_margin(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_shipped_policy_samples_as_it_did_when_the_manifest_measured_it(name):
     # a file saved before a setting existed loads with the value its run had then, not
-    # today's default (ngac-lambda's uniform action after a repeat would move its draws)
+    # today's default (ngac-lambda's uniform action after a repeat, or its held draws, would
+    # move its draws)
+    from rrcc_torch.trainers.checkpoint import load_checkpoint
+    from rrcc_torch.trainers.config import saved_fields
+    from rrcc_torch.trainers.evaluate import PRETRAINED_DIR
+
     policy = load_pretrained(name)
-    assert not policy.mixes_uniform
+    saved = saved_fields(load_checkpoint(PRETRAINED_DIR / f"{name}.pt")["config"])
+    uses = {k: saved.get(k) or 0 for k in ("uniform_on_repeat", "noise_hold")}
+    assert (policy.uniform_on_repeat, policy.noise_hold) == (uses["uniform_on_repeat"],
+                                                             uses["noise_hold"] or 1)
+    if name == "Pendulum-v1-ngac-lambda":  # saved before both existed: neither
+        assert not policy.mixes_uniform and policy.noise_hold == 1
     entry = pretrained_manifest()[name]
     task = get_task(task_of(name))
     policy.generator.manual_seed(entry["eval_seed"])

@@ -123,7 +123,8 @@ def task_of(name: str) -> str:
 def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
     """A shipped policy by task (``"crawler-2"``: the algorithm that trained best) or by
     ``"<task>-<algo>"`` (``"crawler-2-ngac"``); :func:`pretrained_names` lists what ships
-    (NGAC for every paper task; no Q-learning policy trained better than NGAC's).
+    (NGAC for every paper task, ngac-lambda for crawler-4 and Pendulum-v1; no Q-learning
+    policy trained better than NGAC's).
 
     Args:
         name: a shipped name (``"<task>-<algo>"``) or a task name; for a task, the shipped
