@@ -677,7 +677,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             if self.noise_hold > 1:  # the draws gibbs.sample would make, maybe held
                 u_start, noise = self.gibbs_draws(batch, explore)
                 start = self.gibbs.backend.uniform_cells(self.gibbs, u_start)
-            cells = self.gibbs.sample(v, scale, self.sweeps, start, self.generator, noise)
+            held = () if noise is None else (noise,)  # the sampler's own call without a hold
+            cells = self.gibbs.sample(v, scale, self.sweeps, start, self.generator, *held)
             self._last_cells = cells
             return cells
 
@@ -865,7 +866,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
         else:
             if state_idx is None:
                 state_idx = self.state_coding(obs)
-            cells = self.select_cells(state_idx, greedy=greedy, explore=explore)
+            own = {} if explore or self.noise_hold == 1 else {"explore": False}  # else as before
+            cells = self.select_cells(state_idx, greedy=greedy, **own)
             action = self.action_coding.cell_centres(cells, check=False)
             action_idx = self.action_coding.indices_from_cells(cells, check=False)
         if explore and not greedy and self.mixes_uniform:

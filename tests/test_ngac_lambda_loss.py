@@ -228,7 +228,7 @@ def test_a_resumed_run_remembers_how_long_the_state_has_repeated(tmp_path, env, 
     # uniform (a run of at least k repeats)
     run = {"env": env, "algo": "ngac-lambda", "steps": 300, "window": 100,
            "checkpoint_every": 100, "seed": 1, "n_state_features": 100, "epsilon": 0.0,
-           "uniform_on_repeat": k, "repeat_of": repeat_of}
+           "uniform_on_repeat": k, "repeat_of": repeat_of, "noise_hold": 1}
     straight = train(**run)
     out = tmp_path / "run"
     train(**run, out=out, stop_after=stop)
