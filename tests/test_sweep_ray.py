@@ -149,3 +149,25 @@ def test_ray_backend_without_ray_names_the_extra_and_writes_nothing(tmp_path, mo
     assert exit_info.value.code == 2
     assert "pip install 'rrcc-torch[ray]'" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_address_where_no_cluster_answers_is_named_at_once_and_nothing_is_written(tmp_path,
+                                                                                     capsys):
+    import socket
+
+    from rrcc_torch.trainers.cli import main
+
+    pytest.importorskip("ray", reason="the ray extra (in dev) runs these tests")
+    with socket.socket() as free:  # a port nothing listens on once this socket closes
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    for address in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+        with pytest.raises(ValueError, match=f"no Ray cluster answers at address '{address}'"):
+            run_grid(GRID, seeds=1, results=tmp_path / "grid", backend="ray", address=address,
+                     **RUN, steps=100)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", "--env", "target-2", "--steps", "100", "--seeds", "1", "--backend",
+              "ray", "--address", f"127.0.0.1:{port}", "--results", str(tmp_path / "sweep")])
+    assert exit_info.value.code == 2
+    assert f"no Ray cluster answers at address '127.0.0.1:{port}'" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -92,6 +92,27 @@ def check_backend(backend: str, address: str | None = None) -> None:
                          "(backend='ray', --backend ray)")
     if backend == "ray":
         _import_ray()
+        if address is not None:
+            _check_reachable(address)
+
+
+CONNECT_TIMEOUT = 5.0  # seconds to wait for a Ray cluster's address to answer
+
+
+def _check_reachable(address: str) -> None:
+    """``ValueError`` naming ``address`` (``"host:port"`` or ``"ray://host:port"``) when
+    nothing answers a TCP connection there within :data:`CONNECT_TIMEOUT` seconds (Ray itself
+    would retry for minutes); ``"auto"`` and other forms are left to Ray, which answers them
+    at once."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
+    except OSError as err:
+        raise ValueError(f"no Ray cluster answers at address {address!r} ({err}); start one "
+                         "there (ray start --head) or pass another address ('auto' finds a "
+                         "local one)") from None
 
 
 @dataclass(frozen=True)
