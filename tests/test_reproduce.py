@@ -187,6 +187,21 @@ def test_longer_runs_are_collected_under_their_own_names_and_listed_on_the_page(
     assert f"| target-2-ngac-0.0005_seed3 | {sum(map(float, rows)) / 3:.3f} (300) |" in section
 
 
+def test_longer_given_one_run_or_a_folder_without_runs_names_it_and_writes_nothing(tmp_path):
+    from rrcc_torch.trainers import train
+    from rrcc_torch.trainers.paper.longer import collect
+
+    run = tmp_path / "runs" / "one"
+    train(task="target-2", steps=100, window=50, seed=0, out=run)
+    with pytest.raises(FileNotFoundError, match=r"is one run's folder: pass the folder that "
+                                                r"holds the run folders \(here .*runs\)"):
+        collect(run, tmp_path / "results")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="no run folders"):
+        collect(tmp_path / "empty", tmp_path / "results")
+    assert not (tmp_path / "results").exists()
+
+
 @pytest.mark.parametrize("argv, said, unwritten", [
     (["longer", "--runs", "no-runs", "--results", "results"], "no folder {} of longer runs",
      "results"),

@@ -31,20 +31,31 @@ def _name(config: dict) -> str:
 
 
 def collect(runs: str | Path = "runs/long", results: str | Path = "results") -> list[Path]:
-    """Copy the curve of every run folder under ``runs`` into ``results/long/`` and plot."""
+    """Copy the curve of every run folder under ``runs`` into ``results/long/`` and plot.
+
+    Raises:
+        FileNotFoundError: ``runs`` is no folder, is one run's own folder, or holds no run
+            folder (nothing is written then).
+    """
     runs, target = Path(runs), Path(results) / "long"
     if not runs.is_dir():
         raise FileNotFoundError(
             f"no folder {runs} of longer runs: train one there first (a copy of a sweep run's "
             f"folder, then rrcc train ... --steps N --resume --out {runs}/NAME)")
+    if (runs / "checkpoint.pt").is_file():
+        raise FileNotFoundError(f"{runs} is one run's folder: pass the folder that holds the "
+                                f"run folders (here {runs.parent})")
+    found = [run for run in sorted(runs.iterdir())
+             if (run / "checkpoint.pt").is_file() and (run / "curve.csv").is_file()]
+    if not found:  # nothing to copy: nothing written
+        raise FileNotFoundError(f"no run folders (each with checkpoint.pt and curve.csv) in "
+                                f"{runs}")
     target.mkdir(parents=True, exist_ok=True)
     written = []
-    for run in sorted(runs.iterdir()):
-        ckpt, curve = run / "checkpoint.pt", run / "curve.csv"
-        if ckpt.is_file() and curve.is_file():
-            dest = target / f"{_name(load_checkpoint(ckpt)['config'])}.csv"
-            shutil.copyfile(curve, dest)
-            written.append(dest)
+    for run in found:
+        dest = target / f"{_name(load_checkpoint(run / 'checkpoint.pt')['config'])}.csv"
+        shutil.copyfile(run / "curve.csv", dest)
+        written.append(dest)
     curves = read_long(results)
     if curves:
         series = {name: ([r["step"] for r in rows], [r["avg_reward"] for r in rows],
