@@ -151,7 +151,8 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
             to the next, so does the action (temporally correlated exploration, as SB3's
             ``sde_sample_freq``). Greedy actions, the draws a loss makes of the policy itself
             and the uniform cells of ``epsilon`` and ``uniform_on_repeat`` are never held.
-            ``1``: every sample draws anew. Defaults to ``1``.
+            ``1``: every sample draws anew. Above 1 it needs ``sampler="gibbs"`` and
+            ``warm_start=False`` (checked here and again at each sample). Defaults to ``1``.
         seed: seed of the policy's own ``generator`` (an int in ``[0, 2**64 - 1]``); ``None``
             draws one from torch's global generator. Defaults to ``None``.
         action_dtype: the floating-point dtype of the action written; ``None``: the action
@@ -818,8 +819,9 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 read only where ``needs_observation``. Defaults to ``None``.
             greedy: return the maximiser of Θ instead of a sample. Defaults to ``False``.
             explore: mix in the uniformly random cells of ``epsilon`` and
-                ``uniform_on_repeat`` (the behaviour policy); ``False``: a draw of the
-                Boltzmann policy itself. Defaults to ``True``.
+                ``uniform_on_repeat`` and use the draws ``noise_hold`` holds (the behaviour
+                policy); ``False``: a draw of the Boltzmann policy itself, drawn anew, the
+                hold left as it is. Defaults to ``True``.
 
         Returns:
             ``(cells, action, state_idx, action_idx)``: the chosen cells ``[B, D]`` long,

@@ -179,3 +179,14 @@ def test_rrcc_paper_pretrain_out_exports_into_that_folder_and_leaves_the_package
     assert manifest["arm-4-ngac"]["source"] == str(run)
     assert sorted(p.name for p in out.glob("*.pt")) == ["arm-4-ngac.pt"]
     assert {p.name: p.stat().st_mtime_ns for p in PRETRAINED_DIR.iterdir()} == shipped
+    exported = (out / "arm-4-ngac.pt").read_bytes()
+    with pytest.raises(SystemExit):  # the same policy again: the shipped one is kept
+        main(["paper", "pretrain", "--run", str(run), "--out", str(out), "--eval-steps", "300"])
+    assert (out / "arm-4-ngac.pt").read_bytes() == exported
+    assert sorted(p.name for p in out.iterdir()) == ["arm-4-ngac.pt", "manifest.json"]
+    weak = tmp_path / "weak"
+    train(task="arm-4", steps=200, window=100, seed=0, out=weak)
+    with pytest.raises(SystemExit):  # below random's margin: no folder left behind
+        main(["paper", "pretrain", "--run", str(weak), "--out", str(tmp_path / "new"),
+              "--eval-steps", "300"])
+    assert not (tmp_path / "new").exists()

@@ -165,6 +165,9 @@ def test_an_address_where_no_cluster_answers_is_named_at_once_and_nothing_is_wri
         with pytest.raises(ValueError, match=f"no Ray cluster answers at address '{address}'"):
             run_grid(GRID, seeds=1, results=tmp_path / "grid", backend="ray", address=address,
                      **RUN, steps=100)
+    with pytest.raises(ValueError, match="has no port number after its last ':'"):
+        run_grid(GRID, seeds=1, results=tmp_path / "grid", backend="ray",
+                 address="localhost:notaport", **RUN, steps=100)
     with pytest.raises(SystemExit) as exit_info:
         main(["sweep", "--env", "target-2", "--steps", "100", "--seeds", "1", "--backend",
               "ray", "--address", f"127.0.0.1:{port}", "--results", str(tmp_path / "sweep")])

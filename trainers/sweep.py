@@ -100,13 +100,17 @@ CONNECT_TIMEOUT = 5.0  # seconds to wait for a Ray cluster's address to answer
 
 
 def _check_reachable(address: str) -> None:
-    """``ValueError`` naming ``address`` (``"host:port"`` or ``"ray://host:port"``) when
-    nothing answers a TCP connection there within :data:`CONNECT_TIMEOUT` seconds (Ray itself
-    would retry for minutes); ``"auto"`` and other forms are left to Ray, which answers them
-    at once."""
+    """``ValueError`` naming ``address`` (``"host:port"`` or ``"ray://host:port"``) when its
+    port is not a number or nothing accepts a TCP connection there within
+    :data:`CONNECT_TIMEOUT` seconds (Ray itself would retry for minutes); ``"auto"`` and other
+    forms are left to Ray, which answers them at once. A port where another service listens
+    passes this check, and Ray then retries as it does."""
     host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not port.isdigit() or not host:
+    if not sep or not host:
         return
+    if not port.isdigit():
+        raise ValueError(f"address {address!r} has no port number after its last ':' (a Ray "
+                         "address is 'auto', 'host:port' or 'ray://host:port')")
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
     except OSError as err:

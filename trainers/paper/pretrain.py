@@ -189,7 +189,8 @@ def _write_manifest(out: Path, manifest: dict) -> dict:
 def export_run(run: str | Path, out: str | Path = PRETRAINED_DIR, eval_steps: int = 1000
                ) -> dict:
     """Export one finished ``rrcc train --out`` run as ``<out>/<task>-<algo>.pt`` if it beats
-    random (:func:`beats_random`); every other shipped policy and manifest entry is kept.
+    random (:func:`beats_random`) and, where ``out`` already ships a policy of that name, its
+    recorded evaluation; every other shipped policy and manifest entry is kept.
 
     Args:
         run: the run's folder (it holds ``checkpoint.pt`` and ``curve.csv``).
@@ -200,8 +201,9 @@ def export_run(run: str | Path, out: str | Path = PRETRAINED_DIR, eval_steps: in
         The manifest written.
 
     Raises:
-        ValueError: the run does not beat random (nothing is written), or its folder holds no
-            curve.
+        ValueError: the run does not beat random, or the policy shipped under its name
+            evaluated at least as well (nothing is written either way), or its folder holds
+            no curve.
         CheckpointError: its checkpoint is missing or damaged.
     """
     run, out = Path(run), Path(out)
@@ -211,16 +213,27 @@ def export_run(run: str | Path, out: str | Path = PRETRAINED_DIR, eval_steps: in
         raise ValueError(f"{run} holds no curve.csv: not a finished rrcc train folder")
     config = payload["config"]
     name = f"{config['task']}-{config['algo']}"
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     target = out / f"{name}.pt"
     scratch = out / f".{name}.pt.new"
     trained, random = _save_and_evaluate(scratch, payload, eval_steps)
-    if not beats_random(config["task"], trained, random):
-        scratch.unlink()
-        raise ValueError(f"{run} (step {payload['step']}) evaluated {trained:.4f} against random "
-                         f"{random:.4f}: below the shipping margin, nothing exported")
-    scratch.replace(target)
     manifest = pretrained_manifest(out)
+    shipped = manifest.get(name, {}).get("eval_reward") if target.is_file() else None
+    refusal = None
+    if not beats_random(config["task"], trained, random):
+        refusal = (f"{run} (step {payload['step']}) evaluated {trained:.4f} against random "
+                   f"{random:.4f}: below the shipping margin, nothing exported")
+    elif shipped is not None and shipped >= trained:
+        refusal = (f"{run} (step {payload['step']}) evaluated {trained:.4f}, the shipped {target} "
+                   f"{shipped:.4f}: the shipped policy is kept, nothing exported (delete it "
+                   "first to replace it)")
+    if refusal is not None:
+        scratch.unlink()
+        if created:  # nothing written: not even the folder
+            out.rmdir()
+        raise ValueError(refusal)
+    scratch.replace(target)
     manifest.get("not_shipped", {}).pop(name, None)
     manifest[name] = {
         "source": str(run), "train_end_reward": score, "steps": payload["step"],
