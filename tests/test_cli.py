@@ -49,16 +49,16 @@ def test_every_option_has_help_stating_its_default(command):
             assert "default" in action.help, f"{command} {action.option_strings[0]}"
 
 
-def test_eval_states_the_unit_of_the_average_reward(capsys):
+def test_eval_states_the_unit_of_the_average_reward_and_the_shipped_policy_a_task_loads(capsys):
     main(["eval", "crawler-2", "--steps", "20"])
-    assert "average reward over 20 steps, in cm per decision step: policy" in \
-        capsys.readouterr().out
+    assert "crawler-2 (crawler-2-ngac): average reward over 20 steps, in cm per decision step: " \
+        "policy" in capsys.readouterr().out
 
 
 def test_eval_takes_a_gymnasium_task_with_a_shipped_policy(capsys):
     main(["eval", "Pendulum-v1", "--steps", "50"])
-    assert "Pendulum-v1: average reward over 50 steps, in reward per decision step" in \
-        capsys.readouterr().out
+    assert "Pendulum-v1 (Pendulum-v1-ngac-lambda): average reward over 50 steps, in reward " \
+        "per decision step" in capsys.readouterr().out
 
 
 def test_a_fresh_train_gets_its_algos_defaults_not_the_values_older_files_ran_with(tmp_path):

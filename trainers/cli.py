@@ -481,7 +481,12 @@ def _eval(args: argparse.Namespace) -> None:
     env = task.env(args.seed)
     random = average_reward(env, None, args.steps, seed=args.seed)
     env.close()
-    print(f"{task.name}: average reward over {args.steps} steps, in {task.unit}: policy "
+    label = task.name
+    if not Path(args.policy).exists():  # a shipped policy: say which one a task name loaded
+        from rrcc_torch.trainers.evaluate import shipped_name
+
+        label = f"{task.name} ({shipped_name(args.policy)})"
+    print(f"{label}: average reward over {args.steps} steps, in {task.unit}: policy "
           f"{trained:.4f}, uniform random {random:.4f}")
 
 

@@ -20,7 +20,8 @@ from rrcc_torch.trainers.online import make_agent
 from rrcc_torch.trainers.tasks import Task, get_task
 
 __all__ = ["BASELINE_STREAM", "POLICY_STREAM", "PRETRAINED_DIR", "average_reward", "eval_seed",
-           "load_policy", "load_pretrained", "pretrained_manifest", "pretrained_names", "task_of"]
+           "load_policy", "load_pretrained", "pretrained_manifest", "pretrained_names",
+           "shipped_name", "task_of"]
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 BASELINE_STREAM, POLICY_STREAM = 1, 2  # the streams an evaluation seed is spread into
@@ -143,14 +144,35 @@ def load_pretrained(name: str) -> GibbsBoltzmannPolicy:
         >>> type(policy).__name__, policy.action_dim
         ('GibbsBoltzmannPolicy', 4)
     """
+    return load_policy(PRETRAINED_DIR / f"{shipped_name(name)}.pt")[0]
+
+
+def shipped_name(name: str) -> str:
+    """The shipped ``"<task>-<algo>"`` that :func:`load_pretrained` loads for ``name``.
+
+    Args:
+        name: a shipped name or a task name (for a task: the shipped policy with the highest
+            ``train_end_reward``).
+
+    Returns:
+        The shipped name.
+
+    Raises:
+        ValueError: nothing ships under ``name`` (the message lists what ships).
+
+    Example:
+        >>> from rrcc_torch.trainers.evaluate import shipped_name
+        >>> shipped_name("arm-4")
+        'arm-4-ngac'
+    """
     names = pretrained_names()
-    if name not in names:
-        matches = [n for n in names if task_of(n) == name]
-        if not matches:
-            raise ValueError(f"no pretrained policy {name!r}; shipped: {names}")
-        manifest = pretrained_manifest()
-        name = max(matches, key=lambda n: manifest.get(n, {}).get("train_end_reward", 0.0))
-    return load_policy(PRETRAINED_DIR / f"{name}.pt")[0]
+    if name in names:
+        return name
+    matches = [n for n in names if task_of(n) == name]
+    if not matches:
+        raise ValueError(f"no pretrained policy {name!r}; shipped: {names}")
+    manifest = pretrained_manifest()
+    return max(matches, key=lambda n: manifest.get(n, {}).get("train_end_reward", 0.0))
 
 
 def pretrained_manifest(folder: str | Path = PRETRAINED_DIR) -> dict:
