@@ -316,9 +316,12 @@ class GibbsSampler(nn.Module):
             Standard Gumbel noise ``-log(-log(u))``, ``[sweeps, D, batch, max(cells)]``
                 float32, one value per scan, axis, chain and cell.
         """
-        u = torch.rand(sweeps, self.action_dim, batch, self.outside_table.shape[1],
-                       generator=generator)
-        return gumbel_(u)
+        return gumbel_(torch.rand(self.noise_shape(sweeps, batch), generator=generator))
+
+    def noise_shape(self, sweeps: int, batch: int) -> tuple[int, int, int, int]:
+        """The shape of :meth:`gumbel_noise`'s draw for ``sweeps`` scans of ``batch`` chains:
+        ``(sweeps, D, batch, max cells)``."""
+        return (sweeps, self.action_dim, batch, self.outside_table.shape[1])
 
     @single_thread()
     def _scan(
@@ -334,10 +337,10 @@ class GibbsSampler(nn.Module):
         """``sweeps`` scans of checked, flat input: ``v [B, T]`` (float32/float64), ``scale
         [B]`` of ``v``'s dtype, a fresh copy of ``cells [B, D]`` on the grid (updated in place
         and returned); ``noise`` (sampling): the scans' Gumbel noise, else drawn."""
-        if not greedy and noise is None:
-            noise = self.gumbel_noise(sweeps, cells.shape[0], generator)
-        elif greedy:
+        if greedy:
             noise = None
+        elif noise is None:
+            noise = self.gumbel_noise(sweeps, cells.shape[0], generator)
         return self.backend.scan(self, v, scale, cells, sweeps, noise, greedy)
 
     def sample(
@@ -382,7 +385,7 @@ class GibbsSampler(nn.Module):
         else:
             cells = self._check_cells(start, "start", batch_shape)
         if noise is not None:
-            shape = (sweeps, self.action_dim, flat.shape[0], self.outside_table.shape[1])
+            shape = self.noise_shape(sweeps, flat.shape[0])
             if tuple(noise.shape) != shape or noise.dtype != torch.float32:
                 raise ValueError(f"noise must be float32 of shape {list(shape)}, got "
                                  f"{noise.dtype} {list(noise.shape)}")

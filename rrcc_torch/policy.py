@@ -667,7 +667,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 starts = self.mode_starts.expand(batch, -1, -1)
                 return self.gibbs.ascend(v, starts)[0]
             scale = self.boltzmann_scale(v, c0)
-            if explore:
+            if explore:  # the fused paths act only where a hold is allowed
                 self._check_hold()
             if self.sampler == "exact":
                 return self.gibbs.exact_sample(v, scale, self.generator)
@@ -753,8 +753,6 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 to be written to).
         """
         hold = explore and self.noise_hold > 1
-        if hold:
-            self._check_hold()
         held = self._held
         if hold and held is not None and held[0].shape[0] == batch and \
                 held[1].shape[0] == self.sweeps and held[2] < self.noise_hold:
@@ -796,7 +794,7 @@ class GibbsBoltzmannPolicy(OwnGenerator, TensorDictModuleBase):
                 and isinstance(used, numbers.Integral) and not isinstance(used, bool)
                 and 1 <= used <= self.noise_hold
                 and u_start.dim() == 2 and u_start.shape[1] == dim
-                and tuple(noise.shape) == (self.sweeps, dim, u_start.shape[0], max_cells)
+                and tuple(noise.shape) == self.gibbs.noise_shape(self.sweeps, u_start.shape[0])
                 and u_start.dtype == noise.dtype == torch.float32
                 and bool(((u_start >= 0) & (u_start < 1)).all())
                 and bool(torch.isfinite(noise).all())):

@@ -52,9 +52,8 @@ def test_shipped_policy_samples_as_it_did_when_the_manifest_measured_it(name):
 
     policy = load_pretrained(name)
     saved = saved_fields(load_checkpoint(PRETRAINED_DIR / f"{name}.pt")["config"])
-    uses = {k: saved.get(k) or 0 for k in ("uniform_on_repeat", "noise_hold")}
-    assert (policy.uniform_on_repeat, policy.noise_hold) == (uses["uniform_on_repeat"],
-                                                             uses["noise_hold"] or 1)
+    assert (policy.uniform_on_repeat, policy.noise_hold) == (saved["uniform_on_repeat"],
+                                                             saved["noise_hold"])
     if name == "Pendulum-v1-ngac-lambda":  # saved before both existed: neither
         assert not policy.mixes_uniform and policy.noise_hold == 1
     entry = pretrained_manifest()[name]

@@ -386,12 +386,14 @@ def _check_renders(task) -> None:
 
 
 def _policy_and_task(name: str, render: bool = False):
-    """The policy and task of a checkpoint file or a pretrained name (``render``: refuse, before
-    loading it, a task whose env cannot render)."""
+    """The policy, task and label of a checkpoint file (labelled by its task) or a pretrained
+    name (by its task and the shipped name it loaded) (``render``: refuse, before loading it,
+    a task whose env cannot render)."""
     from rrcc_torch.trainers.evaluate import (
         load_policy,
         load_pretrained,
         pretrained_names,
+        shipped_name,
         task_of,
     )
     from rrcc_torch.trainers.tasks import get_task
@@ -409,7 +411,8 @@ def _policy_and_task(name: str, render: bool = False):
             from rrcc_torch.trainers.checkpoint import load_checkpoint
 
             _check_renders(get_task(load_checkpoint(name)["config"]["task"]))
-        return load_policy(name)
+        policy, task = load_policy(name)
+        return policy, task, task.name
     names = pretrained_names()
     task = task_of(name)
     if task not in TASKS and task not in map(task_of, names):
@@ -418,9 +421,10 @@ def _policy_and_task(name: str, render: bool = False):
     if render:
         _check_renders(get_task(task))
     try:
-        return load_pretrained(name), get_task(task)
+        shipped = shipped_name(name)
     except ValueError as err:  # a known task without a shipped policy
         raise UsageError(str(err)) from None
+    return load_pretrained(shipped), get_task(task), f"{task} ({shipped})"
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -473,7 +477,7 @@ def _train(args: argparse.Namespace) -> None:
 def _eval(args: argparse.Namespace) -> None:
     from rrcc_torch.trainers.evaluate import POLICY_STREAM, average_reward, eval_seed
 
-    policy, task = _policy_and_task(args.policy)
+    policy, task, label = _policy_and_task(args.policy)
     policy.generator.manual_seed(eval_seed(args.seed, POLICY_STREAM))  # not the checkpoint's
     env = task.env(args.seed)
     trained = average_reward(env, policy, args.steps, greedy=args.greedy)
@@ -481,11 +485,6 @@ def _eval(args: argparse.Namespace) -> None:
     env = task.env(args.seed)
     random = average_reward(env, None, args.steps, seed=args.seed)
     env.close()
-    label = task.name
-    if not Path(args.policy).exists():  # a shipped policy: say which one a task name loaded
-        from rrcc_torch.trainers.evaluate import shipped_name
-
-        label = f"{task.name} ({shipped_name(args.policy)})"
     print(f"{label}: average reward over {args.steps} steps, in {task.unit}: policy "
           f"{trained:.4f}, uniform random {random:.4f}")
 
@@ -496,7 +495,7 @@ def _render(args: argparse.Namespace) -> None:
 
     from rrcc_torch.trainers.evaluate import POLICY_STREAM, eval_seed
 
-    policy, task = _policy_and_task(args.policy, render=True)
+    policy, task, _ = _policy_and_task(args.policy, render=True)
     policy.generator.manual_seed(eval_seed(args.seed, POLICY_STREAM))  # as rrcc eval does
     env = task.render_env(args.seed)
     td = env.reset()
@@ -604,20 +603,18 @@ def _paper(args: argparse.Namespace) -> None:
             raise UsageError(str(err)) from None
         for path in written:
             print(f"wrote {path}")
-    elif args.paper_command == "pretrain" and args.run is not None:
-        from rrcc_torch.trainers.paper.pretrain import export_run
+    else:  # pretrain
+        from rrcc_torch.trainers.paper.pretrain import export_best, export_run
 
-        where = {} if args.out is None else {"out": args.out}
+        where = {} if args.out is None else {"out": args.out}  # None: the package's folder
+        if args.run is None:
+            export_best(args.work, **where, eval_steps=args.eval_steps, extra=args.extra,
+                        tasks=args.tasks)
+            return
         try:
             export_run(args.run, **where, eval_steps=args.eval_steps)
         except ValueError as err:  # CheckpointError too
             raise UsageError(str(err)) from None
-    else:
-        from rrcc_torch.trainers.paper.pretrain import export_best
-
-        where = {} if args.out is None else {"out": args.out}
-        export_best(args.work, **where, eval_steps=args.eval_steps, extra=args.extra,
-                    tasks=args.tasks)
 
 
 def main(argv: list[str] | None = None) -> None:
